@@ -1,0 +1,18 @@
+//! The robot as pure math: its description file, kinematics, tendon paths, the muscle and
+//! racket Jacobians, joint estimation from muscle lengths, and the paper's control laws.
+//!
+//! Nothing here does I/O beyond reading a description file, and nothing reads a clock: the
+//! stages call these functions at their own rates, and the fake hardware builds its "true"
+//! robot from the same types with perturbed tendon paths.
+
+pub mod description;
+pub mod estimation;
+pub mod kinematics;
+pub mod laws;
+pub mod mjcf;
+mod robot;
+
+pub use description::DescriptionError;
+pub use estimation::{EstimateReport, EstimatorParams, JointEstimator};
+pub use kinematics::Kinematics;
+pub use robot::{Joint, Link, Marker, Muscle, Racket, Robot, ViaPoint};
