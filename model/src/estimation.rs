@@ -120,12 +120,11 @@ impl JointEstimator {
             self.kin.muscle_lengths(robot, &mut self.lengths);
             self.kin.muscle_jacobian(robot, &mut self.g);
             self.normal.fill(0.0);
-            for r in 0..n {
-                self.rhs[r] = p.prior_weight * (self.prev[r] - theta[r]);
+            for (r, rhs) in self.rhs.iter_mut().enumerate().take(n) {
+                *rhs = p.prior_weight * (self.prev[r] - theta[r]);
                 self.normal[r * n + r] = p.prior_weight + p.step_damping;
             }
-            for i in 0..m {
-                let w = self.weights[i];
+            for (i, &w) in self.weights.iter().enumerate().take(m) {
                 if w == 0.0 {
                     continue;
                 }

@@ -32,7 +32,7 @@ fn shipped_robot_has_the_required_structure() {
     assert!(r.muscle_count() >= 24);
     let mut k = Kinematics::new(&r);
     let mut g = DMatrix::zeros(0, 0);
-    k.update(&r, &vec![0.0; 13]);
+    k.update(&r, &[0.0; 13]);
     k.muscle_jacobian(&r, &mut g);
     // Every DOF has muscles pulling each way (moment arm > 10 mm on both sides).
     for j in 0..r.dof() {

@@ -1,0 +1,3 @@
+//! fakehw
+pub mod camera;
+pub mod world;

@@ -1,0 +1,581 @@
+//! Antagonist modifier, Eq. (1): loosen the muscles the motion stretches, learned over trials.
+//!
+//! `dl_antagonist[i](t) = C * max(T[i](t) - T_threshold, 0)` for muscles that are antagonists
+//! at cycle t, 0 for agonists. The value is recorded every cycle of a motion, smoothed over
+//! time at the end of the motion and added to the reference lengths of the next motion (a
+//! longer reference loosens the muscle). The threshold keeps the minimum tension the robot
+//! needs to hold its pose: below it nothing is corrected, which is also what stops the
+//! trial-to-trial learning once the antagonist tension is down.
+//!
+//! Convergence and the default C: raising an antagonist's reference by `dl` lowers its
+//! tension by about `k_eff dl`, with `k_eff` the Eq. (2) spring in series with the muscle's
+//! elastic unit. Repeating a motion then shrinks the excess tension by `1 - C k_eff` per
+//! trial; it converges without overshoot for `0 < C k_eff < 1`. The default
+//! C = 5e-5 m/N (0.05 mm/N) gives `C k_eff` = 0.25-0.5 for `k_eff` = 5-10 N/mm, so a
+//! 20 N excess is cut to 10-15 N in one trial and the update cannot ring even on the
+//! stiffest muscle. Raise C per robot when its `k_eff` is known to be lower.
+//!
+//! Smoothing: a centred moving average over W cycles (W odd). At the ends of the motion the
+//! window is truncated to the samples that exist (cycle 0 averages cycles 0..=W/2): this
+//! keeps a constant correction constant up to the ends, where zero padding would pull it
+//! towards 0 and reflection would count boundary samples twice. The smoothing is what
+//! keeps the learned reference free of the tension sensor's noise and of steps where a
+//! muscle changes role; the smoothed trajectory is meant to be added to *all* muscles of
+//! the next motion as it is (it is zero where no muscle was an antagonist above
+//! threshold, apart from the W/2-cycle tails the filter spreads), not re-gated by role,
+//! which would reintroduce the steps.
+
+use serde::{Deserialize, Serialize};
+
+use super::error::{LawError, check_len};
+use super::roles::Role;
+
+/// One kilogram-force, N: the paper's T_threshold (1 kg).
+pub const KGF_N: f64 = 9.80665;
+
+/// Parameters of Eq. (1) and of the smoothing. `serde(default)`: any field left out of a
+/// config file takes the value of [`AntagonistParams::default`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AntagonistParams {
+    /// Coefficient C, m/N (>= 0). Default 5e-5 (see the module doc for why).
+    pub gain_m_per_n: f64,
+    /// Tension threshold T_threshold, N (>= 0). Default 1 kgf = 9.80665 N, as in the paper.
+    pub threshold_n: f64,
+    /// Moving-average window W, cycles; odd, >= 1 (1 = no smoothing). Default 51, i.e. 51 ms
+    /// at 1 kHz: long against sensor noise and quantisation, short against the 0.3-0.5 s
+    /// phases of a swing.
+    pub window_cycles: usize,
+}
+
+impl Default for AntagonistParams {
+    fn default() -> Self {
+        Self {
+            gain_m_per_n: 5e-5,
+            threshold_n: KGF_N,
+            window_cycles: 51,
+        }
+    }
+}
+
+impl AntagonistParams {
+    /// Checks the documented ranges; call once after loading a config.
+    pub fn validate(&self) -> Result<(), LawError> {
+        const ITEM: &str = "antagonist::AntagonistParams";
+        if !(self.gain_m_per_n.is_finite() && self.gain_m_per_n >= 0.0) {
+            return Err(LawError::InvalidParameter {
+                item: ITEM,
+                param: "gain_m_per_n",
+                problem: format!("must be finite and >= 0 m/N, got {}", self.gain_m_per_n),
+            });
+        }
+        if !(self.threshold_n.is_finite() && self.threshold_n >= 0.0) {
+            return Err(LawError::InvalidParameter {
+                item: ITEM,
+                param: "threshold_n",
+                problem: format!("must be finite and >= 0 N, got {}", self.threshold_n),
+            });
+        }
+        check_window(ITEM, self.window_cycles)
+    }
+}
+
+fn check_window(item: &'static str, window_cycles: usize) -> Result<(), LawError> {
+    if window_cycles % 2 == 1 {
+        Ok(())
+    } else {
+        Err(LawError::InvalidParameter {
+            item,
+            param: "window_cycles",
+            problem: format!("must be odd and >= 1, got {window_cycles}"),
+        })
+    }
+}
+
+/// Eq. (1) for one muscle at one cycle, m.
+///
+/// `tension_n`: measured tension T, N. Agonists get 0. A non-finite tension gets 0: a broken
+/// sensor reading must not loosen a muscle by an unbounded amount.
+#[inline]
+pub fn antagonist_correction(role: Role, tension_n: f64, params: &AntagonistParams) -> f64 {
+    if role != Role::Antagonist || !tension_n.is_finite() {
+        return 0.0;
+    }
+    params.gain_m_per_n * (tension_n - params.threshold_n).max(0.0)
+}
+
+/// Eq. (1) for every muscle at one cycle: `out[i] = antagonist_correction(roles[i], tensions_n[i])`,
+/// m. Equal lengths required; does not allocate; nothing is written on error.
+pub fn antagonist_corrections(
+    roles: &[Role],
+    tensions_n: &[f64],
+    params: &AntagonistParams,
+    out: &mut [f64],
+) -> Result<(), LawError> {
+    const ITEM: &str = "antagonist::antagonist_corrections";
+    check_len(ITEM, "roles", roles.len(), out.len())?;
+    check_len(ITEM, "tensions_n", tensions_n.len(), out.len())?;
+    for ((o, &r), &t) in out.iter_mut().zip(roles).zip(tensions_n) {
+        *o = antagonist_correction(r, t, params);
+    }
+    Ok(())
+}
+
+/// Centred moving average over time, per muscle, of a cycle-major trajectory
+/// (`src[cycle * muscles + i]`), written to `out` in the same layout. `window_cycles` odd;
+/// truncated at the ends (see the module doc). Direct sums, no running sum, so a stretch of
+/// zeros more than W/2 cycles from any non-zero sample stays exactly 0. Cost
+/// `cycles x muscles x W`; does not allocate.
+pub fn moving_average(
+    src: &[f64],
+    muscles: usize,
+    window_cycles: usize,
+    out: &mut [f64],
+) -> Result<(), LawError> {
+    const ITEM: &str = "antagonist::moving_average";
+    check_len(ITEM, "out", out.len(), src.len())?;
+    check_window(ITEM, window_cycles)?;
+    let cycles = cycles_of(ITEM, src.len(), muscles)?;
+    let h = window_cycles / 2;
+    for c in 0..cycles {
+        let lo = c.saturating_sub(h);
+        let hi = (c + h).min(cycles - 1);
+        let n = (hi - lo + 1) as f64;
+        for i in 0..muscles {
+            let mut sum = 0.0;
+            for k in lo..=hi {
+                sum += src[k * muscles + i];
+            }
+            out[c * muscles + i] = sum / n;
+        }
+    }
+    Ok(())
+}
+
+fn cycles_of(item: &'static str, len: usize, muscles: usize) -> Result<usize, LawError> {
+    if muscles == 0 {
+        return if len == 0 {
+            Ok(0)
+        } else {
+            Err(LawError::InvalidParameter {
+                item,
+                param: "muscles",
+                problem: "is 0 but the trajectory is not empty".into(),
+            })
+        };
+    }
+    if len % muscles != 0 {
+        return Err(LawError::InvalidParameter {
+            item,
+            param: "muscles",
+            problem: format!("{muscles} does not divide the trajectory length {len}"),
+        });
+    }
+    Ok(len / muscles)
+}
+
+/// Length corrections over a whole motion, m, cycle-major: entry `cycle * muscles + i` is
+/// the correction of muscle i at that cycle, exactly the layout of the corrections payload
+/// on the wire (`myoflow_schema::CorrectionsHeader`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CorrectionTrajectory {
+    cycles: usize,
+    muscles: usize,
+    data_m: Vec<f64>,
+}
+
+impl CorrectionTrajectory {
+    /// No correction: the start of the first trial.
+    pub fn zeros(cycles: usize, muscles: usize) -> Self {
+        Self {
+            cycles,
+            muscles,
+            data_m: vec![0.0; cycles * muscles],
+        }
+    }
+
+    /// Wraps a cycle-major flat vector (e.g. a received payload), m; its length must be
+    /// `cycles * muscles`.
+    pub fn from_flat(cycles: usize, muscles: usize, data_m: Vec<f64>) -> Result<Self, LawError> {
+        check_len(
+            "antagonist::CorrectionTrajectory::from_flat",
+            "data_m",
+            data_m.len(),
+            cycles * muscles,
+        )?;
+        Ok(Self {
+            cycles,
+            muscles,
+            data_m,
+        })
+    }
+
+    /// Number of control cycles.
+    pub fn cycles(&self) -> usize {
+        self.cycles
+    }
+
+    /// Number of muscles per cycle.
+    pub fn muscles(&self) -> usize {
+        self.muscles
+    }
+
+    /// The flat cycle-major data, m: what goes into the corrections payload.
+    pub fn as_slice(&self) -> &[f64] {
+        &self.data_m
+    }
+
+    /// The flat data, m, by value.
+    pub fn into_vec(self) -> Vec<f64> {
+        self.data_m
+    }
+
+    /// Corrections of every muscle at `cycle`, m; `None` past the end of the motion.
+    pub fn cycle(&self, cycle: usize) -> Option<&[f64]> {
+        if cycle < self.cycles {
+            Some(&self.data_m[cycle * self.muscles..(cycle + 1) * self.muscles])
+        } else {
+            None
+        }
+    }
+
+    /// Correction of `muscle` at `cycle`, m; `None` out of range.
+    pub fn get(&self, cycle: usize, muscle: usize) -> Option<f64> {
+        if muscle < self.muscles {
+            self.cycle(cycle).map(|c| c[muscle])
+        } else {
+            None
+        }
+    }
+
+    /// Adds the corrections learned in one more trial to the accumulated ones.
+    ///
+    /// The tensions of trial n+1 are measured with the corrections of trials 1..n already
+    /// applied, so what Eq. (1) returns is the remaining excess: the total is the sum.
+    /// Shapes must be equal: corrections are indexed by cycle of the *same* motion, and
+    /// silently stretching them onto a motion of another length would put the loosening at
+    /// the wrong phase. A caller that knows the two motions are the same movement at a
+    /// different duration resamples explicitly with [`CorrectionTrajectory::resampled`].
+    pub fn accumulate(&mut self, next: &CorrectionTrajectory) -> Result<(), LawError> {
+        if next.cycles != self.cycles || next.muscles != self.muscles {
+            return Err(LawError::ShapeMismatch {
+                item: "antagonist::CorrectionTrajectory::accumulate",
+                got_cycles: next.cycles,
+                got_muscles: next.muscles,
+                expected_cycles: self.cycles,
+                expected_muscles: self.muscles,
+            });
+        }
+        for (a, &b) in self.data_m.iter_mut().zip(&next.data_m) {
+            *a += b;
+        }
+        Ok(())
+    }
+
+    /// The same corrections on `cycles` cycles, linearly interpolated in motion phase
+    /// (cycle c of the result samples phase `c / (cycles - 1)` of this one). A one-cycle
+    /// result takes cycle 0; resampling an empty trajectory gives zeros.
+    pub fn resampled(&self, cycles: usize) -> Self {
+        let m = self.muscles;
+        let mut out = Self::zeros(cycles, m);
+        if self.cycles == 0 || cycles == 0 {
+            return out;
+        }
+        for c in 0..cycles {
+            let x = if cycles == 1 {
+                0.0
+            } else {
+                c as f64 * (self.cycles - 1) as f64 / (cycles - 1) as f64
+            };
+            let k0 = (x.floor() as usize).min(self.cycles - 1);
+            let k1 = (k0 + 1).min(self.cycles - 1);
+            let f = x - k0 as f64;
+            for i in 0..m {
+                let a = self.data_m[k0 * m + i];
+                let b = self.data_m[k1 * m + i];
+                out.data_m[c * m + i] = a + f * (b - a);
+            }
+        }
+        out
+    }
+}
+
+/// Records Eq. (1) every cycle of a motion and smooths the record at its end.
+///
+/// Built for a known number of muscles and a capacity of cycles; all storage is allocated
+/// in [`AntagonistRecorder::new`], so [`AntagonistRecorder::record`] never allocates and can
+/// run in the 1 kHz loop.
+#[derive(Debug, Clone)]
+pub struct AntagonistRecorder {
+    params: AntagonistParams,
+    muscles: usize,
+    capacity_cycles: usize,
+    cycles: usize,
+    raw_m: Vec<f64>,
+}
+
+impl AntagonistRecorder {
+    /// `muscles`: muscles per cycle; `capacity_cycles`: the longest motion to record, cycles.
+    /// Validates `params`.
+    pub fn new(
+        muscles: usize,
+        capacity_cycles: usize,
+        params: AntagonistParams,
+    ) -> Result<Self, LawError> {
+        params.validate()?;
+        let len =
+            muscles
+                .checked_mul(capacity_cycles)
+                .ok_or_else(|| LawError::InvalidParameter {
+                    item: "antagonist::AntagonistRecorder::new",
+                    param: "capacity_cycles",
+                    problem: format!("{capacity_cycles} x {muscles} muscles overflows"),
+                })?;
+        Ok(Self {
+            params,
+            muscles,
+            capacity_cycles,
+            cycles: 0,
+            raw_m: vec![0.0; len],
+        })
+    }
+
+    /// The parameters in use.
+    pub fn params(&self) -> &AntagonistParams {
+        &self.params
+    }
+
+    /// Muscles per cycle.
+    pub fn muscles(&self) -> usize {
+        self.muscles
+    }
+
+    /// Longest motion the recorder holds, cycles.
+    pub fn capacity_cycles(&self) -> usize {
+        self.capacity_cycles
+    }
+
+    /// Cycles recorded since the last [`finish`](Self::finish) or [`clear`](Self::clear).
+    pub fn cycles(&self) -> usize {
+        self.cycles
+    }
+
+    /// Records one cycle: Eq. (1) of every muscle from its role and measured tension (N).
+    /// Errors (nothing recorded) on a length mismatch or when the capacity is reached.
+    pub fn record(&mut self, roles: &[Role], tensions_n: &[f64]) -> Result<(), LawError> {
+        const ITEM: &str = "antagonist::AntagonistRecorder::record";
+        check_len(ITEM, "roles", roles.len(), self.muscles)?;
+        check_len(ITEM, "tensions_n", tensions_n.len(), self.muscles)?;
+        if self.cycles >= self.capacity_cycles {
+            return Err(LawError::RecorderFull {
+                capacity: self.capacity_cycles,
+            });
+        }
+        let start = self.cycles * self.muscles;
+        let row = &mut self.raw_m[start..start + self.muscles];
+        antagonist_corrections(roles, tensions_n, &self.params, row)?;
+        self.cycles += 1;
+        Ok(())
+    }
+
+    /// The unsmoothed record so far, m, cycle-major (`cycles() * muscles()` entries).
+    pub fn raw(&self) -> &[f64] {
+        &self.raw_m[..self.cycles * self.muscles]
+    }
+
+    /// Writes the smoothed record into `out` (`cycles() * muscles()` entries), m, without
+    /// allocating or clearing the record.
+    pub fn smoothed_into(&self, out: &mut [f64]) -> Result<(), LawError> {
+        moving_average(self.raw(), self.muscles, self.params.window_cycles, out)
+    }
+
+    /// End of motion: the smoothed correction trajectory of the recorded cycles, and the
+    /// recorder is cleared for the next motion. Allocates the result (once per motion).
+    pub fn finish(&mut self) -> CorrectionTrajectory {
+        let mut out = CorrectionTrajectory::zeros(self.cycles, self.muscles);
+        // Cannot fail: the window was validated in `new`, and the shapes match by construction.
+        if self.smoothed_into(&mut out.data_m).is_err() {
+            out.data_m.fill(0.0);
+        }
+        self.clear();
+        out
+    }
+
+    /// Drops the record (an aborted motion).
+    pub fn clear(&mut self) {
+        self.cycles = 0;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use Role::{Agonist, Antagonist};
+
+    fn params(c: f64, w: usize) -> AntagonistParams {
+        AntagonistParams {
+            gain_m_per_n: c,
+            threshold_n: KGF_N,
+            window_cycles: w,
+        }
+    }
+
+    fn close(a: &[f64], b: &[f64]) {
+        assert_eq!(a.len(), b.len());
+        for (x, y) in a.iter().zip(b) {
+            assert!((x - y).abs() < 1e-12, "{a:?} != {b:?}");
+        }
+    }
+
+    #[test]
+    fn threshold_below_at_above() {
+        let p = params(1e-4, 1);
+        assert_eq!(antagonist_correction(Antagonist, 5.0, &p), 0.0);
+        assert_eq!(antagonist_correction(Antagonist, 9.80665, &p), 0.0);
+        // 29.80665 N - 9.80665 N = 20 N -> 1e-4 * 20 = 2e-3 m.
+        let d = antagonist_correction(Antagonist, 29.80665, &p);
+        assert!((d - 2e-3).abs() < 1e-15, "{d}");
+    }
+
+    #[test]
+    fn agonist_with_high_tension_gets_nothing() {
+        let p = params(1e-4, 1);
+        assert_eq!(antagonist_correction(Agonist, 250.0, &p), 0.0);
+        let mut out = [9.0; 3];
+        antagonist_corrections(
+            &[Agonist, Antagonist, Agonist],
+            &[250.0, 19.80665, 1e9],
+            &p,
+            &mut out,
+        )
+        .unwrap();
+        close(&out, &[0.0, 1e-3, 0.0]);
+    }
+
+    #[test]
+    fn non_finite_tension_gives_no_correction() {
+        let p = params(1e-4, 1);
+        assert_eq!(antagonist_correction(Antagonist, f64::NAN, &p), 0.0);
+        assert_eq!(antagonist_correction(Antagonist, f64::INFINITY, &p), 0.0);
+    }
+
+    #[test]
+    fn role_change_within_a_motion_corrects_only_while_antagonist() {
+        // 1 muscle, 6 cycles at 19.80665 N (10 N over threshold) throughout; antagonist for
+        // cycles 0..3, agonist for 3..6. C = 1e-4 -> 1e-3 m while antagonist.
+        let mut rec = AntagonistRecorder::new(1, 6, params(1e-4, 1)).unwrap();
+        for c in 0..6 {
+            let role = if c < 3 { Antagonist } else { Agonist };
+            rec.record(&[role], &[19.80665]).unwrap();
+        }
+        close(rec.raw(), &[1e-3, 1e-3, 1e-3, 0.0, 0.0, 0.0]);
+        // W = 1: the trajectory is the raw record.
+        let t = rec.finish();
+        close(t.as_slice(), &[1e-3, 1e-3, 1e-3, 0.0, 0.0, 0.0]);
+        assert_eq!(rec.cycles(), 0);
+    }
+
+    #[test]
+    fn moving_average_by_hand_including_edges() {
+        // x = [0, 3, 6, 0, 0, 9], W = 3 (h = 1), truncated at the ends:
+        // c0: (0+3)/2 = 1.5      c1: (0+3+6)/3 = 3    c2: (3+6+0)/3 = 3
+        // c3: (6+0+0)/3 = 2      c4: (0+0+9)/3 = 3    c5: (0+9)/2 = 4.5
+        let x = [0.0, 3.0, 6.0, 0.0, 0.0, 9.0];
+        let mut out = [0.0; 6];
+        moving_average(&x, 1, 3, &mut out).unwrap();
+        close(&out, &[1.5, 3.0, 3.0, 2.0, 3.0, 4.5]);
+        // W = 5 (h = 2): c0: (0+3+6)/3 = 3   c1: (0+3+6+0)/4 = 2.25   c2: (0+3+6+0+0)/5 = 1.8
+        // c3: (3+6+0+0+9)/5 = 3.6   c4: (6+0+0+9)/4 = 3.75   c5: (0+0+9)/3 = 3
+        moving_average(&x, 1, 5, &mut out).unwrap();
+        close(&out, &[3.0, 2.25, 1.8, 3.6, 3.75, 3.0]);
+    }
+
+    #[test]
+    fn moving_average_is_per_muscle_in_cycle_major_layout() {
+        // 2 muscles x 3 cycles: muscle 0 = [3, 0, 0], muscle 1 = [0, 0, 6]; W = 3.
+        let x = [3.0, 0.0, 0.0, 0.0, 0.0, 6.0];
+        let mut out = [0.0; 6];
+        moving_average(&x, 2, 3, &mut out).unwrap();
+        // muscle 0: [1.5, 1, 0], muscle 1: [0, 2, 3].
+        close(&out, &[1.5, 0.0, 1.0, 2.0, 0.0, 3.0]);
+        assert!(moving_average(&x, 2, 4, &mut out).is_err());
+        assert!(moving_average(&x, 4, 3, &mut out).is_err());
+    }
+
+    #[test]
+    fn recorder_smooths_at_finish() {
+        // 1 muscle, antagonist, tensions give raw [0, 3, 6, 0, 0, 9] mm with C = 1e-3 m/N
+        // (T - thr = 0, 3, 6, 0, 0, 9 N) -> same smoothing as the hand case, in mm.
+        let mut rec = AntagonistRecorder::new(1, 8, params(1e-3, 3)).unwrap();
+        for over in [0.0, 3.0, 6.0, 0.0, 0.0, 9.0] {
+            rec.record(&[Antagonist], &[KGF_N + over]).unwrap();
+        }
+        let t = rec.finish();
+        assert_eq!((t.cycles(), t.muscles()), (6, 1));
+        close(t.as_slice(), &[1.5e-3, 3e-3, 3e-3, 2e-3, 3e-3, 4.5e-3]);
+    }
+
+    #[test]
+    fn recorder_full_and_mismatch_are_errors() {
+        let mut rec = AntagonistRecorder::new(2, 1, AntagonistParams::default()).unwrap();
+        assert!(rec.record(&[Agonist], &[0.0, 0.0]).is_err());
+        assert_eq!(rec.cycles(), 0);
+        rec.record(&[Agonist; 2], &[0.0; 2]).unwrap();
+        assert_eq!(
+            rec.record(&[Agonist; 2], &[0.0; 2]),
+            Err(LawError::RecorderFull { capacity: 1 })
+        );
+        assert!(AntagonistRecorder::new(2, 1, params(1e-4, 2)).is_err());
+        assert!(AntagonistRecorder::new(2, 1, params(-1.0, 3)).is_err());
+    }
+
+    #[test]
+    fn accumulation_over_two_trials() {
+        let mut acc = CorrectionTrajectory::zeros(3, 2);
+        let t1 =
+            CorrectionTrajectory::from_flat(3, 2, vec![1e-3, 0.0, 2e-3, 0.0, 0.0, 5e-4]).unwrap();
+        let t2 =
+            CorrectionTrajectory::from_flat(3, 2, vec![5e-4, 0.0, 0.0, 1e-4, 0.0, 5e-4]).unwrap();
+        acc.accumulate(&t1).unwrap();
+        acc.accumulate(&t2).unwrap();
+        close(acc.as_slice(), &[1.5e-3, 0.0, 2e-3, 1e-4, 0.0, 1e-3]);
+        assert_eq!(acc.get(2, 1), Some(1e-3));
+        assert_eq!(acc.cycle(1), Some(&[2e-3, 1e-4][..]));
+        assert_eq!(acc.cycle(3), None);
+        let short = CorrectionTrajectory::zeros(2, 2);
+        assert!(matches!(
+            acc.accumulate(&short),
+            Err(LawError::ShapeMismatch {
+                got_cycles: 2,
+                expected_cycles: 3,
+                ..
+            })
+        ));
+        // Unchanged by the refused accumulation.
+        close(acc.as_slice(), &[1.5e-3, 0.0, 2e-3, 1e-4, 0.0, 1e-3]);
+    }
+
+    #[test]
+    fn resample_is_linear_in_phase() {
+        // 1 muscle [0, 2, 4] on 5 cycles -> phases 0, .5, 1, 1.5, 2 -> [0, 1, 2, 3, 4].
+        let t = CorrectionTrajectory::from_flat(3, 1, vec![0.0, 2.0, 4.0]).unwrap();
+        close(t.resampled(5).as_slice(), &[0.0, 1.0, 2.0, 3.0, 4.0]);
+        close(t.resampled(2).as_slice(), &[0.0, 4.0]);
+        close(t.resampled(1).as_slice(), &[0.0]);
+        assert!(from_flat_err());
+    }
+
+    fn from_flat_err() -> bool {
+        CorrectionTrajectory::from_flat(3, 2, vec![0.0; 5]).is_err()
+    }
+
+    #[test]
+    fn params_deserialize_with_defaults() {
+        let p: AntagonistParams = toml::from_str("window_cycles = 21").unwrap();
+        assert_eq!(p.window_cycles, 21);
+        assert_eq!(p.threshold_n, 9.80665);
+        assert_eq!(p.gain_m_per_n, 5e-5);
+        assert!(toml::from_str::<AntagonistParams>("windw = 3").is_err());
+        p.validate().unwrap();
+    }
+}

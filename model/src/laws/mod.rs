@@ -1,0 +1,45 @@
+//! The paper's control laws (Koga et al. 2019, section II) as pure functions: no I/O, no
+//! clocks, no robot types, only slices, `nalgebra` matrices and `glam` vectors, so every
+//! stage can call them and tests can check them against hand-computed numbers.
+//!
+//! Flow over one motion (trial) and into the next:
+//!
+//! - **Every control cycle** (1 kHz):
+//!   - [`roles::classify`] sorts muscles into agonists and antagonists from the model's
+//!     reference-length velocity (stretched = antagonist).
+//!   - [`antagonist::AntagonistRecorder::record`] stores Eq. (1) for the antagonists from the
+//!     measured tensions.
+//!   - [`agonist::agonist_length_corrections`] turns the current joint correction into
+//!     muscle-length corrections with `G(theta_hat)` (Eq. 5), agonists only.
+//!   - The converter sends `L_ref = model reference + accumulated antagonist correction of
+//!     this cycle + agonist correction`; the motor driver applies [`motor::target_tensions`]
+//!     (Eq. 2), then [`motor::clamp_tensions`].
+//! - **Per vision estimate / at the planned hit time**: [`agonist::position_error`] (Eq. 3)
+//!   and [`agonist::theta_diff`] (Eq. 4) give the joint correction theta_diff.
+//! - **At the end of a motion**: [`antagonist::AntagonistRecorder::finish`] smooths the
+//!   record into a [`antagonist::CorrectionTrajectory`] (cycle-major, the wire layout).
+//! - **Into the next motion**: [`antagonist::CorrectionTrajectory::accumulate`] adds it to
+//!   the corrections of the earlier trials; that total, and theta_diff, are what the next
+//!   trial plays with.
+//!
+//! All slice functions check lengths and return [`LawError`] rather than panic, write into
+//! caller buffers and do not allocate, except the pseudo-inverse (small, per vision
+//! estimate) and the end-of-motion smoothing result.
+
+pub mod agonist;
+pub mod antagonist;
+mod error;
+pub mod motor;
+pub mod roles;
+
+pub use agonist::{
+    AgonistParams, DEFAULT_ELBOW_JOINT, JointCorrectionInfo, agonist_length_corrections,
+    position_error, selected_pseudo_inverse, theta_diff,
+};
+pub use antagonist::{
+    AntagonistParams, AntagonistRecorder, CorrectionTrajectory, KGF_N, antagonist_correction,
+    antagonist_corrections, moving_average,
+};
+pub use error::LawError;
+pub use motor::{clamp_tension, clamp_tensions, target_tension, target_tensions};
+pub use roles::{DEFAULT_DEAD_BAND_M_PER_S, Role, classify, classify_trajectory};
