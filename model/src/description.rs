@@ -146,7 +146,7 @@ impl Robot {
     pub fn from_toml_str(text: &str, file: &Path) -> Result<Robot, DescriptionError> {
         let raw: RawFile = toml::from_str(text).map_err(|e| DescriptionError::Parse {
             file: file.to_owned(),
-            message: parse_message(text, &e),
+            message: toml_message(text, &e),
         })?;
         Validator { file }.robot(raw)
     }
@@ -154,7 +154,7 @@ impl Robot {
 
 /// `toml`'s message with the line number spelled out, because its own rendering of the
 /// location is several lines of ASCII art.
-fn parse_message(text: &str, e: &toml::de::Error) -> String {
+pub(crate) fn toml_message(text: &str, e: &toml::de::Error) -> String {
     let msg = e.message().trim().to_owned();
     match e.span() {
         Some(span) => {

@@ -7,12 +7,15 @@
 
 pub mod description;
 pub mod estimation;
+pub mod ik;
 pub mod kinematics;
 pub mod laws;
 pub mod mjcf;
+pub mod motion;
 mod robot;
 
 pub use description::DescriptionError;
 pub use estimation::{EstimateReport, EstimatorParams, JointEstimator};
 pub use kinematics::Kinematics;
+pub use motion::{Motion, MotionError};
 pub use robot::{Joint, Link, Marker, Muscle, Racket, Robot, ViaPoint};

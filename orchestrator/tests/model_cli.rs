@@ -8,7 +8,10 @@ fn robot() -> PathBuf {
 }
 
 fn myoflow(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_myoflow")).args(args).output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_myoflow"))
+        .args(args)
+        .output()
+        .unwrap()
 }
 
 #[test]
@@ -17,14 +20,28 @@ fn check_summarises_the_shipped_robot() {
     assert!(out.status.success());
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("13 joints, 29 muscles"), "{text}");
-    assert!(text.contains("elbow_flexion") && text.contains("racket on 'hand'"), "{text}");
+    assert!(
+        text.contains("elbow_flexion") && text.contains("racket on 'hand'"),
+        "{text}"
+    );
 }
 
 #[test]
 fn eval_json_has_the_documented_shape_and_values() {
     let q = "0.1,-0.1,0.05,0,0.1,-0.05,0.6,0.5,0.2,1.2,0.3,-0.2,0.1";
-    let out = myoflow(&["model", "eval", robot().to_str().unwrap(), "--q", q, "--json"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = myoflow(&[
+        "model",
+        "eval",
+        robot().to_str().unwrap(),
+        "--q",
+        q,
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let joints = v["joints"].as_array().unwrap();
     let muscles = v["muscles"].as_array().unwrap();
@@ -58,13 +75,27 @@ fn eval_json_has_the_documented_shape_and_values() {
 
 #[test]
 fn bad_input_exits_with_code_2_and_says_why() {
-    let out = myoflow(&["model", "eval", robot().to_str().unwrap(), "--q", "0,0", "--json"]);
+    let out = myoflow(&[
+        "model",
+        "eval",
+        robot().to_str().unwrap(),
+        "--q",
+        "0,0",
+        "--json",
+    ]);
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8(out.stderr).unwrap();
-    assert!(err.contains("2 values given") && err.contains("13 joints"), "{err}");
+    assert!(
+        err.contains("2 values given") && err.contains("13 joints"),
+        "{err}"
+    );
     let out = myoflow(&["model", "check", "/nonexistent.toml"]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8(out.stderr).unwrap().contains("/nonexistent.toml"));
+    assert!(
+        String::from_utf8(out.stderr)
+            .unwrap()
+            .contains("/nonexistent.toml")
+    );
 }
 
 #[test]
