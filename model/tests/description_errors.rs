@@ -80,7 +80,10 @@ fn muscle_with_one_via_point() {
 
 #[test]
 fn nan_and_infinite_numbers() {
-    let t = replace_once(&shipped_text(), "k = 9000.0", "k = nan");
+    let text = shipped_text();
+    let start = text.find("\nk = ").expect("a muscle gain") + 1;
+    let end = start + text[start..].find('\n').unwrap();
+    let t = format!("{}k = nan{}", &text[..start], &text[end..]);
     let m = error_of(&t);
     assert!(
         m.contains("muscle '") && m.contains("k must be finite"),

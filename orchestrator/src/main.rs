@@ -1,6 +1,7 @@
 //! `myoflow`: the command line of the pipeline (and, in later issues, its supervisor).
 
 mod model_cmd;
+mod sim_cmd;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -21,6 +22,9 @@ enum Command {
     /// Inspect and export a robot description.
     #[command(subcommand)]
     Model(model_cmd::ModelCommand),
+    /// The fake hardware on its own: camera snapshots, motion tracking.
+    #[command(subcommand)]
+    Sim(sim_cmd::SimCommand),
 }
 
 /// Errors in what the user gave us (files, arguments): exit code 2, as for usage errors.
@@ -39,6 +43,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Model(cmd) => model_cmd::run(cmd),
+        Command::Sim(cmd) => sim_cmd::run(cmd),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -126,7 +126,9 @@ impl Room {
             Surface::Floor => self.floor(p),
             Surface::FrontWall => self.front_wall(p),
             Surface::RightWall => self.right_wall(p),
-            Surface::OtherWall => bgr(190.0, 195.0, 195.0) * (0.9 + 0.1 * self.noise(p.x + p.y, p.z, 0.5, 11)),
+            Surface::OtherWall => {
+                bgr(190.0, 195.0, 195.0) * (0.9 + 0.1 * self.noise(p.x + p.y, p.z, 0.5, 11))
+            }
             Surface::Block(i, axis, sign) => self.block(i, axis, sign, p),
         };
         // Light from the ceiling: farther surfaces are a little darker.
@@ -141,7 +143,10 @@ impl Room {
         let tint = hash01(self.seed, tx as i64, ty as i64, 1) - 0.5;
         let dirt = self.noise(p.x, p.y, 0.35, 2);
         let fine = self.noise(p.x, p.y, 0.04, 3);
-        let mut c = bgr(150.0, 152.0, 146.0) * (1.0 + 0.06 * tint) * (0.88 + 0.12 * dirt) * (0.95 + 0.05 * fine);
+        let mut c = bgr(150.0, 152.0, 146.0)
+            * (1.0 + 0.06 * tint)
+            * (0.88 + 0.12 * dirt)
+            * (0.95 + 0.05 * fine);
         if grout {
             c *= 0.62;
         }
@@ -165,7 +170,8 @@ impl Room {
             (-2.4, -2.05, 0.5, 1.2, bgr(95.0, 130.0, 90.0)),
         ] {
             if p.y > y0 && p.y < y1 && p.z > z0 && p.z < z1 {
-                let inner = p.y > y0 + 0.03 && p.y < y1 - 0.03 && p.z > z0 + 0.03 && p.z < z1 - 0.03;
+                let inner =
+                    p.y > y0 + 0.03 && p.y < y1 - 0.03 && p.z > z0 + 0.03 && p.z < z1 - 0.03;
                 return if inner {
                     colour * (0.9 + 0.1 * self.noise(p.y, p.z, 0.05, 5))
                 } else {
@@ -208,7 +214,11 @@ impl Room {
         let mut c = b.colour * light * (0.95 + 0.05 * self.noise(p.x + p.z, p.y + p.z, 0.1, 8));
         // Cabinet doors: dark seams every 0.4 m and a handle.
         if b.max.z - b.min.z > 0.5 && axis != 2 {
-            let along = if axis == 0 { p.y - b.min.y } else { p.x - b.min.x };
+            let along = if axis == 0 {
+                p.y - b.min.y
+            } else {
+                p.x - b.min.x
+            };
             let seam = along.rem_euclid(0.4);
             if seam < 0.008 {
                 c *= 0.5;
@@ -262,7 +272,11 @@ fn slab(o: DVec3, d: DVec3, b: &Block) -> Option<(f64, usize, f64)> {
             continue;
         }
         let (t0, t1) = ((b.min[a] - o[a]) / d[a], (b.max[a] - o[a]) / d[a]);
-        let (t_in, t_out, s) = if t0 < t1 { (t0, t1, -1.0) } else { (t1, t0, 1.0) };
+        let (t_in, t_out, s) = if t0 < t1 {
+            (t0, t1, -1.0)
+        } else {
+            (t1, t0, 1.0)
+        };
         if t_in > t_near {
             t_near = t_in;
             axis = a;
@@ -289,7 +303,8 @@ pub(crate) fn render_background(cam: &PinholeCamera, seed: u64, out: &mut [u8]) 
                 }
             }
             // Mild lens vignetting.
-            let r = (DVec2::new(u as f64, v as f64) - DVec2::new(w as f64, h as f64) / 2.0).length()
+            let r = (DVec2::new(u as f64, v as f64) - DVec2::new(w as f64, h as f64) / 2.0)
+                .length()
                 / (w as f64 / 2.0);
             let c = acc / 4.0 * (1.0 - 0.18 * r * r);
             let i = (v * w + u) * 3;

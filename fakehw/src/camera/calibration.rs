@@ -21,7 +21,9 @@
 use std::path::{Path, PathBuf};
 
 use glam::{DMat3, DVec3};
-use opencv::core::{self, FileNodeTraitConst, FileStorageTrait, FileStorageTraitConst, Mat, MatTraitConst};
+use opencv::core::{
+    self, FileNodeTraitConst, FileStorageTrait, FileStorageTraitConst, Mat, MatTraitConst,
+};
 
 use super::projection::PinholeCamera;
 
@@ -36,7 +38,7 @@ pub const KENGORO_BASELINE_M: f64 = 0.065;
 /// Midpoint between the two optical centres in the base frame (eye height 1.54 m), m.
 pub const KENGORO_EYE_MIDPOINT_M: DVec3 = DVec3::new(0.08, 0.0, 1.54);
 /// Where both optical axes point: the middle of the hitting area, base frame, m.
-pub const KENGORO_AIM_POINT_M: DVec3 = DVec3::new(0.55, -0.40, 1.15);
+pub const KENGORO_AIM_POINT_M: DVec3 = DVec3::new(0.62, -0.42, 1.22);
 
 /// Intrinsics and extrinsics of the stereo pair.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -171,6 +173,15 @@ impl StereoCalibration {
         [self.left_camera(), self.right_camera()]
     }
 
+    /// P1, P2: base frame -> undistorted pixels of the left and right camera (3x4), what
+    /// DLT triangulation takes.
+    pub fn projection_matrices(&self) -> [nalgebra::Matrix3x4<f64>; 2] {
+        [
+            self.left_camera().projection_matrix(),
+            self.right_camera().projection_matrix(),
+        ]
+    }
+
     /// Reads a calibration written by [`StereoCalibration::save`] or by OpenCV's stereo samples
     /// (plus the two base-frame nodes), and checks it for shapes, finiteness and consistency.
     pub fn load(path: &Path) -> Result<Self, CalibrationError> {
@@ -214,7 +225,8 @@ impl StereoCalibration {
             path: path.to_path_buf(),
             reason: e.message,
         };
-        let mut fs = core::FileStorage::new(path, core::FileStorage_WRITE, "").map_err(write_err)?;
+        let mut fs =
+            core::FileStorage::new(path, core::FileStorage_WRITE, "").map_err(write_err)?;
         if !fs.is_opened().map_err(write_err)? {
             return Err(CalibrationError::Write {
                 path: path.to_path_buf(),
@@ -240,8 +252,14 @@ impl StereoCalibration {
             ("D2", Mat::from_slice_2d(&[self.d2]).map_err(write_err)?),
             ("R", mat3_to_cv(&self.r).map_err(write_err)?),
             ("T", vec3_to_cv(self.t).map_err(write_err)?),
-            ("R_base_left", mat3_to_cv(&self.r_base_left).map_err(write_err)?),
-            ("T_base_left", vec3_to_cv(self.t_base_left).map_err(write_err)?),
+            (
+                "R_base_left",
+                mat3_to_cv(&self.r_base_left).map_err(write_err)?,
+            ),
+            (
+                "T_base_left",
+                vec3_to_cv(self.t_base_left).map_err(write_err)?,
+            ),
         ];
         for (name, mat) in &nodes {
             core::write_mat(&mut fs, name, mat).map_err(write_err)?;
@@ -263,19 +281,28 @@ impl StereoCalibration {
             if (bottom - DVec3::Z).abs().max_element() > 1e-9 || k.x_axis.y.abs() > 1e-9 {
                 return Err(invalid(
                     node,
-                    format!("not an upper-triangular camera matrix with last row (0, 0, 1): rows {rows:?}"),
+                    format!(
+                        "not an upper-triangular camera matrix with last row (0, 0, 1): rows {rows:?}"
+                    ),
                 ));
             }
             if k.x_axis.x <= 0.0 || k.y_axis.y <= 0.0 {
                 return Err(invalid(
                     node,
-                    format!("focal lengths must be positive, got fx = {}, fy = {}", k.x_axis.x, k.y_axis.y),
+                    format!(
+                        "focal lengths must be positive, got fx = {}, fy = {}",
+                        k.x_axis.x, k.y_axis.y
+                    ),
                 ));
             }
         }
         for (node, r) in [("R", &self.r), ("R_base_left", &self.r_base_left)] {
             let orth = (r.transpose() * *r - DMat3::IDENTITY).abs();
-            let worst = orth.x_axis.max_element().max(orth.y_axis.max_element()).max(orth.z_axis.max_element());
+            let worst = orth
+                .x_axis
+                .max_element()
+                .max(orth.y_axis.max_element())
+                .max(orth.z_axis.max_element());
             let det = r.determinant();
             if worst > ROTATION_TOLERANCE || (det - 1.0).abs() > ROTATION_TOLERANCE {
                 return Err(invalid(
@@ -302,7 +329,12 @@ impl Reader<'_> {
         }
     }
 
-    fn shape_err(&self, node: &'static str, expected: &'static str, found: String) -> CalibrationError {
+    fn shape_err(
+        &self,
+        node: &'static str,
+        expected: &'static str,
+        found: String,
+    ) -> CalibrationError {
         CalibrationError::WrongShape {
             path: self.path.to_path_buf(),
             node,
@@ -313,7 +345,9 @@ impl Reader<'_> {
 
     fn node(&self, name: &'static str) -> Result<core::FileNode, CalibrationError> {
         let node = self.fs.get(name).map_err(|e| self.parse_err(e))?;
-        if node.empty().map_err(|e| self.parse_err(e))? || node.is_none().map_err(|e| self.parse_err(e))? {
+        if node.empty().map_err(|e| self.parse_err(e))?
+            || node.is_none().map_err(|e| self.parse_err(e))?
+        {
             return Err(CalibrationError::MissingNode {
                 path: self.path.to_path_buf(),
                 node: name,
@@ -339,7 +373,11 @@ impl Reader<'_> {
     }
 
     /// Reads a numeric matrix node as f64, row-major, with its shape.
-    fn matrix(&self, name: &'static str, expected: &'static str) -> Result<(usize, usize, Vec<f64>), CalibrationError> {
+    fn matrix(
+        &self,
+        name: &'static str,
+        expected: &'static str,
+    ) -> Result<(usize, usize, Vec<f64>), CalibrationError> {
         let node = self.node(name)?;
         if !node.is_map().map_err(|e| self.parse_err(e))? {
             return Err(self.shape_err(name, expected, describe_node(&node)));
@@ -349,7 +387,10 @@ impl Reader<'_> {
             return Err(self.shape_err(
                 name,
                 expected,
-                format!("a node that is not a single-channel !!opencv-matrix ({} channels)", mat.channels()),
+                format!(
+                    "a node that is not a single-channel !!opencv-matrix ({} channels)",
+                    mat.channels()
+                ),
             ));
         }
         let mut m64 = Mat::default();
@@ -359,7 +400,9 @@ impl Reader<'_> {
         let mut data = Vec::with_capacity(rows * cols);
         for r in 0..rows {
             for c in 0..cols {
-                let v = *m64.at_2d::<f64>(r as i32, c as i32).map_err(|e| self.parse_err(e))?;
+                let v = *m64
+                    .at_2d::<f64>(r as i32, c as i32)
+                    .map_err(|e| self.parse_err(e))?;
                 if !v.is_finite() {
                     return Err(CalibrationError::NonFinite {
                         path: self.path.to_path_buf(),
@@ -381,7 +424,10 @@ impl Reader<'_> {
             return Err(self.shape_err(name, EXPECTED, format!("{rows}x{cols}")));
         }
         // `d` is row-major; glam is column-major.
-        Ok(DMat3::from_cols_array(&[d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7], d[8]]).transpose())
+        Ok(
+            DMat3::from_cols_array(&[d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7], d[8]])
+                .transpose(),
+        )
     }
 
     fn vec3(&self, name: &'static str) -> Result<DVec3, CalibrationError> {

@@ -10,6 +10,7 @@
 //! triangulation stage can use [`PinholeCamera::projection_matrix`] for both cameras.
 
 mod background;
+mod blur;
 mod calibration;
 mod noise;
 mod png;
@@ -21,13 +22,13 @@ mod scene;
 mod tests;
 
 pub use calibration::{
-    CalibrationError, KENGORO_AIM_POINT_M, KENGORO_BASELINE_M, KENGORO_EYE_MIDPOINT_M, KENGORO_FOCAL_PX,
-    KENGORO_IMAGE_HEIGHT, KENGORO_IMAGE_WIDTH, StereoCalibration,
+    CalibrationError, KENGORO_AIM_POINT_M, KENGORO_BASELINE_M, KENGORO_EYE_MIDPOINT_M,
+    KENGORO_FOCAL_PX, KENGORO_IMAGE_HEIGHT, KENGORO_IMAGE_WIDTH, StereoCalibration,
 };
 pub use png::{ImageError, write_png};
 pub use projection::{MIN_DEPTH_M, PinholeCamera};
 pub use render::{CORK_BGR, RenderError, RenderOptions, StereoRenderer};
 pub use scene::{
-    CORK_RADIUS_M, DEFAULT_MARKER_ID, GRIP_LENGTH_M, HEAD_SEMI_AXES_M, MARKER_BELOW_RIM_M, MARKER_SIDE_M,
-    MARKER_STANDOFF_M, Marker, Racket, SHAFT_LENGTH_M, Scene, Shuttle,
+    CORK_RADIUS_M, DEFAULT_MARKER_ID, GRIP_LENGTH_M, HEAD_SEMI_AXES_M, MARKER_BELOW_RIM_M,
+    MARKER_SIDE_M, MARKER_STANDOFF_M, Marker, Racket, SHAFT_LENGTH_M, Scene, Shuttle,
 };

@@ -60,7 +60,12 @@ mod tests {
         let t = NoiseTable::new(200_000, 3.0, 1);
         let n = t.values.len() as f64;
         let mean = t.values.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
-        let var = t.values.iter().map(|&v| (f64::from(v) - mean).powi(2)).sum::<f64>() / n;
+        let var = t
+            .values
+            .iter()
+            .map(|&v| (f64::from(v) - mean).powi(2))
+            .sum::<f64>()
+            / n;
         assert!(mean.abs() < 0.05, "mean {mean}");
         assert!((var.sqrt() - 3.0).abs() < 0.1, "sigma {}", var.sqrt());
     }

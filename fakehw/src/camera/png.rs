@@ -28,7 +28,9 @@ pub fn write_png(path: &Path, bgr: &[u8], width: u32, height: u32) -> Result<(),
     };
     let expected = width as usize * height as usize * 3;
     let (Ok(rows), Ok(cols)) = (i32::try_from(height), i32::try_from(width)) else {
-        return Err(write_err(format!("image size {width}x{height} does not fit OpenCV")));
+        return Err(write_err(format!(
+            "image size {width}x{height} does not fit OpenCV"
+        )));
     };
     if bgr.len() != expected || expected == 0 {
         return Err(ImageError::BufferSize {
@@ -39,10 +41,14 @@ pub fn write_png(path: &Path, bgr: &[u8], width: u32, height: u32) -> Result<(),
             height,
         });
     }
-    let mat = Mat::new_rows_cols_with_bytes::<Vec3b>(rows, cols, bgr).map_err(|e| write_err(e.message))?;
-    let written = imgcodecs::imwrite(path, &mat, &Vector::<i32>::new()).map_err(|e| write_err(e.message))?;
+    let mat = Mat::new_rows_cols_with_bytes::<Vec3b>(rows, cols, bgr)
+        .map_err(|e| write_err(e.message))?;
+    let written =
+        imgcodecs::imwrite(path, &mat, &Vector::<i32>::new()).map_err(|e| write_err(e.message))?;
     if !written {
-        return Err(write_err("OpenCV's imwrite reported failure (directory missing or not writable?)".to_string()));
+        return Err(write_err(
+            "OpenCV's imwrite reported failure (directory missing or not writable?)".to_string(),
+        ));
     }
     Ok(())
 }
@@ -50,7 +56,7 @@ pub fn write_png(path: &Path, bgr: &[u8], width: u32, height: u32) -> Result<(),
 #[cfg(test)]
 mod tests {
     use super::*;
-    use opencv::core::MatTraitConst;
+    use opencv::prelude::*;
 
     #[test]
     fn png_round_trips_the_pixels() {

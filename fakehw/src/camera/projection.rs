@@ -143,7 +143,10 @@ impl PinholeCamera {
     /// Whether a pixel lies inside the image (pixel centres 0..width-1, with the half-pixel
     /// rim around them).
     pub fn in_image(&self, px: DVec2) -> bool {
-        px.x >= -0.5 && px.y >= -0.5 && px.x < f64::from(self.width) - 0.5 && px.y < f64::from(self.height) - 0.5
+        px.x >= -0.5
+            && px.y >= -0.5
+            && px.x < f64::from(self.width) - 0.5
+            && px.y < f64::from(self.height) - 0.5
     }
 
     /// P = K [R | t], mapping homogeneous base-frame points to homogeneous undistorted pixels.
@@ -164,8 +167,9 @@ mod tests {
     fn distorted_camera() -> PinholeCamera {
         let mut cam = StereoCalibration::kengoro_head().left_camera();
         cam.dist = [-0.21, 0.08, 0.0012, -0.0007, -0.015];
-        cam.k.y_axis.x = 0.4; // a little skew, to exercise that term too
+        // OpenCV's projectPoints ignores skew (its calibrations never have any), so none here.
         cam.k.y_axis.y = 836.0;
+        cam.k.z_axis.x = 478.5;
         cam
     }
 
@@ -229,7 +233,10 @@ mod tests {
             let px = cam.project(p).unwrap();
             let ray = cam.pixel_ray(px);
             let expected = (p - cam.centre()).normalize();
-            assert!((ray - expected).length() < 1e-7, "{p:?}: {ray:?} vs {expected:?}");
+            assert!(
+                (ray - expected).length() < 1e-7,
+                "{p:?}: {ray:?} vs {expected:?}"
+            );
         }
     }
 

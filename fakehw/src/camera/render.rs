@@ -10,10 +10,12 @@
 
 use glam::{DVec2, DVec3};
 use opencv::boxed_ref::BoxedRefMut;
-use opencv::core::{self, Mat, MatTrait, Point, Point2f, Ptr, Rect, Scalar, Vec3b, Vector};
+use opencv::core::{self, Mat, Point, Point2f, Ptr, Rect, Scalar, Vec3b, Vector};
+use opencv::prelude::*;
 use opencv::{aruco, imgproc};
 
 use super::background::render_background;
+use super::blur::{BlurScratch, Roi};
 use super::calibration::StereoCalibration;
 use super::noise::NoiseTable;
 use super::projection::PinholeCamera;
@@ -51,9 +53,6 @@ const MARKER_BIT_PX: i32 = 20;
 const MARKER_BITS: i32 = 6;
 /// White quiet zone around the marker, in bits: detection needs contrast outside the border.
 const MARKER_QUIET_BITS: i32 = 1;
-
-/// Most taps of the motion-blur kernel; longer blurs are sampled with gaps.
-const MAX_BLUR_TAPS: usize = 32;
 
 // Flat colours (BGR). The cork's orange occurs nowhere else, so vision can threshold it.
 const RIM_BGR: [f64; 3] = [75.0, 38.0, 28.0];
@@ -95,7 +94,9 @@ impl Default for RenderOptions {
 /// Why a frame could not be rendered.
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
-    #[error("{camera} image buffer holds {got} bytes, expected {expected} ({width}x{height} BGR8, stride = width * 3)")]
+    #[error(
+        "{camera} image buffer holds {got} bytes, expected {expected} ({width}x{height} BGR8, stride = width * 3)"
+    )]
     BufferSize {
         camera: &'static str,
         expected: usize,
@@ -152,15 +153,6 @@ struct ShuttlePx {
     hull_scratch: Vec<DVec2>,
 }
 
-/// Reusable buffers for motion blur (sized for a whole image, used for the racket's box).
-struct BlurScratch {
-    mask: Vec<u8>,
-    background: Vec<u8>,
-    premultiplied: Vec<u8>,
-    acc_colour: Vec<u16>,
-    acc_alpha: Vec<u16>,
-}
-
 /// Draws stereo frames of a [`Scene`] as the calibrated eye cameras see it.
 pub struct StereoRenderer {
     calibration: StereoCalibration,
@@ -184,10 +176,16 @@ pub struct StereoRenderer {
 
 impl StereoRenderer {
     /// Builds everything a frame needs: this takes a moment (the background is ray-cast).
-    pub fn new(calibration: &StereoCalibration, options: RenderOptions) -> Result<Self, RenderError> {
+    pub fn new(
+        calibration: &StereoCalibration,
+        options: RenderOptions,
+    ) -> Result<Self, RenderError> {
         let (w, h) = (calibration.image_width, calibration.image_height);
         if !(1..=16384).contains(&w) || !(1..=16384).contains(&h) {
-            return Err(RenderError::ImageSize { width: w, height: h });
+            return Err(RenderError::ImageSize {
+                width: w,
+                height: h,
+            });
         }
         let (width, height) = (w as usize, h as usize);
         let cameras = calibration.cameras();
@@ -196,11 +194,13 @@ impl StereoRenderer {
         for (cam, bg) in cameras.iter().zip(backgrounds.iter_mut()) {
             render_background(cam, options.background_seed, bg);
         }
-        let dictionary = aruco::get_predefined_dictionary(aruco::PREDEFINED_DICTIONARY_NAME::DICT_4X4_50)
-            .map_err(cv("loading DICT_4X4_50"))?;
+        let dictionary =
+            aruco::get_predefined_dictionary(aruco::PREDEFINED_DICTIONARY_NAME::DICT_4X4_50)
+                .map_err(cv("loading DICT_4X4_50"))?;
         let side = MARKER_BITS * MARKER_BIT_PX + 2 * MARKER_QUIET_BITS * MARKER_BIT_PX;
-        let marker_image = Mat::new_rows_cols_with_default(side, side, core::CV_8UC3, Scalar::all(255.0))
-            .map_err(cv("allocating the marker image"))?;
+        let marker_image =
+            Mat::new_rows_cols_with_default(side, side, core::CV_8UC3, Scalar::all(255.0))
+                .map_err(cv("allocating the marker image"))?;
         // Black-square corners in the marker image, pixel centres at integers.
         let q = (MARKER_QUIET_BITS * MARKER_BIT_PX) as f32 - 0.5;
         let s = (MARKER_BITS * MARKER_BIT_PX) as f32;
@@ -252,13 +252,7 @@ impl StereoRenderer {
                 hull: Vec::with_capacity(2 * FEATHERS + 2),
                 hull_scratch: Vec::with_capacity(2 * FEATHERS),
             },
-            blur: BlurScratch {
-                mask: vec![0; width * height],
-                background: vec![0; image_bytes],
-                premultiplied: vec![0; image_bytes],
-                acc_colour: vec![0; image_bytes],
-                acc_alpha: vec![0; width * height],
-            },
+            blur: BlurScratch::new(width, height),
         };
         renderer.ensure_marker(super::scene::DEFAULT_MARKER_ID)?;
         Ok(renderer)
@@ -281,7 +275,12 @@ impl StereoRenderer {
 
     /// Renders the next stereo pair into `left` and `right` (BGR8, stride = width * 3).
     /// Each call advances the noise sequence, so frame n of a renderer is reproducible.
-    pub fn render(&mut self, scene: &Scene, left: &mut [u8], right: &mut [u8]) -> Result<(), RenderError> {
+    pub fn render(
+        &mut self,
+        scene: &Scene,
+        left: &mut [u8],
+        right: &mut [u8],
+    ) -> Result<(), RenderError> {
         for (camera, buf) in [("left", &*left), ("right", &*right)] {
             if buf.len() != self.image_bytes() {
                 return Err(RenderError::BufferSize {
@@ -308,18 +307,28 @@ impl StereoRenderer {
         }
         let side = MARKER_BITS * MARKER_BIT_PX;
         let mut grey = Mat::default();
-        aruco::draw_marker(&self.dictionary, id, side, &mut grey, 1).map_err(cv("drawing the marker"))?;
+        aruco::draw_marker(&self.dictionary, id, side, &mut grey, 1)
+            .map_err(cv("drawing the marker"))?;
         let mut bgr = Mat::default();
-        imgproc::cvt_color_def(&grey, &mut bgr, imgproc::COLOR_GRAY2BGR).map_err(cv("colouring the marker"))?;
+        imgproc::cvt_color_def(&grey, &mut bgr, imgproc::COLOR_GRAY2BGR)
+            .map_err(cv("colouring the marker"))?;
         let offset = MARKER_QUIET_BITS * MARKER_BIT_PX;
-        let mut inner =
-            Mat::roi_mut(&mut self.marker_image, Rect::new(offset, offset, side, side)).map_err(cv("marker ROI"))?;
+        let mut inner = Mat::roi_mut(
+            &mut self.marker_image,
+            Rect::new(offset, offset, side, side),
+        )
+        .map_err(cv("marker ROI"))?;
         bgr.copy_to(&mut inner).map_err(cv("placing the marker"))?;
         self.marker_id = id;
         Ok(())
     }
 
-    fn render_one(&mut self, index: usize, scene: &Scene, out: &mut [u8]) -> Result<(), RenderError> {
+    fn render_one(
+        &mut self,
+        index: usize,
+        scene: &Scene,
+        out: &mut [u8],
+    ) -> Result<(), RenderError> {
         out.copy_from_slice(&self.backgrounds[index]);
         let cam = self.cameras[index];
         project_racket(&cam, &scene.racket, &scene.marker, &mut self.racket);
@@ -328,13 +337,17 @@ impl StereoRenderer {
         let blur = scene
             .racket_image_velocity_px_s
             .map(|v| v * self.options.exposure_s)
-            .filter(|d| d.is_finite() && d.length() >= 1.0);
+            .filter(|d| d.is_finite() && d.length() >= 1.0)
+            // Beyond an image diagonal the racket is a faint streak anyway; bounding the length
+            // keeps the pixel offsets far from integer overflow.
+            .map(|d| d.clamp_length_max((self.width + self.height) as f64));
         {
             let mut img = Mat::new_rows_cols_with_bytes_mut::<Vec3b>(rows, cols, out)
                 .map_err(cv("wrapping the image buffer"))?;
             let shuttle_first = self.shuttle.depth_m > self.racket.depth_m;
             if shuttle_first {
-                paint_shuttle(&mut img, &self.shuttle, &mut self.poly).map_err(cv("drawing the shuttle"))?;
+                paint_shuttle(&mut img, &self.shuttle, &mut self.poly)
+                    .map_err(cv("drawing the shuttle"))?;
             }
             if self.racket.visible {
                 match blur {
@@ -343,7 +356,8 @@ impl StereoRenderer {
                 }
             }
             if !shuttle_first {
-                paint_shuttle(&mut img, &self.shuttle, &mut self.poly).map_err(cv("drawing the shuttle"))?;
+                paint_shuttle(&mut img, &self.shuttle, &mut self.poly)
+                    .map_err(cv("drawing the shuttle"))?;
             }
         }
         self.noise.apply(out);
@@ -351,7 +365,8 @@ impl StereoRenderer {
     }
 
     fn paint_racket(&mut self, img: &mut BoxedRefMut<'_, Mat>) -> Result<(), RenderError> {
-        paint_racket_body(img, &self.racket, &mut self.poly, false).map_err(cv("drawing the racket"))?;
+        paint_racket_body(img, &self.racket, &mut self.poly, false)
+            .map_err(cv("drawing the racket"))?;
         self.paint_marker(img)
     }
 
@@ -365,8 +380,14 @@ impl StereoRenderer {
             for p in g.marker_outer {
                 self.poly.push(fixed(p));
             }
-            return imgproc::fill_convex_poly(img, &self.poly, scalar(MARKER_BACK_BGR), imgproc::LINE_AA, SHIFT)
-                .map_err(cv("drawing the marker's back"));
+            return imgproc::fill_convex_poly(
+                img,
+                &self.poly,
+                scalar(MARKER_BACK_BGR),
+                imgproc::LINE_AA,
+                SHIFT,
+            )
+            .map_err(cv("drawing the marker's back"));
         }
         let Some(roi) = pixel_box(&g.marker_outer, 1.0, self.width, self.height) else {
             return Ok(());
@@ -375,18 +396,15 @@ impl StereoRenderer {
         for p in g.marker {
             self.marker_dst.push(Point2f::new(p.x as f32, p.y as f32));
         }
-        let h = imgproc::get_perspective_transform(&self.marker_src, &self.marker_dst, core::DECOMP_LU)
-            .map_err(cv("computing the marker homography"))?;
+        let h =
+            imgproc::get_perspective_transform(&self.marker_src, &self.marker_dst, core::DECOMP_LU)
+                .map_err(cv("computing the marker homography"))?;
         // Shift the homography into the ROI's coordinates: H_roi = T(-x0, -y0) H.
         for c in 0..3 {
             let h0 = *h.at_2d::<f64>(0, c).map_err(cv("reading the homography"))?;
             let h1 = *h.at_2d::<f64>(1, c).map_err(cv("reading the homography"))?;
             let h2 = *h.at_2d::<f64>(2, c).map_err(cv("reading the homography"))?;
-            let rows = [
-                h0 - f64::from(roi.x) * h2,
-                h1 - f64::from(roi.y) * h2,
-                h2,
-            ];
+            let rows = [h0 - f64::from(roi.x) * h2, h1 - f64::from(roi.y) * h2, h2];
             for (r, v) in rows.into_iter().enumerate() {
                 *self
                     .homography_roi
@@ -407,102 +425,53 @@ impl StereoRenderer {
         .map_err(cv("warping the marker"))
     }
 
-    /// Motion blur of the racket alone over the static background: the racket and its
-    /// coverage mask are averaged over `taps` positions along `d` and composited over the
-    /// background saved from under it (premultiplied alpha), so the background stays sharp.
-    fn paint_blurred_racket(&mut self, img: &mut BoxedRefMut<'_, Mat>, d: DVec2) -> Result<(), RenderError> {
+    /// Motion blur of the racket alone: drawn sharp with its coverage mask, then smeared
+    /// along `d` (px) over the background saved from under it (see `blur`).
+    fn paint_blurred_racket(
+        &mut self,
+        img: &mut BoxedRefMut<'_, Mat>,
+        d: DVec2,
+    ) -> Result<(), RenderError> {
         let pad = d.abs() / 2.0 + DVec2::splat(2.0);
         let (lo, hi) = (self.racket.bbox_min - pad, self.racket.bbox_max + pad);
-        let Some(roi) = pixel_box(&[lo, hi], 0.0, self.width, self.height) else {
+        let Some(rect) = pixel_box(&[lo, hi], 0.0, self.width, self.height) else {
             return Ok(());
         };
-        let (x0, y0, rw, rh) = (roi.x as usize, roi.y as usize, roi.width as usize, roi.height as usize);
-        let (w, stride) = (self.width, self.width * 3);
-        let b = &mut self.blur;
+        let roi = Roi {
+            x0: rect.x as usize,
+            y0: rect.y as usize,
+            width: rect.width as usize,
+            height: rect.height as usize,
+        };
+        let frame = img.data_bytes().map_err(cv("reading the image"))?;
+        self.blur.save_background(frame, self.width, roi);
+        self.paint_racket(img)?;
         {
-            let frame = img.data_bytes().map_err(cv("reading the image"))?;
-            for y in 0..rh {
-                let src = &frame[(y0 + y) * stride + x0 * 3..][..rw * 3];
-                b.background[y * rw * 3..][..rw * 3].copy_from_slice(src);
-            }
-        }
-        for y in 0..rh {
-            b.mask[(y0 + y) * w + x0..][..rw].fill(0);
-        }
-        paint_racket_body(img, &self.racket, &mut self.poly, false).map_err(cv("drawing the racket"))?;
-        self.paint_marker(img)?;
-        {
-            let b = &mut self.blur;
-            let mut mask = Mat::new_rows_cols_with_bytes_mut::<u8>(self.height as i32, w as i32, &mut b.mask)
-                .map_err(cv("wrapping the blur mask"))?;
-            paint_racket_body(&mut mask, &self.racket, &mut self.poly, true).map_err(cv("drawing the racket mask"))?;
+            let mut mask = Mat::new_rows_cols_with_bytes_mut::<u8>(
+                self.height as i32,
+                self.width as i32,
+                &mut self.blur.mask,
+            )
+            .map_err(cv("wrapping the blur mask"))?;
+            paint_racket_body(&mut mask, &self.racket, &mut self.poly, true)
+                .map_err(cv("drawing the racket mask"))?;
             if self.racket.marker_visible {
                 self.poly.clear();
                 for p in self.racket.marker_outer {
                     self.poly.push(fixed(p));
                 }
-                imgproc::fill_convex_poly(&mut mask, &self.poly, Scalar::all(255.0), imgproc::LINE_8, SHIFT)
-                    .map_err(cv("drawing the marker mask"))?;
+                imgproc::fill_convex_poly(
+                    &mut mask,
+                    &self.poly,
+                    Scalar::all(255.0),
+                    imgproc::LINE_8,
+                    SHIFT,
+                )
+                .map_err(cv("drawing the marker mask"))?;
             }
         }
-        let b = &mut self.blur;
         let frame = img.data_bytes_mut().map_err(cv("writing the image"))?;
-        // Premultiply the drawn racket by its mask, in ROI-local rows.
-        for y in 0..rh {
-            let m = &b.mask[(y0 + y) * w + x0..][..rw];
-            let f = &frame[(y0 + y) * stride + x0 * 3..][..rw * 3];
-            let p = &mut b.premultiplied[y * rw * 3..][..rw * 3];
-            for x in 0..rw {
-                let a = u16::from(m[x]);
-                for c in 0..3 {
-                    p[x * 3 + c] = ((u16::from(f[x * 3 + c]) * a + 127) / 255) as u8;
-                }
-            }
-        }
-        b.acc_colour[..rw * rh * 3].fill(0);
-        b.acc_alpha[..rw * rh].fill(0);
-        let taps = ((d.length().ceil() as usize) + 1).clamp(2, MAX_BLUR_TAPS);
-        for k in 0..taps {
-            let t = d * (k as f64 / (taps - 1) as f64 - 0.5);
-            let (ox, oy) = (t.x.round() as isize, t.y.round() as isize);
-            // Output (x, y) gathers the racket drawn at (x - ox, y - oy).
-            let xs = (ox.max(0) as usize).min(rw);
-            let xe = ((rw as isize + ox.min(0)).max(0) as usize).max(xs);
-            for y in 0..rh {
-                let sy = y as isize - oy;
-                if sy < 0 || sy >= rh as isize || xs >= xe {
-                    continue;
-                }
-                let sy = sy as usize;
-                let n = xe - xs;
-                let sx = (xs as isize - ox) as usize;
-                let src_c = &b.premultiplied[(sy * rw + sx) * 3..][..n * 3];
-                let dst_c = &mut b.acc_colour[(y * rw + xs) * 3..][..n * 3];
-                for (a, &s) in dst_c.iter_mut().zip(src_c) {
-                    *a += u16::from(s);
-                }
-                let src_a = &b.mask[(y0 + sy) * w + x0 + sx..][..n];
-                let dst_a = &mut b.acc_alpha[y * rw + xs..][..n];
-                for (a, &s) in dst_a.iter_mut().zip(src_a) {
-                    *a += u16::from(s);
-                }
-            }
-        }
-        let full = (taps * 255) as u32;
-        for y in 0..rh {
-            let f = &mut frame[(y0 + y) * stride + x0 * 3..][..rw * 3];
-            let bg = &b.background[y * rw * 3..][..rw * 3];
-            let acc = &b.acc_colour[y * rw * 3..][..rw * 3];
-            let alpha = &b.acc_alpha[y * rw..][..rw];
-            for x in 0..rw {
-                let cover = u32::from(alpha[x]).min(full);
-                for c in 0..3 {
-                    let i = x * 3 + c;
-                    let v = (u32::from(acc[i]) * 255 + u32::from(bg[i]) * (full - cover)) / full;
-                    f[i] = v.min(255) as u8;
-                }
-            }
-        }
+        self.blur.apply(frame, self.width, roi, d);
         Ok(())
     }
 }
@@ -532,7 +501,12 @@ fn pixel_box(pts: &[DVec2], margin: f64, width: usize, height: usize) -> Option<
     if !(x1 >= x0 && y1 >= y0) {
         return None;
     }
-    Some(Rect::new(x0 as i32, y0 as i32, (x1 - x0) as i32 + 1, (y1 - y0) as i32 + 1))
+    Some(Rect::new(
+        x0 as i32,
+        y0 as i32,
+        (x1 - x0) as i32 + 1,
+        (y1 - y0) as i32 + 1,
+    ))
 }
 
 /// Line width in pixels of something `size_m` wide at `depth_m`.
@@ -554,7 +528,8 @@ fn project_racket(cam: &PinholeCamera, racket: &Racket, marker: &Marker, out: &m
         }
     }
     let long = racket.orientation * DVec3::X;
-    let grip_end = racket.shaft[1] + (racket.shaft[1] - racket.shaft[0]).normalize_or(-long) * GRIP_LENGTH_M;
+    let grip_end =
+        racket.shaft[1] + (racket.shaft[1] - racket.shaft[0]).normalize_or(-long) * GRIP_LENGTH_M;
     let (Some(s0), Some(s1), Some(g1)) = (
         cam.project(racket.shaft[0]),
         cam.project(racket.shaft[1]),
@@ -567,10 +542,14 @@ fn project_racket(cam: &PinholeCamera, racket: &Racket, marker: &Marker, out: &m
     out.rim_px = width_px(cam, RIM_WIDTH_M, out.depth_m);
     let shaft_depth = cam.to_camera((racket.shaft[0] + racket.shaft[1]) / 2.0).z;
     out.shaft_px = width_px(cam, SHAFT_DIAMETER_M, shaft_depth);
-    out.grip_px = width_px(cam, GRIP_DIAMETER_M, cam.to_camera((racket.shaft[1] + grip_end) / 2.0).z);
+    out.grip_px = width_px(
+        cam,
+        GRIP_DIAMETER_M,
+        cam.to_camera((racket.shaft[1] + grip_end) / 2.0).z,
+    );
     // Strings end under the rim's inner edge.
     let (ia, ib) = (a - RIM_WIDTH_M / 2.0, b - RIM_WIDTH_M / 2.0);
-    let mut push = |p: DVec3, q: DVec3, strings: &mut Vec<[DVec2; 2]>| {
+    let push = |p: DVec3, q: DVec3, strings: &mut Vec<[DVec2; 2]>| {
         if let (Some(p), Some(q)) = (cam.project(p), cam.project(q))
             && strings.len() < strings.capacity()
         {
@@ -581,13 +560,21 @@ fn project_racket(cam: &PinholeCamera, racket: &Racket, marker: &Marker, out: &m
     for j in 1..mains {
         let y = -ib + j as f64 * STRING_SPACING_M;
         let half = ia * (1.0 - (y / ib).powi(2)).max(0.0).sqrt();
-        push(racket.face_point(-half, y), racket.face_point(half, y), &mut out.strings);
+        push(
+            racket.face_point(-half, y),
+            racket.face_point(half, y),
+            &mut out.strings,
+        );
     }
     let crosses = ((2.0 * ia / STRING_SPACING_M) as usize).min(MAX_STRINGS);
     for j in 1..crosses {
         let x = -ia + j as f64 * STRING_SPACING_M;
         let half = ib * (1.0 - (x / ia).powi(2)).max(0.0).sqrt();
-        push(racket.face_point(x, -half), racket.face_point(x, half), &mut out.strings);
+        push(
+            racket.face_point(x, -half),
+            racket.face_point(x, half),
+            &mut out.strings,
+        );
     }
     let mut lo = out.rim[0];
     let mut hi = out.rim[0];
@@ -631,24 +618,68 @@ fn paint_racket_body(
         (imgproc::LINE_AA, scalar)
     };
     for s in &g.strings {
-        imgproc::line(img, fixed(s[0]), fixed(s[1]), colour(STRING_BGR), 1, line_type, SHIFT)?;
+        imgproc::line(
+            img,
+            fixed(s[0]),
+            fixed(s[1]),
+            colour(STRING_BGR),
+            1,
+            line_type,
+            SHIFT,
+        )?;
     }
     poly.clear();
     for p in &g.rim {
         poly.push(fixed(*p));
     }
-    imgproc::polylines(img, &*poly, true, colour(RIM_BGR), g.rim_px, line_type, SHIFT)?;
+    imgproc::polylines(
+        img,
+        &*poly,
+        true,
+        colour(RIM_BGR),
+        g.rim_px,
+        line_type,
+        SHIFT,
+    )?;
     if !mask && g.rim_px >= 3 {
-        imgproc::polylines(img, &*poly, true, colour(RIM_HIGHLIGHT_BGR), g.rim_px / 3, line_type, SHIFT)?;
+        imgproc::polylines(
+            img,
+            &*poly,
+            true,
+            colour(RIM_HIGHLIGHT_BGR),
+            g.rim_px / 3,
+            line_type,
+            SHIFT,
+        )?;
     }
-    imgproc::line(img, fixed(g.shaft[0]), fixed(g.shaft[1]), colour(SHAFT_BGR), g.shaft_px, line_type, SHIFT)?;
-    imgproc::line(img, fixed(g.grip[0]), fixed(g.grip[1]), colour(GRIP_BGR), g.grip_px, line_type, SHIFT)?;
+    imgproc::line(
+        img,
+        fixed(g.shaft[0]),
+        fixed(g.shaft[1]),
+        colour(SHAFT_BGR),
+        g.shaft_px,
+        line_type,
+        SHIFT,
+    )?;
+    imgproc::line(
+        img,
+        fixed(g.grip[0]),
+        fixed(g.grip[1]),
+        colour(GRIP_BGR),
+        g.grip_px,
+        line_type,
+        SHIFT,
+    )?;
     Ok(())
 }
 
 /// Any unit vector perpendicular to `axis` and a second completing the right-handed pair.
 fn perpendiculars(axis: DVec3) -> (DVec3, DVec3) {
-    let helper = if axis.z.abs() < 0.9 { DVec3::Z } else { DVec3::X };
+    let helper = if axis.z.abs() < 0.9 {
+        DVec3::Z
+    } else {
+        DVec3::X
+    };
     let u = axis.cross(helper).normalize();
     (u, axis.cross(u))
 }
@@ -687,7 +718,10 @@ fn project_shuttle(cam: &PinholeCamera, shuttle: &Shuttle, out: &mut ShuttlePx) 
     // Silhouette of a sphere: a cone of half-angle asin(r / distance).
     let dist = cork_cam.length();
     out.cork = cork;
-    out.cork_radius_px = cam.fx() * CORK_RADIUS_M / (dist * dist - CORK_RADIUS_M * CORK_RADIUS_M).max(1e-12).sqrt();
+    out.cork_radius_px = cam.fx() * CORK_RADIUS_M
+        / (dist * dist - CORK_RADIUS_M * CORK_RADIUS_M)
+            .max(1e-12)
+            .sqrt();
     out.visible = true;
 }
 
@@ -713,7 +747,11 @@ fn convex_hull(pts: &mut [DVec2], hull: &mut Vec<DVec2>) {
     hull.pop();
 }
 
-fn paint_shuttle(img: &mut BoxedRefMut<'_, Mat>, g: &ShuttlePx, poly: &mut Vector<Point>) -> opencv::Result<()> {
+fn paint_shuttle(
+    img: &mut BoxedRefMut<'_, Mat>,
+    g: &ShuttlePx,
+    poly: &mut Vector<Point>,
+) -> opencv::Result<()> {
     if !g.visible {
         return Ok(());
     }
@@ -725,21 +763,48 @@ fn paint_shuttle(img: &mut BoxedRefMut<'_, Mat>, g: &ShuttlePx, poly: &mut Vecto
         imgproc::fill_convex_poly(img, &*poly, scalar(SKIRT_BGR), imgproc::LINE_AA, SHIFT)?;
     }
     for k in 0..FEATHERS {
-        imgproc::line(img, fixed(g.base[k]), fixed(g.tip[k]), scalar(FEATHER_BGR), 1, imgproc::LINE_AA, SHIFT)?;
+        imgproc::line(
+            img,
+            fixed(g.base[k]),
+            fixed(g.tip[k]),
+            scalar(FEATHER_BGR),
+            1,
+            imgproc::LINE_AA,
+            SHIFT,
+        )?;
     }
-    for ring in [&g.tip, &g.thread] {
+    for (ring, colour) in [(&g.tip, FEATHER_BGR), (&g.thread, THREAD_BGR)] {
         poly.clear();
         for p in ring.iter() {
             poly.push(fixed(*p));
         }
-        let colour = if std::ptr::eq(ring, &g.tip) { FEATHER_BGR } else { THREAD_BGR };
-        imgproc::polylines(img, &*poly, true, scalar(colour), 1, imgproc::LINE_AA, SHIFT)?;
+        imgproc::polylines(
+            img,
+            &*poly,
+            true,
+            scalar(colour),
+            1,
+            imgproc::LINE_AA,
+            SHIFT,
+        )?;
     }
     // The cork goes on top: vision must always see it whole. (In reality the skirt hides
     // part of it when seen from the feather side; the tracker's job is the same either way.)
-    let cork = [f64::from(CORK_BGR[0]), f64::from(CORK_BGR[1]), f64::from(CORK_BGR[2])];
+    let cork = [
+        f64::from(CORK_BGR[0]),
+        f64::from(CORK_BGR[1]),
+        f64::from(CORK_BGR[2]),
+    ];
     let radius = (g.cork_radius_px * ONE).round().clamp(ONE, 1.0e6) as i32;
-    imgproc::circle(img, fixed(g.cork), radius, scalar(cork), imgproc::FILLED, imgproc::LINE_AA, SHIFT)
+    imgproc::circle(
+        img,
+        fixed(g.cork),
+        radius,
+        scalar(cork),
+        imgproc::FILLED,
+        imgproc::LINE_AA,
+        SHIFT,
+    )
 }
 
 #[cfg(test)]

@@ -128,20 +128,44 @@ impl Marker {
 impl Shuttle {
     /// A shuttle hanging from its string: feathers up.
     pub fn hanging(cork: DVec3) -> Self {
-        Self { cork, axis: DVec3::Z }
+        Self {
+            cork,
+            axis: DVec3::Z,
+        }
     }
 }
 
 impl Scene {
     /// The standard racket at a face pose and a shuttle, rendered sharp.
     pub fn new(racket_centre: DVec3, racket_orientation: DQuat, shuttle: Shuttle) -> Self {
-        let (racket, marker) = Racket::with_marker(racket_centre, racket_orientation, DEFAULT_MARKER_ID);
+        let (racket, marker) =
+            Racket::with_marker(racket_centre, racket_orientation, DEFAULT_MARKER_ID);
         Self {
             racket,
             marker,
             shuttle,
             racket_image_velocity_px_s: None,
         }
+    }
+
+    /// A forehand just before the hit, for benchmarks and snapshots without a world: the
+    /// racket held out to the right with the grip towards the hand, its face turned towards
+    /// the eyes, and a shuttle hanging beside it.
+    pub fn sample_forehand() -> Self {
+        let centre = DVec3::new(0.58, -0.45, 1.17);
+        let grip = DVec3::new(0.40, -0.66, 0.98);
+        let long = (centre - grip).normalize();
+        let eyes = DVec3::new(0.08, 0.0, 1.54);
+        // Face the eyes, turned a little towards the shuttle (+y).
+        let towards = (eyes - centre).normalize() + DVec3::new(0.0, 0.3, 0.0);
+        let normal = (towards - long * towards.dot(long)).normalize();
+        let orientation =
+            DQuat::from_mat3(&glam::DMat3::from_cols(long, normal.cross(long), normal));
+        Self::new(
+            centre,
+            orientation,
+            Shuttle::hanging(DVec3::new(0.64, -0.25, 1.22)),
+        )
     }
 }
 

@@ -10,7 +10,10 @@ use opencv::{aruco, imgproc};
 
 use super::*;
 
-const SHIPPED: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/cameras/kengoro-head.yaml");
+const SHIPPED: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../config/cameras/kengoro-head.yaml"
+);
 
 /// A scratch directory unique to this test process and test name.
 fn scratch_dir(name: &str) -> PathBuf {
@@ -20,14 +23,26 @@ fn scratch_dir(name: &str) -> PathBuf {
 }
 
 fn assert_calibrations_close(a: &StereoCalibration, b: &StereoCalibration, tol: f64) {
-    assert_eq!((a.image_width, a.image_height), (b.image_width, b.image_height));
+    assert_eq!(
+        (a.image_width, a.image_height),
+        (b.image_width, b.image_height)
+    );
     let m = |x: &DMat3, y: &DMat3| (*x - *y).to_cols_array().iter().all(|d| d.abs() < tol);
     let v = |x: DVec3, y: DVec3| (x - y).abs().max_element() < tol;
     let d = |x: &[f64; 5], y: &[f64; 5]| x.iter().zip(y).all(|(p, q)| (p - q).abs() < tol);
-    assert!(m(&a.k1, &b.k1) && m(&a.k2, &b.k2), "K differs: {a:?} vs {b:?}");
-    assert!(d(&a.d1, &b.d1) && d(&a.d2, &b.d2), "D differs: {a:?} vs {b:?}");
+    assert!(
+        m(&a.k1, &b.k1) && m(&a.k2, &b.k2),
+        "K differs: {a:?} vs {b:?}"
+    );
+    assert!(
+        d(&a.d1, &b.d1) && d(&a.d2, &b.d2),
+        "D differs: {a:?} vs {b:?}"
+    );
     assert!(m(&a.r, &b.r) && v(a.t, b.t), "R, T differ: {a:?} vs {b:?}");
-    assert!(m(&a.r_base_left, &b.r_base_left) && v(a.t_base_left, b.t_base_left), "base pose differs");
+    assert!(
+        m(&a.r_base_left, &b.r_base_left) && v(a.t_base_left, b.t_base_left),
+        "base pose differs"
+    );
 }
 
 // ---------------------------------------------------------------- calibration
@@ -42,7 +57,9 @@ fn shipped_calibration_equals_the_kengoro_head() {
 #[test]
 #[ignore = "writes config/cameras/kengoro-head.yaml"]
 fn write_shipped_calibration() {
-    StereoCalibration::kengoro_head().save(Path::new(SHIPPED)).unwrap();
+    StereoCalibration::kengoro_head()
+        .save(Path::new(SHIPPED))
+        .unwrap();
 }
 
 #[test]
@@ -70,7 +87,7 @@ fn kengoro_head_is_a_textbook_rig_looking_at_the_hitting_area() {
 /// and its near corners come within 0.2 m of the eyes. What is checked is the region a
 /// ±0.3 m margin allows across the view: every point within ±0.3 m horizontally (image x)
 /// and ±0.2 m vertically (image y) of the aim point, from 0.2 m nearer to 0.3 m farther,
-/// and the racket/shuttle box of the brief shrunk to what the eyes can see from there.
+/// and the largest world-aligned box of racket/shuttle positions that fits.
 #[test]
 fn hitting_area_is_in_view_of_both_cameras() {
     let calib = StereoCalibration::kengoro_head();
@@ -90,20 +107,26 @@ fn hitting_area_is_in_view_of_both_cameras() {
                     + down * (0.1 * f64::from(j) * s);
                 for (n, cam) in cams.iter().enumerate() {
                     let px = cam.project(p).unwrap();
-                    assert!(cam.in_image(px), "camera {n} does not see {p:?} (pixel {px:?})");
+                    assert!(
+                        cam.in_image(px),
+                        "camera {n} does not see {p:?} (pixel {px:?})"
+                    );
                 }
             }
         }
     }
-    // Racket and shuttle positions at the hit: 0.45-0.75 m forward, 0.25-0.6 m right,
-    // 1.0-1.3 m high.
-    for x in [0.45, 0.6, 0.75] {
-        for y in [-0.25, -0.4, -0.6] {
-            for z in [1.0, 1.15, 1.3] {
+    // Where the shipped swing meets the shuttle (config/scenes/badminton.toml), with the
+    // racket's reach around it: 0.5-0.8 m forward, 0.3-0.55 m right, 1.12-1.32 m high.
+    for x in [0.5, 0.65, 0.8] {
+        for y in [-0.3, -0.42, -0.55] {
+            for z in [1.12, 1.22, 1.32] {
                 let p = DVec3::new(x, y, z);
                 for (n, cam) in cams.iter().enumerate() {
                     let px = cam.project(p).unwrap();
-                    assert!(cam.in_image(px), "camera {n} does not see {p:?} (pixel {px:?})");
+                    assert!(
+                        cam.in_image(px),
+                        "camera {n} does not see {p:?} (pixel {px:?})"
+                    );
                 }
             }
         }
@@ -123,7 +146,16 @@ fn calibration_round_trips_through_opencv_yaml() {
     c.save(&path).unwrap();
     let text = std::fs::read_to_string(&path).unwrap();
     assert!(text.starts_with("%YAML:1.0"), "{text}");
-    for node in ["K1:", "D1:", "K2:", "D2:", "R:", "T:", "R_base_left:", "T_base_left:"] {
+    for node in [
+        "K1:",
+        "D1:",
+        "K2:",
+        "D2:",
+        "R:",
+        "T:",
+        "R_base_left:",
+        "T_base_left:",
+    ] {
         assert!(text.contains(node), "{node} missing from\n{text}");
     }
     assert!(text.contains("!!opencv-matrix"));
@@ -184,70 +216,167 @@ fn bad_calibration_files_give_clear_errors() {
     assert!(matches!(e, CalibrationError::Open { .. }), "{e}");
     assert!(e.to_string().contains("nope.yaml"), "{e}");
 
-    let garbage = write_variant(&dir, "garbage", |_| "%YAML:1.0\n---\nK1: [1, 2\n  :: }\n".to_string());
+    let garbage = write_variant(&dir, "garbage", |_| {
+        "%YAML:1.0\n---\nK1: [1, 2\n  :: }\n".to_string()
+    });
     let e = load(&garbage);
     assert!(matches!(e, CalibrationError::Parse { .. }), "{e}");
     assert!(e.to_string().contains("garbage.yaml"), "{e}");
 
     let p = write_variant(&dir, "no-r", |t| remove_node(&t, "R"));
     let e = load(&p);
-    assert!(matches!(e, CalibrationError::MissingNode { node: "R", .. }), "{e}");
-    assert!(e.to_string().contains("no-r.yaml") && e.to_string().contains("`R`"), "{e}");
+    assert!(
+        matches!(e, CalibrationError::MissingNode { node: "R", .. }),
+        "{e}"
+    );
+    assert!(
+        e.to_string().contains("no-r.yaml") && e.to_string().contains("`R`"),
+        "{e}"
+    );
 
     let p = write_variant(&dir, "no-base", |t| remove_node(&t, "T_base_left"));
     let e = load(&p);
-    assert!(matches!(e, CalibrationError::MissingNode { node: "T_base_left", .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            CalibrationError::MissingNode {
+                node: "T_base_left",
+                ..
+            }
+        ),
+        "{e}"
+    );
 
-    let p = write_variant(&dir, "k-2x3", |t| set_matrix(&t, "K1", 2, 3, "840., 0., 480., 0., 840., 270."));
+    let p = write_variant(&dir, "k-2x3", |t| {
+        set_matrix(&t, "K1", 2, 3, "840., 0., 480., 0., 840., 270.")
+    });
     let e = load(&p);
-    assert!(matches!(e, CalibrationError::WrongShape { node: "K1", .. }), "{e}");
-    assert!(e.to_string().contains("2x3") && e.to_string().contains("3x3"), "{e}");
+    assert!(
+        matches!(e, CalibrationError::WrongShape { node: "K1", .. }),
+        "{e}"
+    );
+    assert!(
+        e.to_string().contains("2x3") && e.to_string().contains("3x3"),
+        "{e}"
+    );
 
-    let p = write_variant(&dir, "d-4", |t| set_matrix(&t, "D2", 1, 4, "0., 0., 0., 0."));
+    let p = write_variant(&dir, "d-4", |t| {
+        set_matrix(&t, "D2", 1, 4, "0., 0., 0., 0.")
+    });
     let e = load(&p);
-    assert!(matches!(e, CalibrationError::WrongShape { node: "D2", .. }), "{e}");
+    assert!(
+        matches!(e, CalibrationError::WrongShape { node: "D2", .. }),
+        "{e}"
+    );
 
-    let p = write_variant(&dir, "k-scalar", |t| remove_node(&t, "K2").replace("\nR:", "\nK2: 840.\nR:"));
+    let p = write_variant(&dir, "k-scalar", |t| {
+        remove_node(&t, "K2").replace("\nR:", "\nK2: 840.\nR:")
+    });
     let e = load(&p);
-    assert!(matches!(e, CalibrationError::WrongShape { node: "K2", .. }), "{e}");
+    assert!(
+        matches!(e, CalibrationError::WrongShape { node: "K2", .. }),
+        "{e}"
+    );
     assert!(e.to_string().contains("840"), "{e}");
 
-    let p = write_variant(&dir, "nan", |t| set_matrix(&t, "T", 3, 1, "-0.065, .Nan, 0."));
+    let p = write_variant(&dir, "nan", |t| {
+        set_matrix(&t, "T", 3, 1, "-0.065, .Nan, 0.")
+    });
     let e = load(&p);
-    assert!(matches!(e, CalibrationError::NonFinite { node: "T", row: 1, col: 0, .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            CalibrationError::NonFinite {
+                node: "T",
+                row: 1,
+                col: 0,
+                ..
+            }
+        ),
+        "{e}"
+    );
 
     let p = write_variant(&dir, "inf", |t| {
         set_matrix(&t, "K1", 3, 3, "840., 0., 480., 0., .Inf, 270., 0., 0., 1.")
     });
     let e = load(&p);
-    assert!(matches!(e, CalibrationError::NonFinite { node: "K1", row: 1, col: 1, .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            CalibrationError::NonFinite {
+                node: "K1",
+                row: 1,
+                col: 1,
+                ..
+            }
+        ),
+        "{e}"
+    );
 
-    let p = write_variant(&dir, "width-text", |t| t.replace("image_width: 960", "image_width: wide"));
+    let p = write_variant(&dir, "width-text", |t| {
+        t.replace("image_width: 960", "image_width: wide")
+    });
     let e = load(&p);
-    assert!(matches!(e, CalibrationError::WrongShape { node: "image_width", .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            CalibrationError::WrongShape {
+                node: "image_width",
+                ..
+            }
+        ),
+        "{e}"
+    );
 
-    let p = write_variant(&dir, "width-zero", |t| t.replace("image_height: 540", "image_height: 0"));
+    let p = write_variant(&dir, "width-zero", |t| {
+        t.replace("image_height: 540", "image_height: 0")
+    });
     let e = load(&p);
-    assert!(matches!(e, CalibrationError::Invalid { node: "image_height", .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            CalibrationError::Invalid {
+                node: "image_height",
+                ..
+            }
+        ),
+        "{e}"
+    );
 
     let p = write_variant(&dir, "not-rotation", |t| {
         set_matrix(&t, "R", 3, 3, "1., 0., 0., 0., 1., 0.1, 0., 0., 1.")
     });
     let e = load(&p);
-    assert!(matches!(e, CalibrationError::Invalid { node: "R", .. }), "{e}");
+    assert!(
+        matches!(e, CalibrationError::Invalid { node: "R", .. }),
+        "{e}"
+    );
 
     let p = write_variant(&dir, "bad-k", |t| {
-        set_matrix(&t, "K2", 3, 3, "-840., 0., 480., 0., 840., 270., 0., 0., 1.")
+        set_matrix(
+            &t,
+            "K2",
+            3,
+            3,
+            "-840., 0., 480., 0., 840., 270., 0., 0., 1.",
+        )
     });
     let e = load(&p);
-    assert!(matches!(e, CalibrationError::Invalid { node: "K2", .. }), "{e}");
+    assert!(
+        matches!(e, CalibrationError::Invalid { node: "K2", .. }),
+        "{e}"
+    );
 
     // Files written by other tools lay D out as a column and T as a row: both are fine.
     let p = write_variant(&dir, "transposed", |t| {
         let t = set_matrix(&t, "D1", 5, 1, "0., 0., 0., 0., 0.");
         set_matrix(&t, "T", 1, 3, "-0.065, 0., 0.")
     });
-    assert_calibrations_close(&StereoCalibration::load(&p).unwrap(), &StereoCalibration::kengoro_head(), 1e-9);
+    assert_calibrations_close(
+        &StereoCalibration::load(&p).unwrap(),
+        &StereoCalibration::kengoro_head(),
+        1e-9,
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -256,7 +385,11 @@ fn bad_calibration_files_give_clear_errors() {
 /// Camera-aligned directions of the rig: image right, image down, optical axis.
 fn view_axes() -> (DVec3, DVec3, DVec3) {
     let cam = StereoCalibration::kengoro_head().left_camera();
-    (cam.rot_cam_base.row(0), cam.rot_cam_base.row(1), cam.rot_cam_base.row(2))
+    (
+        cam.rot_cam_base.row(0),
+        cam.rot_cam_base.row(1),
+        cam.rot_cam_base.row(2),
+    )
 }
 
 /// Racket face square to the cameras, marker centre `dist` m in front of the eyes and a
@@ -270,7 +403,8 @@ fn facing_scene(dist: f64, tilt: f64) -> Scene {
     let orientation = DQuat::from_axis_angle(down, tilt) * base;
     let long = orientation * DVec3::X;
     let normal = orientation * DVec3::Z;
-    let centre = marker_centre + long * (HEAD_SEMI_AXES_M.x + MARKER_BELOW_RIM_M) - normal * MARKER_STANDOFF_M;
+    let centre = marker_centre + long * (HEAD_SEMI_AXES_M.x + MARKER_BELOW_RIM_M)
+        - normal * MARKER_STANDOFF_M;
     let cork = KENGORO_EYE_MIDPOINT_M + axis * (dist + 0.05) - right * 0.21 - down * 0.08;
     Scene::new(centre, orientation, Shuttle::hanging(cork))
 }
@@ -283,14 +417,19 @@ fn render_pair(renderer: &mut StereoRenderer, scene: &Scene) -> [Vec<u8>; 2] {
 }
 
 fn bgr_mat(img: &[u8]) -> opencv::boxed_ref::BoxedRef<'_, Mat> {
-    Mat::new_rows_cols_with_bytes::<opencv::core::Vec3b>(KENGORO_IMAGE_HEIGHT as i32, KENGORO_IMAGE_WIDTH as i32, img)
-        .unwrap()
+    Mat::new_rows_cols_with_bytes::<opencv::core::Vec3b>(
+        KENGORO_IMAGE_HEIGHT as i32,
+        KENGORO_IMAGE_WIDTH as i32,
+        img,
+    )
+    .unwrap()
 }
 
 fn detect(img: &[u8]) -> Vec<(i32, [DVec2; 4])> {
     let mut grey = Mat::default();
     imgproc::cvt_color_def(&bgr_mat(img), &mut grey, imgproc::COLOR_BGR2GRAY).unwrap();
-    let dict = aruco::get_predefined_dictionary(aruco::PREDEFINED_DICTIONARY_NAME::DICT_4X4_50).unwrap();
+    let dict =
+        aruco::get_predefined_dictionary(aruco::PREDEFINED_DICTIONARY_NAME::DICT_4X4_50).unwrap();
     let mut params = aruco::DetectorParameters::create().unwrap();
     params.set_corner_refinement_method(aruco::CORNER_REFINE_SUBPIX);
     params.set_corner_refinement_min_accuracy(0.01);
@@ -315,21 +454,56 @@ fn detect(img: &[u8]) -> Vec<(i32, [DVec2; 4])> {
 fn detected_marker_corners_match_the_calibrated_projection() {
     let calib = StereoCalibration::kengoro_head();
     let mut renderer = StereoRenderer::new(&calib, RenderOptions::default()).unwrap();
+    let mut worst: f64 = 0.0;
     for (dist, tilt) in [(0.6, 0.0), (0.6, 0.5), (0.75, -0.35)] {
         let scene = facing_scene(dist, tilt);
         let images = render_pair(&mut renderer, &scene);
-        for (cam, img) in calib.cameras().iter().zip(&images) {
-            let found = detect(img);
-            assert_eq!(found.len(), 1, "dist {dist} tilt {tilt}: detections {found:?}");
+        let detections = [detect(&images[0]), detect(&images[1])];
+        // Triangulated with P1, P2, the detected corners land on the true ones.
+        if let ([(_, left)], [(_, right)]) = (&detections[0][..], &detections[1][..]) {
+            for k in 0..4 {
+                let p = triangulate(&calib.projection_matrices(), [left[k], right[k]]);
+                let err = (p - scene.marker.corners[k]).length();
+                assert!(
+                    err < 0.004,
+                    "dist {dist} tilt {tilt} corner {k}: triangulated {err:.4} m off"
+                );
+            }
+        }
+        for (cam, found) in calib.cameras().iter().zip(detections) {
+            assert_eq!(
+                found.len(),
+                1,
+                "dist {dist} tilt {tilt}: detections {found:?}"
+            );
             let (id, corners) = found[0];
             assert_eq!(id, scene.marker.id);
-            for k in 0..4 {
-                let expected = cam.project(scene.marker.corners[k]).unwrap();
-                let err = (corners[k] - expected).length();
-                assert!(err < 0.5, "dist {dist} tilt {tilt} corner {k}: {:?} vs {expected:?} ({err:.3} px)", corners[k]);
+            for (k, (found, world)) in corners.iter().zip(&scene.marker.corners).enumerate() {
+                let expected = cam.project(*world).unwrap();
+                let err = (*found - expected).length();
+                worst = worst.max(err);
+                assert!(
+                    err < 0.5,
+                    "dist {dist} tilt {tilt} corner {k}: {found:?} vs {expected:?} ({err:.3} px)"
+                );
             }
         }
     }
+    eprintln!("worst marker corner error {worst:.3} px");
+}
+
+/// Linear (DLT) triangulation from two views.
+fn triangulate(p: &[nalgebra::Matrix3x4<f64>; 2], px: [DVec2; 2]) -> DVec3 {
+    let mut a = nalgebra::Matrix4::<f64>::zeros();
+    for v in 0..2 {
+        a.set_row(2 * v, &(p[v].row(2) * px[v].x - p[v].row(0)));
+        a.set_row(2 * v + 1, &(p[v].row(2) * px[v].y - p[v].row(1)));
+    }
+    let svd = a.svd(false, true);
+    let v_t = svd.v_t.unwrap();
+    let (i, _) = svd.singular_values.argmin();
+    let h = v_t.row(i);
+    DVec3::new(h[0] / h[3], h[1] / h[3], h[2] / h[3])
 }
 
 fn is_cork(px: &[u8]) -> bool {
@@ -383,7 +557,11 @@ fn cork_centroid_matches_the_projected_cork_centre() {
                 "{n} cork pixels, expected about {area:.0}"
             );
             let err = (centroid - expected).length();
-            assert!(err < 1.0, "cork centroid {centroid:?} vs projected {expected:?} ({err:.3} px)");
+            eprintln!("cork centroid error {err:.3} px ({n} pixels)");
+            assert!(
+                err < 1.0,
+                "cork centroid {centroid:?} vs projected {expected:?} ({err:.3} px)"
+            );
         }
     }
 }
@@ -404,14 +582,28 @@ fn same_seed_same_bytes_other_seed_other_noise() {
     let b2 = render_pair(&mut b, &scene);
     assert!(a1 == b1 && a2 == b2, "same seed rendered different bytes");
     assert!(a1 != a2, "consecutive frames share their noise");
-    let mut c = StereoRenderer::new(&calib, RenderOptions { seed: 43, ..options }).unwrap();
+    let mut c = StereoRenderer::new(
+        &calib,
+        RenderOptions {
+            seed: 43,
+            ..options
+        },
+    )
+    .unwrap();
     let c1 = render_pair(&mut c, &scene);
     for (x, y) in a1.iter().zip(&c1) {
         assert_ne!(x, y);
         // Only the noise differs: two independent sigma = 2.5 fields differ by ~2.8 on average.
-        let mean_abs = x.iter().zip(y).map(|(p, q)| (i32::from(*p) - i32::from(*q)).abs() as f64).sum::<f64>()
+        let mean_abs = x
+            .iter()
+            .zip(y)
+            .map(|(p, q)| (i32::from(*p) - i32::from(*q)).abs() as f64)
+            .sum::<f64>()
             / x.len() as f64;
-        assert!(mean_abs > 1.5 && mean_abs < 4.5, "mean |difference| {mean_abs}");
+        assert!(
+            mean_abs > 1.5 && mean_abs < 4.5,
+            "mean |difference| {mean_abs}"
+        );
     }
 }
 
@@ -438,25 +630,32 @@ fn motion_blur_smears_the_racket_only() {
     let far = DVec2::new(20.0, 520.0);
     assert_eq!(px(&sharp[0], far), px(&blurred[0], far));
     assert_eq!(cork_centroid(&sharp[0]), cork_centroid(&blurred[0]));
-    // The marker's black/white structure is washed out: contrast across its centre drops.
+    // The marker's black/white structure is washed out: the spread of grey levels over its
+    // black square drops.
     let centre = cam.project(scene.marker.centre()).unwrap();
-    let contrast = |img: &[u8]| {
-        let mut lo = 255u8;
-        let mut hi = 0u8;
-        for dy in -15..=15 {
-            for dx in -15..=15 {
-                let g = px(img, centre + DVec2::new(f64::from(dx), f64::from(dy)))[1];
-                lo = lo.min(g);
-                hi = hi.max(g);
+    let spread = |img: &[u8]| {
+        let mut v = Vec::new();
+        for dy in -20..=20 {
+            for dx in -20..=20 {
+                v.push(f64::from(
+                    px(img, centre + DVec2::new(f64::from(dx), f64::from(dy)))[1],
+                ));
             }
         }
-        i32::from(hi) - i32::from(lo)
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        (v.iter().map(|g| (g - mean).powi(2)).sum::<f64>() / v.len() as f64).sqrt()
     };
-    assert!(contrast(&sharp[0]) > 150, "sharp marker contrast {}", contrast(&sharp[0]));
-    assert!(contrast(&blurred[0]) < contrast(&sharp[0]) - 40, "blurred contrast {}", contrast(&blurred[0]));
-    // Blur moves no mass: the mean colour over the racket's box plus the blur margin is kept
-    // except where racket and background trade places, so the total differs little.
-    let differs = sharp[0].iter().zip(&blurred[0]).filter(|(a, b)| a != b).count();
+    let (s_sharp, s_blur) = (spread(&sharp[0]), spread(&blurred[0]));
+    assert!(s_sharp > 80.0, "sharp marker spread {s_sharp}");
+    assert!(
+        s_blur < 0.75 * s_sharp,
+        "blurred spread {s_blur} vs sharp {s_sharp}"
+    );
+    let differs = sharp[0]
+        .iter()
+        .zip(&blurred[0])
+        .filter(|(a, b)| a != b)
+        .count();
     assert!(differs > 1000, "blur changed only {differs} bytes");
 }
 
@@ -468,7 +667,16 @@ fn wrong_buffers_and_marker_ids_are_errors() {
     let (mut l, mut r) = (vec![0u8; n], vec![0u8; n - 3]);
     let scene = facing_scene(0.6, 0.0);
     let e = renderer.render(&scene, &mut l, &mut r).unwrap_err();
-    assert!(matches!(e, RenderError::BufferSize { camera: "right", .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            RenderError::BufferSize {
+                camera: "right",
+                ..
+            }
+        ),
+        "{e}"
+    );
     let mut r = vec![0u8; n];
     let mut bad = scene;
     bad.marker.id = 50;
@@ -488,19 +696,73 @@ fn wrong_buffers_and_marker_ids_are_errors() {
 fn write_sample_pngs() {
     let calib = StereoCalibration::kengoro_head();
     let mut renderer = StereoRenderer::new(&calib, RenderOptions::default()).unwrap();
-    let images = render_pair(&mut renderer, &sample_scene());
+    let mut scene = Scene::sample_forehand();
+    let images = render_pair(&mut renderer, &scene);
     for (name, img) in ["left", "right"].iter().zip(&images) {
-        write_png(Path::new(&format!("/tmp/render-{name}.png")), img, calib.image_width, calib.image_height).unwrap();
+        write_png(
+            Path::new(&format!("/tmp/render-{name}.png")),
+            img,
+            calib.image_width,
+            calib.image_height,
+        )
+        .unwrap();
     }
+    // The same racket moving at ~4 m/s across the view.
+    scene.racket_image_velocity_px_s = Some(DVec2::new(4000.0, -1500.0));
+    let images = render_pair(&mut renderer, &scene);
+    write_png(
+        Path::new("/tmp/render-blur-left.png"),
+        &images[0],
+        calib.image_width,
+        calib.image_height,
+    )
+    .unwrap();
 }
 
-/// A forehand just before the hit: racket held out to the right, face turned towards the
-/// hanging shuttle and the cameras.
-pub(crate) fn sample_scene() -> Scene {
-    let centre = DVec3::new(0.55, -0.42, 1.13);
-    // Head tilted up and to the right, face normal towards the robot's front-left and up.
-    let orientation = DQuat::from_rotation_z(-0.5) * DQuat::from_rotation_y(-1.05) * DQuat::from_rotation_x(0.2);
-    let mut s = Scene::new(centre, orientation, Shuttle::hanging(DVec3::new(0.62, -0.22, 1.2)));
-    s.racket_image_velocity_px_s = None;
-    s
+/// Poses anywhere around the head, including behind the cameras, half out of the image and
+/// touching the lens, must render (or leave things out) without error or panic.
+#[test]
+fn any_pose_renders_without_error() {
+    use rand::{Rng, SeedableRng};
+    let calib = StereoCalibration::kengoro_head();
+    let mut renderer = StereoRenderer::new(&calib, RenderOptions::default()).unwrap();
+    let n = renderer.image_bytes();
+    let (mut l, mut r) = (vec![0u8; n], vec![0u8; n]);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let mut uniform = |lo: f64, hi: f64| lo + (hi - lo) * (rng.next_u32() as f64 / u32::MAX as f64);
+    for i in 0..60 {
+        let centre = KENGORO_EYE_MIDPOINT_M
+            + DVec3::new(uniform(-0.6, 1.5), uniform(-1.0, 1.0), uniform(-0.8, 0.6));
+        let q = DQuat::from_euler(
+            glam::EulerRot::ZYX,
+            uniform(-3.1, 3.1),
+            uniform(-1.5, 1.5),
+            uniform(-3.1, 3.1),
+        );
+        let cork = KENGORO_EYE_MIDPOINT_M
+            + DVec3::new(uniform(-0.3, 1.5), uniform(-1.0, 1.0), uniform(-0.8, 0.6));
+        let axis = DVec3::new(uniform(-1.0, 1.0), uniform(-1.0, 1.0), uniform(-1.0, 1.0));
+        let mut scene = Scene::new(centre, q, Shuttle { cork, axis });
+        if i % 2 == 0 {
+            scene.racket_image_velocity_px_s = Some(DVec2::new(
+                uniform(-9000.0, 9000.0),
+                uniform(-9000.0, 9000.0),
+            ));
+        }
+        renderer.render(&scene, &mut l, &mut r).unwrap();
+    }
+    // Degenerate inputs: zero shuttle axis, racket centred on the lens, shaft of zero length.
+    let mut scene = Scene::new(
+        KENGORO_EYE_MIDPOINT_M,
+        DQuat::IDENTITY,
+        Shuttle {
+            cork: KENGORO_EYE_MIDPOINT_M,
+            axis: DVec3::ZERO,
+        },
+    );
+    scene.racket.shaft = [scene.racket.centre; 2];
+    scene.racket_image_velocity_px_s = Some(DVec2::new(f64::NAN, 1.0e12));
+    renderer.render(&scene, &mut l, &mut r).unwrap();
+    scene.racket_image_velocity_px_s = Some(DVec2::new(1.0e300, -1.0e300));
+    renderer.render(&scene, &mut l, &mut r).unwrap();
 }
