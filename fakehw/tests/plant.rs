@@ -649,8 +649,8 @@ fn track(model: &Robot, config: &PlantConfig) -> Tracking {
         }
         // The plant is now 1 ms further on: compare with the reference of that instant.
         let want = q_ref(t + 1e-3);
-        for j in 0..n {
-            let e = plant.q()[j] - want[j];
+        for (j, (q, w)) in plant.q().iter().zip(&want).enumerate() {
+            let e = q - w;
             out.rms_all += e * e;
             if j == SHOULDER_FLEXION || j == ELBOW {
                 out.rms_moving += e * e;
@@ -661,10 +661,9 @@ fn track(model: &Robot, config: &PlantConfig) -> Tracking {
             lo[k] = lo[k].min(plant.q()[j]);
             hi[k] = hi[k].max(plant.q()[j]);
         }
-        for i in 0..m {
-            let tt = plant.true_tension()[i];
+        for (i, (&tt, role)) in plant.true_tension().iter().zip(&roles).enumerate() {
             out.peak[i] = out.peak[i].max(tt);
-            if roles[i].is_antagonist() {
+            if role.is_antagonist() {
                 out.peak_antagonist[i] = out.peak_antagonist[i].max(tt);
             }
         }

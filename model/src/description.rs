@@ -11,36 +11,9 @@ use glam::DVec3;
 use myoflow_schema::{MAX_JOINTS, MAX_MUSCLES};
 use serde::Deserialize;
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-/// A description file could not be used.
-#[derive(Debug, thiserror::Error)]
-pub enum DescriptionError {
-    #[error("{file}: cannot read: {source}")]
-    Io {
-        file: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("{file}: {message}")]
-    Parse { file: PathBuf, message: String },
-    #[error("{file}: {item}: {problem}")]
-    Invalid {
-        file: PathBuf,
-        item: String,
-        problem: String,
-    },
-}
-
-impl DescriptionError {
-    /// The item the error is about (`link 'hand'`, `muscle 'biceps'`…), if any.
-    pub fn item(&self) -> Option<&str> {
-        match self {
-            DescriptionError::Invalid { item, .. } => Some(item),
-            _ => None,
-        }
-    }
-}
+pub use crate::file_error::FileError as DescriptionError;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]

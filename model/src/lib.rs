@@ -7,6 +7,7 @@
 
 pub mod description;
 pub mod estimation;
+mod file_error;
 pub mod ik;
 pub mod kinematics;
 pub mod laws;
@@ -16,6 +17,7 @@ mod robot;
 
 pub use description::DescriptionError;
 pub use estimation::{EstimateReport, EstimatorParams, JointEstimator};
+pub use file_error::FileError;
 pub use kinematics::Kinematics;
 pub use motion::{Motion, MotionError};
 pub use robot::{Joint, Link, Marker, Muscle, Racket, Robot, ViaPoint};

@@ -20,26 +20,9 @@
 
 use crate::robot::Robot;
 use serde::Deserialize;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-/// A motion file could not be used.
-#[derive(Debug, thiserror::Error)]
-pub enum MotionError {
-    #[error("{file}: cannot read: {source}")]
-    Io {
-        file: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("{file}: {message}")]
-    Parse { file: PathBuf, message: String },
-    #[error("{file}: {item}: {problem}")]
-    Invalid {
-        file: PathBuf,
-        item: String,
-        problem: String,
-    },
-}
+pub use crate::file_error::FileError as MotionError;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -122,11 +122,25 @@ pub fn run(cmd: SimCommand) -> Result<()> {
                     })
                 );
             } else {
-                println!("{} s of {} on the fake arm (seed {seed}):", r.duration_s, motion.display());
-                println!("  {}", if r.hit { "HIT".to_owned() } else { format!("miss by {:.3} m", r.miss_distance_m) });
+                println!(
+                    "{} s of {} on the fake arm (seed {seed}):",
+                    r.duration_s,
+                    motion.display()
+                );
+                println!(
+                    "  {}",
+                    if r.hit {
+                        "HIT".to_owned()
+                    } else {
+                        format!("miss by {:.3} m", r.miss_distance_m)
+                    }
+                );
                 println!(
                     "  peak tension {:.1} N, antagonist peak {:.1} N (mean {:.1} N), agonist mean {:.1} N",
-                    r.peak_tension_n, r.antagonist_peak_tension_n, r.antagonist_mean_tension_n, r.agonist_mean_tension_n
+                    r.peak_tension_n,
+                    r.antagonist_peak_tension_n,
+                    r.antagonist_mean_tension_n,
+                    r.agonist_mean_tension_n
                 );
                 println!(
                     "  tracking: joints {:.4} rad RMS, racket face {:.4} m RMS; state hash {}",
@@ -159,13 +173,17 @@ pub fn run(cmd: SimCommand) -> Result<()> {
             let n = renderer.image_bytes();
             let (mut left, mut right) = (vec![0u8; n], vec![0u8; n]);
             renderer.render(&scene, &mut left, &mut right)?;
-            std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+            std::fs::create_dir_all(&out)
+                .with_context(|| format!("cannot create {}", out.display()))?;
             let (w, h) = (calib.image_width, calib.image_height);
             write_png(&out.join("left.png"), &left, w, h)?;
             write_png(&out.join("right.png"), &right, w, h)?;
             calib.save(&out.join("calibration.yaml"))?;
-            std::fs::write(out.join("truth.json"), serde_json::to_string_pretty(&truth)? + "\n")
-                .with_context(|| format!("cannot write {}", out.join("truth.json").display()))?;
+            std::fs::write(
+                out.join("truth.json"),
+                serde_json::to_string_pretty(&truth)? + "\n",
+            )
+            .with_context(|| format!("cannot write {}", out.join("truth.json").display()))?;
             println!(
                 "wrote left.png, right.png, calibration.yaml, truth.json to {} (t = {:.3} s)",
                 out.display(),

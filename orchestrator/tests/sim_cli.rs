@@ -17,9 +17,21 @@ fn myoflow(args: &[&str]) -> std::process::Output {
 
 fn track(seed: &str) -> serde_json::Value {
     let out = myoflow(&[
-        "sim", "track", "--motion", "config/motions/forehand.toml", "--duration", "1.5", "--seed", seed, "--json",
+        "sim",
+        "track",
+        "--motion",
+        "config/motions/forehand.toml",
+        "--duration",
+        "1.5",
+        "--seed",
+        seed,
+        "--json",
     ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
@@ -28,7 +40,11 @@ fn track_is_deterministic_per_seed_and_reports_the_outcome() {
     let (a, b, c) = (track("3"), track("3"), track("4"));
     assert_eq!(a, b);
     assert_ne!(a["state_hash"], c["state_hash"]);
-    for key in ["peak_tension_N", "antagonist_peak_tension_N", "miss_distance_m"] {
+    for key in [
+        "peak_tension_N",
+        "antagonist_peak_tension_N",
+        "miss_distance_m",
+    ] {
         assert!(a[key].as_f64().unwrap().is_finite(), "{key}");
     }
     assert!(a["hit"].is_boolean());
@@ -37,8 +53,21 @@ fn track_is_deterministic_per_seed_and_reports_the_outcome() {
 #[test]
 fn snapshot_writes_images_calibration_and_truth() {
     let dir = std::env::temp_dir().join(format!("myoflow-snapshot-{}", std::process::id()));
-    let out = myoflow(&["sim", "snapshot", "--at", "1.0", "--out", dir.to_str().unwrap(), "--seed", "2"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = myoflow(&[
+        "sim",
+        "snapshot",
+        "--at",
+        "1.0",
+        "--out",
+        dir.to_str().unwrap(),
+        "--seed",
+        "2",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     for f in ["left.png", "right.png", "calibration.yaml"] {
         assert!(std::fs::metadata(dir.join(f)).unwrap().len() > 1000, "{f}");
     }
@@ -53,7 +82,14 @@ fn snapshot_writes_images_calibration_and_truth() {
 
 #[test]
 fn a_bad_motion_is_an_input_error() {
-    let out = myoflow(&["sim", "track", "--motion", "config/robots/kengoro-right-arm.toml", "--duration", "1"]);
+    let out = myoflow(&[
+        "sim",
+        "track",
+        "--motion",
+        "config/robots/kengoro-right-arm.toml",
+        "--duration",
+        "1",
+    ]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("kengoro-right-arm.toml"));
 }

@@ -248,17 +248,16 @@ impl Cholesky {
     pub fn solve_in_place(&self, b: &mut [f64]) {
         let n = self.n;
         for i in 0..n {
-            let mut s = b[i];
-            for k in 0..i {
-                s -= self.l[i * n + k] * b[k];
-            }
+            let row = &self.l[i * n..i * n + i];
+            let s = b[i] - row.iter().zip(&b[..i]).map(|(l, x)| l * x).sum::<f64>();
             b[i] = s / self.l[i * n + i];
         }
         for i in (0..n).rev() {
-            let mut s = b[i];
-            for k in i + 1..n {
-                s -= self.l[k * n + i] * b[k];
-            }
+            let s = b[i]
+                - (i + 1..n)
+                    .zip(&b[i + 1..n])
+                    .map(|(k, x)| self.l[k * n + i] * x)
+                    .sum::<f64>();
             b[i] = s / self.l[i * n + i];
         }
     }

@@ -232,7 +232,7 @@ impl Plant {
         const ITEM: &str = "Plant::settle_held";
         check_len(ITEM, "model.joints", model.dof(), self.q.len())?;
         check_len(ITEM, "model.muscles", model.muscle_count(), self.wire.len())?;
-        if !(duration_s.is_finite() && duration_s >= 0.0 && duration_s <= 600.0) {
+        if !(0.0..=600.0).contains(&duration_s) {
             return Err(PlantError::InvalidConfig {
                 item: format!("{ITEM}: duration_s"),
                 problem: format!("must be within [0, 600] s, got {duration_s}"),
