@@ -106,7 +106,7 @@ impl Tracker {
         let (n, m) = (model.dof(), model.muscle_count());
         let mut q_ref = vec![0.0; n];
         motion.sample(0.0, &mut q_ref);
-        plant.settle_at(&q_ref)?;
+        plant.settle_held(&model, &q_ref, 3.0)?;
         let mut kin = Kinematics::new(&model);
         kin.update(&model, &q_ref);
         let mut l_ref = vec![0.0; m];
@@ -141,14 +141,30 @@ impl Tracker {
         self.kin.muscle_lengths(&self.model, &mut self.l_ref);
         if self.cycle > 0 {
             // Shape errors cannot happen: every buffer is sized for the model's muscles.
-            let _ = classify(&self.l_ref_prev, &self.l_ref, CONTROL_PERIOD_S, 1e-4, &mut self.roles);
+            let _ = classify(
+                &self.l_ref_prev,
+                &self.l_ref,
+                CONTROL_PERIOD_S,
+                1e-4,
+                &mut self.roles,
+            );
         }
-        self.plant.read_sensors(&mut self.length, &mut self.tension)?;
-        let _ = target_tensions(&self.k, &self.length, &self.l_ref, &self.offset, &mut self.target);
+        self.plant
+            .read_sensors(&mut self.length, &mut self.tension)?;
+        let _ = target_tensions(
+            &self.k,
+            &self.length,
+            &self.l_ref,
+            &self.offset,
+            &mut self.target,
+        );
         let _ = clamp_tensions(&mut self.target, &self.t_max);
         self.plant.set_targets(&self.target)?;
         self.plant.step();
-        let (rot, face) = self.plant.kinematics().racket_face_frame(self.plant.true_robot());
+        let (rot, face) = self
+            .plant
+            .kinematics()
+            .racket_face_frame(self.plant.true_robot());
         let semi = self.plant.true_robot().racket.face_semi_axes;
         let mut rf = RacketFace::new(face, DQuat::from_mat3(&rot));
         rf.semi_axes_m = glam::DVec2::from_array(semi);

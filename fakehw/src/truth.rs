@@ -58,7 +58,11 @@ impl GroundTruth {
         let r = &robot.racket;
         let rim_bottom = face - rot.col(0) * r.face_semi_axes[0];
         let v = world.shuttle_velocity_m_s();
-        let axis = if v.length() > 0.5 { -v.normalize() } else { DVec3::Z };
+        let axis = if v.length() > 0.5 {
+            -v.normalize()
+        } else {
+            DVec3::Z
+        };
         Scene {
             racket: SceneRacket {
                 centre: face,

@@ -1,11 +1,10 @@
 //! The plant's tuning, read from the fake-hardware TOML (every field optional).
 //!
 //! Defaults are chosen so that the paper's Eq. 2 at 1 kHz, closed around this plant, is
-//! stable and tracks: the tension loop settles in a few ms (well inside one Eq. 2 period
-//! of 1 ms times the loop's few-cycle response), the elastic element is several times
-//! stiffer than Eq. 2's k so that k decides the joint stiffness, and the path errors are
-//! large enough that the antagonists' internal force clearly exceeds the paper's 1 kgf
-//! threshold (DOMAIN.md, "Why the errors exist").
+//! stable and tracks: the boards' tension loop settles in ~1.5 ms, the elastic element is
+//! several times stiffer than Eq. 2's k so that k decides the joint stiffness, and the
+//! path errors are large enough that the antagonists' internal force clearly exceeds the
+//! paper's 1 kgf threshold (DOMAIN.md, "Why the errors exist").
 
 use serde::Deserialize;
 
