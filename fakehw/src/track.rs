@@ -36,6 +36,9 @@ pub struct TrackReport {
     pub peak_tension_n: f64,
     /// Largest measured tension of a muscle while it was an antagonist, N.
     pub antagonist_peak_tension_n: f64,
+    /// The muscle that reached the antagonist peak, and when, s.
+    pub antagonist_peak_muscle: String,
+    pub antagonist_peak_time_s: f64,
     /// Mean measured tension of muscles while antagonists, N.
     pub antagonist_mean_tension_n: f64,
     /// Mean measured tension of muscles while agonists, N.
@@ -76,6 +79,7 @@ pub struct Tracker {
 struct Stats {
     peak: f64,
     antagonist_peak: f64,
+    antagonist_peak_at: (usize, u64),
     antagonist_sum: f64,
     antagonist_n: u64,
     agonist_sum: f64,
@@ -180,7 +184,10 @@ impl Tracker {
             s.peak = s.peak.max(t);
             match self.roles[i] {
                 Role::Antagonist => {
-                    s.antagonist_peak = s.antagonist_peak.max(t);
+                    if t > s.antagonist_peak {
+                        s.antagonist_peak = t;
+                        s.antagonist_peak_at = (i, self.cycle);
+                    }
                     s.antagonist_sum += t;
                     s.antagonist_n += 1;
                 }
@@ -240,6 +247,8 @@ impl Tracker {
             state_hash: format!("{:016x}", h.finish()),
             peak_tension_n: s.peak,
             antagonist_peak_tension_n: s.antagonist_peak,
+            antagonist_peak_muscle: self.model.muscles[s.antagonist_peak_at.0].name.clone(),
+            antagonist_peak_time_s: s.antagonist_peak_at.1 as f64 * CONTROL_PERIOD_S,
             antagonist_mean_tension_n: mean(s.antagonist_sum, s.antagonist_n),
             agonist_mean_tension_n: mean(s.agonist_sum, s.agonist_n),
             hit: outcome.hit.is_some(),

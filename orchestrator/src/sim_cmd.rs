@@ -112,6 +112,8 @@ pub fn run(cmd: SimCommand) -> Result<()> {
                         "state_hash": r.state_hash,
                         "peak_tension_N": r.peak_tension_n,
                         "antagonist_peak_tension_N": r.antagonist_peak_tension_n,
+                        "antagonist_peak_muscle": r.antagonist_peak_muscle,
+                        "antagonist_peak_time_s": r.antagonist_peak_time_s,
                         "antagonist_mean_tension_N": r.antagonist_mean_tension_n,
                         "agonist_mean_tension_N": r.agonist_mean_tension_n,
                         "hit": r.hit,
