@@ -16,6 +16,11 @@ pub struct MuscleRef {
     pub count: u32,
     /// Cycle index within the motion (0 at its start).
     pub cycle: u64,
+    /// Bit i set: muscle i is an antagonist at this cycle (the uncorrected model reference
+    /// lengthens it), else an agonist; classified once, by the converter, for everyone.
+    pub antagonist_mask: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
     /// Reference muscle (wire) length L_ref, m, corrections included.
     pub length_ref_m: [f64; MAX_MUSCLES],
 }
@@ -60,6 +65,12 @@ pub struct MuscleState {
     pub trial: u32,
     /// Number of valid entries in the arrays.
     pub count: u32,
+    /// Motion cycle of the reference in use (copied from its `MuscleRef`).
+    pub cycle: u64,
+    /// Roles at that cycle (copied from its `MuscleRef`): bit i set = antagonist.
+    pub antagonist_mask: u32,
+    /// Non-zero while the motor driver's watchdog holds or ramps.
+    pub watchdog: u32,
     /// Measured muscle length L, m.
     pub length_m: [f64; MAX_MUSCLES],
     /// Measured tension T, N.
@@ -86,6 +97,8 @@ impl MuscleRef {
             trial: 0,
             count: 0,
             cycle: 0,
+            antagonist_mask: 0,
+            reserved: 0,
             length_ref_m: [0.0; MAX_MUSCLES],
         }
     }
@@ -123,6 +136,9 @@ impl MuscleState {
             header: Header::ZERO,
             trial: 0,
             count: 0,
+            cycle: 0,
+            antagonist_mask: 0,
+            watchdog: 0,
             length_m: [0.0; MAX_MUSCLES],
             tension_n: [0.0; MAX_MUSCLES],
             target_tension_n: [0.0; MAX_MUSCLES],
@@ -131,3 +147,6 @@ impl MuscleState {
 }
 
 zeroed_default!(MuscleRef, MotorCommand, SensorReading, MuscleState);
+
+// The role masks carry one bit per muscle.
+const _: () = assert!(MAX_MUSCLES <= 32);

@@ -15,8 +15,12 @@ pub struct WorldState {
     pub sim_time_ns: u64,
     /// Number of valid entries in `joint_angles_rad`.
     pub joint_count: u32,
-    /// Non-zero once the racket has hit the shuttle.
+    /// Non-zero once the racket has hit the shuttle in the current trial.
     pub hit: u32,
+    /// AR marker id on the racket.
+    pub marker_id: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
     /// True joint angles of the plant, rad.
     pub joint_angles_rad: [f64; MAX_JOINTS],
     /// Racket face centre in the base frame, m.
@@ -24,6 +28,8 @@ pub struct WorldState {
     /// Racket face orientation as a unit quaternion (x, y, z, w), face frame to base frame;
     /// the face frame's z axis is the face normal.
     pub racket_face_quat: [f64; 4],
+    /// Racket grip point (end of the shaft) in the base frame, m.
+    pub racket_grip_m: [f64; 3],
     /// AR marker corners in the base frame, m, in OpenCV's order (top-left, top-right,
     /// bottom-right, bottom-left as seen looking at the marker).
     pub marker_corners_m: [[f64; 3]; 4],
