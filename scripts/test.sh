@@ -3,4 +3,6 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
+# The pipeline tests start the stage binaries, which `cargo test` alone does not always build.
+cargo build --workspace --bins --locked
 cargo test --workspace --locked "$@"

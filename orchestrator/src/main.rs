@@ -1,6 +1,8 @@
 //! `myoflow`: the command line of the pipeline (and, in later issues, its supervisor).
 
 mod model_cmd;
+mod pipeline;
+mod run_cmd;
 mod sim_cmd;
 
 use clap::{Parser, Subcommand};
@@ -22,6 +24,8 @@ enum Command {
     /// Inspect and export a robot description.
     #[command(subcommand)]
     Model(model_cmd::ModelCommand),
+    /// Start every stage of a pipeline as its own process, stop them, summarise.
+    Run(run_cmd::RunArgs),
     /// The fake hardware on its own: camera snapshots, motion tracking.
     #[command(subcommand)]
     Sim(sim_cmd::SimCommand),
@@ -44,6 +48,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Model(cmd) => model_cmd::run(cmd),
         Command::Sim(cmd) => sim_cmd::run(cmd),
+        Command::Run(args) => run_cmd::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

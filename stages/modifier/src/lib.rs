@@ -1,1 +1,35 @@
-//! Modifier stage: antagonist (Eq. 1) and agonist (Eqs. 3-5) corrections per motion (built by the stages issue).
+//! Modifier stage: learns, from one trial of the motion, the corrections the converter
+//! plays in the next one (paper, section II).
+//!
+//! - **Antagonist modifier** (Eq. 1): every muscle's measured tension is recorded per cycle
+//!   of the motion, indexed by the cycle the motor driver reports (so a dropped or repeated
+//!   sample neither shifts nor stretches the record), with the roles the converter
+//!   classified for that cycle. At the end of the motion the laws' recorder turns it into
+//!   `C max(T - T_threshold, 0)` on antagonists and smooths it; the result is added to the
+//!   corrections of the earlier trials (configurable).
+//! - **Agonist modifier** (Eqs. 3-4): vision's timestamped racket and shuttle positions are
+//!   kept; at the end of the motion the racket position at the *planned* hit time (motion
+//!   start + `hit_time_s`) is interpolated linearly in time between the two valid
+//!   observations around it, the shuttle position is the mean of the valid observations
+//!   in a window before it, and `theta_diff = J# (P_shuttle - P_racket)` with J the model's
+//!   racket Jacobian at the planned hit pose; accumulated over trials (configurable).
+//!   Eq. (5), `G(theta_hat) theta_diff` on agonists, is the converter's, because theta_hat
+//!   changes every cycle.
+//!
+//! Only what the stage is given is used: muscle states, motion events and vision targets.
+//! The core reads no clock, does no I/O, and after [`Modifier::new`] allocates only at the
+//! end of a motion (the smoothed trajectory, once per trial).
+
+mod error;
+mod modifier;
+mod params;
+mod report;
+mod vision;
+
+pub use error::ModifierError;
+pub use modifier::{Ignored, Modifier};
+pub use params::ModifierParams;
+pub use report::{
+    AgonistEstimate, AgonistOutcome, AgonistSkip, AntagonistOutcome, AntagonistSkip, FinishCause,
+    StartSource, TrialReport,
+};

@@ -1,1 +1,34 @@
-//! Triangulation stage: ArUco racket and shuttle detection in both images, stereo triangulation (built by the stages issue).
+//! Triangulation stage: the racket's ArUco marker and the shuttle's cork found in both eye
+//! images, triangulated into the robot's base frame.
+//!
+//! The pure core is [`Triangulator`]: built once from the stereo calibration file
+//! ([`StereoRig`]), the racket geometry of the robot description ([`RacketGeometry`]) and
+//! [`TriangulatorParams`]; then [`Triangulator::step`] turns one stereo frame (the camera's
+//! loaned sample, read in place) into [`myoflow_schema::Targets`]. No clock, no I/O, no
+//! allocation per frame beyond what OpenCV's detector does internally.
+//!
+//! Per frame: the marker (only the configured id) is searched in a window around its
+//! predicted position in each image, else along the epipolar band of where the other image
+//! saw it, else (lost in both) in one whole image; the cork likewise by an HSV threshold and
+//! its centroid. Matched left/right pixels are undistorted, checked against the epipolar
+//! constraint (Sampson distance) and triangulated (DLT). For the racket the marker square
+//! is fitted to its four corners (Kabsch), refined on the stereo reprojection error from
+//! both planar solutions, and the face centre placed at its offset in the marker frame.
+//!
+//! The face centre sits 0.2 m from a 5 cm marker, so small orientation errors grow tenfold
+//! there; a racket observation is only valid when the marker's edges are sharp (motion blur
+//! shifts corners), the pose is unambiguous and its expected error at the face centre is
+//! small. Otherwise it is "not seen" rather than a confident wrong position.
+
+mod calibration;
+pub mod geometry;
+mod marker;
+mod racket;
+mod search;
+mod shuttle;
+mod triangulator;
+
+pub use calibration::{CalibrationError, Camera, StereoRig};
+pub use racket::{RacketError, RacketGeometry};
+pub use search::Search;
+pub use triangulator::{StepReport, TriangulationError, Triangulator, TriangulatorParams};

@@ -1,0 +1,93 @@
+//! The converter process: plays the motion at 1 kHz trial after trial, turns joint
+//! references into muscle-length references with the model and the modifier's corrections.
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use myoflow_converter::{Converter, ConverterParams};
+use myoflow_model::{Motion, Robot};
+use myoflow_runtime::{Keep, Schedule, Stage, StageArgs, print_summary};
+use myoflow_schema::{CorrectionsHeader, MotionEvent, MuscleRef, MuscleState, Service};
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(about = "Joint-muscle converter: motion -> reference muscle lengths")]
+struct Args {
+    #[command(flatten)]
+    stage: StageArgs,
+    #[arg(long)]
+    robot: PathBuf,
+    #[arg(long)]
+    motion: PathBuf,
+    /// Trials to play (0: repeat forever).
+    #[arg(long, default_value_t = 1)]
+    trials: u32,
+    /// Hold the first pose this long before the first trial, ms.
+    #[arg(long, default_value_t = 500)]
+    lead_in_ms: u64,
+    /// Pause between trials, ms.
+    #[arg(long, default_value_t = 1000)]
+    pause_ms: u64,
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    let robot = Robot::load(&args.robot)?;
+    let motion = Motion::load(&args.motion, &robot)?;
+    let mut converter = Converter::new(
+        &robot,
+        &motion,
+        ConverterParams {
+            trials: args.trials,
+            lead_in_cycles: args.lead_in_ms,
+            pause_cycles: args.pause_ms,
+            ..ConverterParams::default()
+        },
+    )?;
+    let config = args.stage.config(
+        "converter",
+        Schedule::Periodic {
+            period: Duration::from_millis(1),
+        },
+    )?;
+    let mut stage = Stage::new(config).context("starting the stage")?;
+    let mut states = stage.subscriber::<MuscleState>(Service::MuscleState, Keep::Latest)?;
+    let corrections =
+        stage.slice_subscriber::<f64, CorrectionsHeader>(Service::Corrections, Keep::All(4))?;
+    let refs = stage.publisher::<MuscleRef>(Service::MuscleRef)?;
+    let events = stage.publisher::<MotionEvent>(Service::MotionEvent)?;
+    let (mut seq, mut event_seq) = (0u64, 0u64);
+    while let Some(wake) = stage.wait()? {
+        let Some(tick) = wake.tick else { continue };
+        while let Some(c) = corrections.take()? {
+            match converter.apply_corrections(c.header(), c.payload()) {
+                Ok(d) => eprintln!("converter: corrections {d:?}"),
+                Err(e) => eprintln!("converter: corrections rejected: {e}"),
+            }
+        }
+        states.refresh()?;
+        let mut r = refs.loan()?;
+        let out = converter.step(wake.now_ns, states.last(), &mut r);
+        seq += 1;
+        r.header.tick = tick.index;
+        r.header.seq = seq;
+        r.header.publish_ns = wake.now_ns;
+        r.send()?;
+        if let Some(mut e) = out.event {
+            event_seq += 1;
+            e.header.tick = tick.index;
+            e.header.seq = event_seq;
+            e.header.publish_ns = wake.now_ns;
+            events.publish(&e)?;
+        }
+    }
+    print_summary(
+        &stage,
+        &format!(
+            "{{\"agonist_failures\":{},\"phase\":\"{:?}\"}}",
+            converter.agonist_failures(),
+            converter.phase()
+        ),
+    );
+    Ok(())
+}

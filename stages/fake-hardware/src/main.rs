@@ -1,0 +1,79 @@
+//! The fake-hardware process: the plant and the world at 1 kHz, driven by the motor
+//! driver's commands over iceoryx2; sensor readings back to the driver, world state to the
+//! fake camera. On exit it prints the trial outcomes in its summary line.
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use myoflow_fake_hardware::{FakeHardware, SceneFile};
+use myoflow_model::{Motion, Robot};
+use myoflow_runtime::{Keep, Schedule, Stage, StageArgs, print_summary};
+use myoflow_schema::{Header, MotionEvent, MotorCommand, SensorReading, Service, WorldState};
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(about = "Fake hardware: simulated arm and badminton world over iceoryx2")]
+struct Args {
+    #[command(flatten)]
+    stage: StageArgs,
+    #[arg(long)]
+    robot: PathBuf,
+    #[arg(long)]
+    scene: PathBuf,
+    /// The motion whose first pose the arm starts settled at.
+    #[arg(long)]
+    motion: PathBuf,
+    /// Sensor-noise seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    let robot = Robot::load(&args.robot)?;
+    let motion = Motion::load(&args.motion, &robot)?;
+    let scene = SceneFile::load(&args.scene)?;
+    let config = args.stage.config(
+        "fake-hardware",
+        Schedule::Periodic {
+            period: Duration::from_millis(1),
+        },
+    )?;
+    // The stage first: it installs the SIGTERM handling before the slow settling.
+    let mut stage = Stage::new(config).context("starting the stage")?;
+    let mut hw = FakeHardware::new(robot.clone(), scene, args.seed)?;
+    let mut q0 = vec![0.0; robot.dof()];
+    motion.sample(0.0, &mut q0);
+    hw.settle_at(&q0)?;
+    let mut commands = stage.subscriber::<MotorCommand>(Service::MotorCommand, Keep::Latest)?;
+    let events = stage.subscriber::<MotionEvent>(Service::MotionEvent, Keep::All(16))?;
+    let sensors = stage.publisher::<SensorReading>(Service::SensorReading)?;
+    let world = stage.publisher::<WorldState>(Service::WorldState)?;
+    let mut seq = 0u64;
+    while let Some(wake) = stage.wait()? {
+        let Some(tick) = wake.tick else { continue };
+        while let Some(e) = events.take()? {
+            hw.on_motion_event(&e);
+        }
+        commands.refresh()?;
+        let mut s = sensors.loan()?;
+        let mut w = world.loan()?;
+        if let Err(e) = hw.step(wake.now_ns, commands.last(), &mut s, &mut w) {
+            eprintln!("fake hardware: {e}");
+        }
+        seq += 1;
+        for h in [&mut s.header, &mut w.header] {
+            *h = Header {
+                tick: tick.index,
+                seq,
+                publish_ns: wake.now_ns,
+                trace: h.trace,
+            };
+        }
+        s.send()?;
+        w.send()?;
+    }
+    let outcomes = serde_json::to_string(hw.outcomes())?;
+    print_summary(&stage, &format!("{{\"trials\":{outcomes}}}"));
+    Ok(())
+}

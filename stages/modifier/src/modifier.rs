@@ -1,0 +1,554 @@
+//! Recording a trial and turning it into the next trial's corrections.
+
+use glam::DVec3;
+use myoflow_model::laws::{
+    AntagonistRecorder, CorrectionTrajectory, Role, position_error, theta_diff,
+};
+use myoflow_model::{Kinematics, Motion, Robot};
+use myoflow_schema::{
+    CorrectionsHeader, MAX_JOINTS, MAX_MUSCLES, MotionEvent, MotionEventKind, MuscleState, Targets,
+    Trace,
+};
+use nalgebra::DMatrix;
+
+use crate::error::ModifierError;
+use crate::params::ModifierParams;
+use crate::report::{
+    AgonistEstimate, AgonistOutcome, AgonistSkip, AntagonistOutcome, AntagonistSkip, FinishCause,
+    StartSource, TrialReport,
+};
+use crate::vision::VisionLog;
+
+/// Longest motion the modifier records, cycles (5 min at 1 kHz), as the converter.
+const MAX_MOTION_CYCLES: usize = 300_000;
+
+/// The open trial's record, indexed by cycle.
+#[derive(Debug, Clone)]
+struct Recording {
+    /// Trial being recorded; 0 = none open.
+    trial: u32,
+    /// Measured tension, N, cycle-major.
+    tension_n: Vec<f64>,
+    /// Antagonist mask per cycle, as the driver reported it.
+    masks: Vec<u32>,
+    have: Vec<bool>,
+    recorded: u64,
+    repeats: u64,
+    start_ns: Option<u64>,
+    start_source: StartSource,
+    /// Publish time of the ENDED event, once seen.
+    ended_ns: Option<u64>,
+    /// The newest muscle state belonged to another trial than this one.
+    driver_elsewhere: bool,
+}
+
+impl Recording {
+    fn new(cycles: usize, muscles: usize) -> Self {
+        Self {
+            trial: 0,
+            tension_n: vec![0.0; cycles * muscles],
+            masks: vec![0; cycles],
+            have: vec![false; cycles],
+            recorded: 0,
+            repeats: 0,
+            start_ns: None,
+            start_source: StartSource::Unknown,
+            ended_ns: None,
+            driver_elsewhere: false,
+        }
+    }
+
+    fn open(&mut self, trial: u32) {
+        self.trial = trial;
+        self.have.fill(false);
+        self.recorded = 0;
+        self.repeats = 0;
+        self.start_ns = None;
+        self.start_source = StartSource::Unknown;
+        self.ended_ns = None;
+        self.driver_elsewhere = false;
+    }
+}
+
+/// Counters of inputs the modifier did not use, for the stage's statistics.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Ignored {
+    /// Muscle states outside a trial, during the driver's watchdog, of a finished or older
+    /// trial, with the wrong count, or past the motion's last cycle.
+    pub states: u64,
+    /// Targets with neither a valid racket nor a valid shuttle.
+    pub targets: u64,
+    /// Events of finished or older trials, or of an unknown kind.
+    pub events: u64,
+    /// Trials that started recording but never ended (the next one began first).
+    pub aborted_trials: u64,
+}
+
+/// The modifier for one robot and one motion. See the crate documentation.
+#[derive(Debug, Clone)]
+pub struct Modifier {
+    params: ModifierParams,
+    muscles: usize,
+    joints: usize,
+    cycles: usize,
+    /// Planned hit time from the motion start, ns.
+    hit_offset_ns: Option<u64>,
+    /// The model's racket Jacobian at the planned hit pose, 3 x joints, m/rad.
+    j_hit: DMatrix<f64>,
+    rec: Recording,
+    recorder: AntagonistRecorder,
+    roles: Vec<Role>,
+    vision: VisionLog,
+    antagonist_total: CorrectionTrajectory,
+    theta_total: [f64; MAX_JOINTS],
+    theta_valid: bool,
+    agonist_trace: Trace,
+    last_done: u32,
+    ignored: Ignored,
+}
+
+impl Modifier {
+    /// Checks the configuration against the robot and motion and allocates every buffer:
+    /// the per-cycle record, the laws' recorder, the vision ring and the totals.
+    pub fn new(
+        robot: &Robot,
+        motion: &Motion,
+        params: ModifierParams,
+    ) -> Result<Self, ModifierError> {
+        let (m, n) = (robot.muscle_count(), robot.dof());
+        if m == 0 || m > MAX_MUSCLES || n == 0 || n > MAX_JOINTS {
+            return Err(ModifierError::RobotTooLarge {
+                robot: robot.name.clone(),
+                muscles: m,
+                joints: n,
+                max_muscles: MAX_MUSCLES,
+                max_joints: MAX_JOINTS,
+            });
+        }
+        if motion.dof() != n {
+            return Err(ModifierError::JointMismatch {
+                motion: motion.name.clone(),
+                robot: robot.name.clone(),
+                got: motion.dof(),
+                want: n,
+            });
+        }
+        let param = |param: &'static str, problem: String| ModifierError::Param { param, problem };
+        if params.period_ns == 0 {
+            return Err(param("period_ns", "must be > 0 ns".into()));
+        }
+        if !(0.0..=1.0).contains(&params.min_recorded_fraction) {
+            return Err(param(
+                "min_recorded_fraction",
+                format!(
+                    "must be within [0, 1], got {}",
+                    params.min_recorded_fraction
+                ),
+            ));
+        }
+        if params.vision_capacity < 2 {
+            return Err(param(
+                "vision_capacity",
+                format!("must be >= 2, got {}", params.vision_capacity),
+            ));
+        }
+        params.antagonist.validate()?;
+        params.agonist.validate(n)?;
+        let cycles_u64 = motion.cycles(params.period_ns as f64 / 1e9);
+        if !(2..=MAX_MOTION_CYCLES as u64).contains(&cycles_u64) {
+            return Err(ModifierError::MotionLength {
+                motion: motion.name.clone(),
+                cycles: cycles_u64,
+                period_ns: params.period_ns,
+                max: MAX_MOTION_CYCLES,
+            });
+        }
+        let cycles = cycles_u64 as usize;
+        let mut j_hit = DMatrix::zeros(3, n);
+        if let Some(h) = motion.hit_time_s {
+            let mut q = vec![0.0; n];
+            motion.sample(h, &mut q);
+            let mut kin = Kinematics::new(robot);
+            kin.update(robot, &q);
+            kin.racket_jacobian(robot, &mut j_hit);
+        }
+        Ok(Self {
+            hit_offset_ns: motion.hit_time_s.map(|h| (h * 1e9).round() as u64),
+            j_hit,
+            rec: Recording::new(cycles, m),
+            recorder: AntagonistRecorder::new(m, cycles, params.antagonist)?,
+            roles: vec![Role::Agonist; m],
+            vision: VisionLog::new(params.vision_capacity),
+            antagonist_total: CorrectionTrajectory::zeros(cycles, m),
+            theta_total: [0.0; MAX_JOINTS],
+            theta_valid: false,
+            agonist_trace: Trace::ZERO,
+            last_done: 0,
+            ignored: Ignored::default(),
+            params,
+            muscles: m,
+            joints: n,
+            cycles,
+        })
+    }
+
+    /// The parameters in use.
+    pub fn params(&self) -> &ModifierParams {
+        &self.params
+    }
+
+    /// Cycles per motion.
+    pub fn cycles(&self) -> u64 {
+        self.cycles as u64
+    }
+
+    /// Length of the corrections payload, values (cycles x muscles).
+    pub fn corrections_len(&self) -> usize {
+        self.cycles * self.muscles
+    }
+
+    /// The trial being recorded, if any.
+    pub fn recording_trial(&self) -> Option<u32> {
+        (self.rec.trial != 0).then_some(self.rec.trial)
+    }
+
+    /// The trial the available corrections are for (the last finished one + 1), if any.
+    pub fn corrections_for_trial(&self) -> Option<u32> {
+        (self.last_done != 0).then_some(self.last_done + 1)
+    }
+
+    /// Accumulated antagonist corrections, m, cycle-major (the payload).
+    pub fn antagonist_total(&self) -> &CorrectionTrajectory {
+        &self.antagonist_total
+    }
+
+    /// Accumulated theta_diff, rad per joint, when there is an agonist correction.
+    pub fn theta_diff_total(&self) -> Option<&[f64]> {
+        self.theta_valid.then_some(&self.theta_total[..self.joints])
+    }
+
+    /// Inputs not used so far.
+    pub fn ignored(&self) -> Ignored {
+        self.ignored
+    }
+
+    /// Records one muscle state under its trial and cycle (a repeated cycle keeps the
+    /// newest sample; a missing one is filled at the end). States outside a trial
+    /// (`trial == 0`), during the driver's watchdog, with the wrong muscle count, of a
+    /// finished or older trial, or past the last cycle are not recorded. Returns the report
+    /// when this state finishes an ended trial. Does not allocate.
+    pub fn on_state(&mut self, s: &MuscleState) -> Option<TrialReport> {
+        let mut report = None;
+        if self.rec.trial != 0 {
+            self.rec.driver_elsewhere = s.trial != self.rec.trial;
+            if self.rec.driver_elsewhere && self.rec.ended_ns.is_some() {
+                report = Some(self.finish(FinishCause::DriverMovedOn));
+            }
+        }
+        let usable = s.trial != 0
+            && s.watchdog == 0
+            && s.count as usize == self.muscles
+            && s.trial > self.last_done
+            && (s.cycle as usize) < self.cycles;
+        if !usable || (self.rec.trial != 0 && s.trial < self.rec.trial) {
+            self.ignored.states += 1;
+            return report;
+        }
+        if s.trial != self.rec.trial {
+            self.open(s.trial);
+        }
+        let (m, c) = (self.muscles, s.cycle as usize);
+        let rec = &mut self.rec;
+        rec.tension_n[c * m..(c + 1) * m].copy_from_slice(&s.tension_n[..m]);
+        rec.masks[c] = s.antagonist_mask;
+        if rec.have[c] {
+            rec.repeats += 1;
+        } else {
+            rec.have[c] = true;
+            rec.recorded += 1;
+        }
+        if rec.start_ns.is_none() {
+            rec.start_ns = Some(
+                s.header
+                    .publish_ns
+                    .saturating_sub(s.cycle.saturating_mul(self.params.period_ns)),
+            );
+            rec.start_source = StartSource::FirstState;
+        }
+        if rec.ended_ns.is_some() && c + 1 == self.cycles {
+            report = Some(self.finish(FinishCause::LastCycle));
+        }
+        report
+    }
+
+    /// Keeps a vision observation (racket and/or shuttle with its capture time).
+    /// Returns whether it held anything valid.
+    pub fn on_targets(&mut self, t: &Targets) -> bool {
+        let kept = self.vision.push(t);
+        if !kept {
+            self.ignored.targets += 1;
+        }
+        kept
+    }
+
+    /// A motion event from the converter. STARTED opens the trial's recording and fixes the
+    /// motion start time (`header.publish_ns`); ENDED finishes it as soon as the state of
+    /// its last cycle is in (or the driver has moved on). Returns the report when this
+    /// event finishes a trial. An event for another motion (cycles or period) is an error.
+    pub fn on_event(&mut self, e: &MotionEvent) -> Result<Option<TrialReport>, ModifierError> {
+        if e.cycles != self.cycles as u64 || e.period_ns != self.params.period_ns {
+            return Err(ModifierError::EventMismatch {
+                trial: e.trial,
+                cycles: e.cycles,
+                period_ns: e.period_ns,
+                want_cycles: self.cycles as u64,
+                want_period_ns: self.params.period_ns,
+            });
+        }
+        let known = e.kind == MotionEventKind::STARTED || e.kind == MotionEventKind::ENDED;
+        if !known || e.trial == 0 || e.trial <= self.last_done || e.trial < self.rec.trial {
+            self.ignored.events += 1;
+            return Ok(None);
+        }
+        let mut report = None;
+        if e.trial != self.rec.trial {
+            if self.rec.trial != 0 && self.rec.ended_ns.is_some() {
+                report = Some(self.finish(FinishCause::NextTrialStarted));
+            }
+            self.open(e.trial);
+        }
+        if e.kind == MotionEventKind::STARTED {
+            self.rec.start_ns = Some(e.header.publish_ns);
+            self.rec.start_source = StartSource::Event;
+        } else {
+            self.rec.ended_ns = Some(e.header.publish_ns);
+            if self.rec.have[self.cycles - 1] {
+                report = Some(self.finish(FinishCause::LastCycle));
+            } else if self.rec.driver_elsewhere {
+                report = Some(self.finish(FinishCause::DriverMovedOn));
+            }
+        }
+        Ok(report)
+    }
+
+    /// Finishes an ended trial whose last state has not come within `end_timeout_ns` of
+    /// its ENDED event. Call it periodically with the pipeline clock.
+    pub fn poll(&mut self, now_ns: u64) -> Option<TrialReport> {
+        let ended = self.rec.ended_ns?;
+        if self.rec.trial != 0 && now_ns >= ended.saturating_add(self.params.end_timeout_ns) {
+            Some(self.finish(FinishCause::Timeout))
+        } else {
+            None
+        }
+    }
+
+    /// Writes the corrections for the next trial: header fields `for_trial`, `muscles`,
+    /// `cycles`, `joint_count`, `agonist_valid`, `theta_diff_rad` and `header.trace` (the
+    /// frame behind the agonist estimate; zero without one), and the payload (cycle-major
+    /// antagonist corrections, m). `header.tick`, `seq` and `publish_ns` are left to the
+    /// publisher. Errors before the first trial has finished or on a wrong payload length.
+    pub fn fill_corrections(
+        &self,
+        header: &mut CorrectionsHeader,
+        payload: &mut [f64],
+    ) -> Result<(), ModifierError> {
+        if self.last_done == 0 {
+            return Err(ModifierError::NoTrialFinished);
+        }
+        if payload.len() != self.corrections_len() {
+            return Err(ModifierError::PayloadLength {
+                got: payload.len(),
+                expected: self.corrections_len(),
+            });
+        }
+        payload.copy_from_slice(self.antagonist_total.as_slice());
+        header.for_trial = self.last_done + 1;
+        header.muscles = self.muscles as u32;
+        header.cycles = self.cycles as u64;
+        header.joint_count = self.joints as u32;
+        header.agonist_valid = u32::from(self.theta_valid);
+        header.theta_diff_rad = if self.theta_valid {
+            self.theta_total
+        } else {
+            [0.0; MAX_JOINTS]
+        };
+        header.header.trace = if self.theta_valid {
+            self.agonist_trace
+        } else {
+            Trace::ZERO
+        };
+        Ok(())
+    }
+
+    fn open(&mut self, trial: u32) {
+        if self.rec.trial != 0 {
+            self.ignored.aborted_trials += 1;
+        }
+        self.rec.open(trial);
+    }
+
+    /// End of a trial: both modifiers, the totals, the report; closes the recording.
+    fn finish(&mut self, finished_by: FinishCause) -> TrialReport {
+        let (peak, mean) = self.antagonist_tension_stats();
+        let antagonist = self.finish_antagonist();
+        let agonist = self.finish_agonist();
+        let rec = &self.rec;
+        let report = TrialReport {
+            trial: rec.trial,
+            for_trial: rec.trial + 1,
+            finished_by,
+            cycles: self.cycles as u64,
+            recorded_cycles: rec.recorded,
+            repeated_samples: rec.repeats,
+            start_source: rec.start_source,
+            start_ns: rec.start_ns,
+            peak_antagonist_tension_n: peak,
+            mean_antagonist_tension_n: mean,
+            antagonist,
+            agonist,
+            agonist_valid: self.theta_valid,
+        };
+        self.last_done = self.rec.trial;
+        self.rec.trial = 0;
+        self.rec.ended_ns = None;
+        report
+    }
+
+    fn antagonist_tension_stats(&self) -> (f64, f64) {
+        let m = self.muscles;
+        let (mut peak, mut sum, mut n) = (0.0f64, 0.0, 0u64);
+        for c in (0..self.cycles).filter(|&c| self.rec.have[c]) {
+            for i in (0..m).filter(|i| self.rec.masks[c] & (1 << i) != 0) {
+                let t = self.rec.tension_n[c * m + i];
+                if t.is_finite() {
+                    peak = peak.max(t);
+                    sum += t;
+                    n += 1;
+                }
+            }
+        }
+        (peak, if n > 0 { sum / n as f64 } else { 0.0 })
+    }
+
+    fn finish_antagonist(&mut self) -> AntagonistOutcome {
+        if !self.params.antagonist_enabled {
+            return AntagonistOutcome::Skipped(AntagonistSkip::Disabled);
+        }
+        let cycles = self.cycles as u64;
+        let needed = ((self.params.min_recorded_fraction * cycles as f64).ceil() as u64).max(1);
+        if self.rec.recorded < needed {
+            return AntagonistOutcome::Skipped(AntagonistSkip::TooFewCycles {
+                recorded: self.rec.recorded,
+                cycles,
+                needed,
+            });
+        }
+        let m = self.muscles;
+        let first = self.rec.have.iter().position(|&h| h).unwrap_or(0);
+        let mut source = first;
+        let mut filled = 0u64;
+        self.recorder.clear();
+        for c in 0..self.cycles {
+            if self.rec.have[c] {
+                source = c;
+            } else {
+                filled += 1;
+            }
+            let mask = self.rec.masks[source];
+            for (i, r) in self.roles.iter_mut().enumerate() {
+                *r = if mask & (1 << i) != 0 {
+                    Role::Antagonist
+                } else {
+                    Role::Agonist
+                };
+            }
+            let t = &self.rec.tension_n[source * m..(source + 1) * m];
+            if let Err(e) = self.recorder.record(&self.roles, t) {
+                self.recorder.clear();
+                return AntagonistOutcome::Skipped(AntagonistSkip::Law(e));
+            }
+        }
+        let trajectory = self.recorder.finish();
+        let max_correction_m = trajectory.as_slice().iter().copied().fold(0.0, f64::max);
+        if self.params.accumulate_antagonist {
+            if let Err(e) = self.antagonist_total.accumulate(&trajectory) {
+                return AntagonistOutcome::Skipped(AntagonistSkip::Law(e));
+            }
+        } else {
+            self.antagonist_total = trajectory;
+        }
+        AntagonistOutcome::Updated {
+            max_correction_m,
+            filled_cycles: filled,
+        }
+    }
+
+    fn finish_agonist(&mut self) -> AgonistOutcome {
+        let outcome = self.estimate_agonist();
+        match &outcome {
+            Ok((est, trace)) => {
+                let n = self.joints;
+                if self.params.accumulate_agonist && self.theta_valid {
+                    for (t, d) in self.theta_total[..n].iter_mut().zip(&est.theta_diff_rad) {
+                        *t += d;
+                    }
+                } else {
+                    self.theta_total = est.theta_diff_rad;
+                }
+                self.theta_valid = true;
+                self.agonist_trace = *trace;
+            }
+            Err(_) if !self.params.accumulate_agonist => {
+                self.theta_valid = false;
+                self.theta_total = [0.0; MAX_JOINTS];
+            }
+            Err(_) => {}
+        }
+        match outcome {
+            Ok((est, _)) => AgonistOutcome::Computed(est),
+            Err(skip) => AgonistOutcome::Skipped(skip),
+        }
+    }
+
+    fn estimate_agonist(&self) -> Result<(AgonistEstimate, Trace), AgonistSkip> {
+        let p = &self.params;
+        if !p.agonist_enabled {
+            return Err(AgonistSkip::Disabled);
+        }
+        let offset = self.hit_offset_ns.ok_or(AgonistSkip::NoHitTime)?;
+        let start = self.rec.start_ns.ok_or(AgonistSkip::NoStartTime)?;
+        let hit_ns = start.saturating_add(offset);
+        let racket = self.vision.racket_at(hit_ns, p.max_bracket_gap_ns)?;
+        let from_ns = hit_ns.saturating_sub(p.shuttle_window_ns);
+        let (shuttle_m, shuttle_samples) =
+            self.vision
+                .shuttle_mean(from_ns, hit_ns)
+                .ok_or(AgonistSkip::NoShuttle {
+                    from_ns,
+                    to_ns: hit_ns,
+                })?;
+        let p_diff_m: DVec3 = position_error(shuttle_m, racket.position_m);
+        let mut theta_diff_rad = [0.0; MAX_JOINTS];
+        let info = theta_diff(
+            &self.j_hit,
+            p_diff_m,
+            &p.agonist,
+            &mut theta_diff_rad[..self.joints],
+        )
+        .map_err(AgonistSkip::Law)?;
+        Ok((
+            AgonistEstimate {
+                hit_ns,
+                racket_m: racket.position_m,
+                racket_bracket_ns: racket.bracket_ns,
+                shuttle_m,
+                shuttle_samples,
+                p_diff_m,
+                theta_diff_rad,
+                rank: info.rank,
+                limit_scale: info.limit_scale,
+            },
+            racket.trace,
+        ))
+    }
+}

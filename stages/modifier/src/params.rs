@@ -1,0 +1,66 @@
+//! The modifier's configuration.
+
+use myoflow_model::laws::{AgonistParams, AntagonistParams};
+use serde::{Deserialize, Serialize};
+
+/// Modifier settings. `serde(default)`: fields left out take [`ModifierParams::default`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ModifierParams {
+    /// Control period of the motion, ns (> 0); must match the converter's, which every
+    /// motion event carries and is checked against.
+    pub period_ns: u64,
+    /// Eq. (1) and its smoothing.
+    pub antagonist: AntagonistParams,
+    /// Eq. (4): joint set (default: the elbow only, as in the paper), gain, limit.
+    pub agonist: AgonistParams,
+    /// Compute antagonist corrections. Default true.
+    pub antagonist_enabled: bool,
+    /// Compute agonist corrections. Default true.
+    pub agonist_enabled: bool,
+    /// Add each trial's antagonist corrections to the earlier ones (true, default: trial
+    /// n+1 is measured with the corrections of 1..n applied, so Eq. (1) gives what is
+    /// left) or replace them (false).
+    pub accumulate_antagonist: bool,
+    /// The same for theta_diff. When a trial yields no agonist estimate, an accumulated
+    /// total is kept; without accumulation the next trial gets none.
+    pub accumulate_agonist: bool,
+    /// The two racket observations around the hit time may be at most this far apart, ns.
+    /// Default 100 ms: one lost frame at 30 fps (a 67 ms gap) still interpolates, a longer
+    /// blackout does not (at swing speed the racket moves tens of cm in that time).
+    pub max_bracket_gap_ns: u64,
+    /// The shuttle position is the mean of the valid observations captured in
+    /// `[hit - shuttle_window_ns, hit]`, ns. Default 500 ms (~15 frames): the hanging
+    /// shuttle is still before the hit, so averaging only removes vision noise.
+    pub shuttle_window_ns: u64,
+    /// Fraction of the motion's cycles that must have a muscle state for the antagonist
+    /// corrections to be updated, 0..=1. Default 0.9: a few dropped samples are filled from
+    /// their neighbour, a trial the driver mostly missed is not learned from.
+    pub min_recorded_fraction: f64,
+    /// After the motion's ENDED event, the trial is finished when the state of its last
+    /// cycle arrives or the driver moves on, or at the latest after this long, ns
+    /// ([`crate::Modifier::poll`]). Default 100 ms.
+    pub end_timeout_ns: u64,
+    /// Vision observations kept, count (>= 2). Default 1024: 34 s at 30 fps, several
+    /// trials.
+    pub vision_capacity: usize,
+}
+
+impl Default for ModifierParams {
+    fn default() -> Self {
+        Self {
+            period_ns: 1_000_000,
+            antagonist: AntagonistParams::default(),
+            agonist: AgonistParams::default(),
+            antagonist_enabled: true,
+            agonist_enabled: true,
+            accumulate_antagonist: true,
+            accumulate_agonist: true,
+            max_bracket_gap_ns: 100_000_000,
+            shuttle_window_ns: 500_000_000,
+            min_recorded_fraction: 0.9,
+            end_timeout_ns: 100_000_000,
+            vision_capacity: 1024,
+        }
+    }
+}

@@ -1,0 +1,152 @@
+//! What the modifier learned from a finished trial, and why it learned nothing when it did
+//! not: the diagnostics a stage logs and `myoflow run` summarises.
+
+use glam::DVec3;
+use myoflow_model::laws::LawError;
+use myoflow_schema::MAX_JOINTS;
+
+/// Where the motion's start time (the origin of the planned hit time) came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StartSource {
+    /// The converter's STARTED event (`header.publish_ns`).
+    Event,
+    /// No STARTED event was seen: the first muscle state of the trial, `publish_ns -
+    /// cycle * period` (about one control period late: the driver publishes a cycle after
+    /// the converter).
+    FirstState,
+    /// Neither: no agonist correction.
+    Unknown,
+}
+
+/// What finished the trial's recording.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FinishCause {
+    /// The muscle state of the last cycle arrived (after or before ENDED).
+    LastCycle,
+    /// After ENDED a muscle state of another trial (or of no trial) arrived: the driver
+    /// moved on, the last cycles' states were dropped.
+    DriverMovedOn,
+    /// The next trial started before the last state arrived.
+    NextTrialStarted,
+    /// `end_timeout_ns` passed after ENDED ([`crate::Modifier::poll`]).
+    Timeout,
+}
+
+/// Why the antagonist corrections were not updated by this trial.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AntagonistSkip {
+    #[error("antagonist modifier disabled")]
+    Disabled,
+    #[error("only {recorded} of {cycles} cycles have a muscle state, {needed} needed")]
+    TooFewCycles {
+        recorded: u64,
+        cycles: u64,
+        needed: u64,
+    },
+    #[error("{0}")]
+    Law(LawError),
+}
+
+/// The antagonist side of a trial.
+#[derive(Debug, Clone, PartialEq)]
+pub enum AntagonistOutcome {
+    /// Eq. (1) was recorded and smoothed; the total now includes it.
+    Updated {
+        /// Largest smoothed correction of this trial alone, m.
+        max_correction_m: f64,
+        /// Cycles without a state, filled from the nearest earlier recorded cycle (the
+        /// first recorded one for a leading gap).
+        filled_cycles: u64,
+    },
+    Skipped(AntagonistSkip),
+}
+
+/// Why there is no agonist estimate from this trial.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AgonistSkip {
+    #[error("agonist modifier disabled")]
+    Disabled,
+    #[error("the motion has no planned hit time (hit_time_s)")]
+    NoHitTime,
+    #[error("the motion's start time is unknown (no STARTED event, no muscle state)")]
+    NoStartTime,
+    #[error("no valid racket observation captured at or before the hit time {hit_ns} ns")]
+    NoRacketBefore { hit_ns: u64 },
+    #[error("no valid racket observation captured at or after the hit time {hit_ns} ns")]
+    NoRacketAfter { hit_ns: u64 },
+    #[error(
+        "the racket observations around the hit time ({before_ns} and {after_ns} ns) are \
+         more than {max_gap_ns} ns apart"
+    )]
+    BracketTooWide {
+        before_ns: u64,
+        after_ns: u64,
+        max_gap_ns: u64,
+    },
+    #[error("no valid shuttle observation captured in [{from_ns}, {to_ns}] ns")]
+    NoShuttle { from_ns: u64, to_ns: u64 },
+    #[error("{0}")]
+    Law(LawError),
+}
+
+/// The agonist modifier's estimate from one trial (Eqs. 3-4).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AgonistEstimate {
+    /// Planned hit time on the pipeline clock, ns.
+    pub hit_ns: u64,
+    /// Racket face centre at the hit time, interpolated, m (robot base frame).
+    pub racket_m: DVec3,
+    /// Capture times of the two racket observations interpolated between, ns (equal when
+    /// one was captured exactly at the hit time).
+    pub racket_bracket_ns: [u64; 2],
+    /// Mean shuttle position, m.
+    pub shuttle_m: DVec3,
+    /// Shuttle observations averaged.
+    pub shuttle_samples: usize,
+    /// Eq. (3), m.
+    pub p_diff_m: DVec3,
+    /// Eq. (4) from this trial alone, rad per joint (entries past the robot's joints 0).
+    pub theta_diff_rad: [f64; MAX_JOINTS],
+    /// Rank kept by the pseudo-inverse.
+    pub rank: usize,
+    /// Factor the laws' limit applied (1 = not limited).
+    pub limit_scale: f64,
+}
+
+/// The agonist side of a trial.
+#[derive(Debug, Clone, PartialEq)]
+pub enum AgonistOutcome {
+    Computed(AgonistEstimate),
+    Skipped(AgonistSkip),
+}
+
+/// A finished trial.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialReport {
+    /// The trial that finished.
+    pub trial: u32,
+    /// The trial the corrections now available from `fill_corrections` are for.
+    pub for_trial: u32,
+    /// What closed the recording.
+    pub finished_by: FinishCause,
+    /// Cycles in the motion.
+    pub cycles: u64,
+    /// Distinct cycles that had a muscle state.
+    pub recorded_cycles: u64,
+    /// States for a cycle that already had one (the newest was kept).
+    pub repeated_samples: u64,
+    /// Where `start_ns` came from.
+    pub start_source: StartSource,
+    /// Motion start on the pipeline clock, ns.
+    pub start_ns: Option<u64>,
+    /// Largest measured tension of a muscle while an antagonist, N (0 if none).
+    pub peak_antagonist_tension_n: f64,
+    /// Mean measured tension over antagonist samples, N (0 if none).
+    pub mean_antagonist_tension_n: f64,
+    /// What this trial added to the antagonist corrections.
+    pub antagonist: AntagonistOutcome,
+    /// What this trial estimated for the agonist correction.
+    pub agonist: AgonistOutcome,
+    /// Whether the corrections for `for_trial` carry an agonist correction.
+    pub agonist_valid: bool,
+}

@@ -1,0 +1,332 @@
+//! The antagonist side: tensions recorded per cycle, Eq. (1) and smoothing by the laws'
+//! recorder, accumulation over trials, robustness to dropped and repeated samples.
+
+mod common;
+
+use common::*;
+use myoflow_model::laws::{
+    AntagonistParams, AntagonistRecorder, CorrectionTrajectory, KGF_N, Role,
+};
+use myoflow_modifier::{
+    AntagonistOutcome, AntagonistSkip, FinishCause, Modifier, ModifierParams, TrialReport,
+};
+use myoflow_schema::{CorrectionsHeader, Header, MAX_JOINTS, MotionEventKind as K};
+
+/// Hand-built tensions and roles of one trial: 21 cycles x m muscles.
+struct Trial {
+    tensions: Vec<Vec<f64>>,
+    masks: Vec<u32>,
+}
+
+fn trial(m: usize, seed: usize) -> Trial {
+    let cycles = 21;
+    Trial {
+        tensions: (0..cycles)
+            .map(|c| {
+                (0..m)
+                    .map(|i| KGF_N + ((c * 3 + i * 7 + seed) % 23) as f64 - 6.0)
+                    .collect()
+            })
+            .collect(),
+        // Roles change within the motion: a moving band of antagonists.
+        masks: (0..cycles)
+            .map(|c| (0b1_0110_1101u32 << (c % 9)) & ((1u32 << m) - 1))
+            .collect(),
+    }
+}
+
+fn params() -> ModifierParams {
+    ModifierParams {
+        antagonist: AntagonistParams {
+            gain_m_per_n: 1e-4,
+            threshold_n: KGF_N,
+            window_cycles: 5,
+        },
+        agonist_enabled: false,
+        ..ModifierParams::default()
+    }
+}
+
+/// What the laws' recorder makes of `t`, cycle by cycle from the given source rows.
+fn expected(t: &Trial, p: &AntagonistParams, rows: &[usize]) -> CorrectionTrajectory {
+    let m = t.tensions[0].len();
+    let mut rec = AntagonistRecorder::new(m, rows.len(), *p).unwrap();
+    for &c in rows {
+        let roles: Vec<Role> = (0..m)
+            .map(|i| {
+                if t.masks[c] & (1 << i) != 0 {
+                    Role::Antagonist
+                } else {
+                    Role::Agonist
+                }
+            })
+            .collect();
+        rec.record(&roles, &t.tensions[c]).unwrap();
+    }
+    rec.finish()
+}
+
+fn empty_header() -> CorrectionsHeader {
+    CorrectionsHeader {
+        header: Header::ZERO,
+        for_trial: 0,
+        muscles: 0,
+        cycles: 0,
+        joint_count: 0,
+        agonist_valid: 0,
+        theta_diff_rad: [0.0; MAX_JOINTS],
+    }
+}
+
+fn play(md: &mut Modifier, n: u32, t: &Trial, order: &[usize]) -> TrialReport {
+    let start = n as u64 * 10_000 * MS;
+    assert!(
+        md.on_event(&event(K::STARTED, n, 21, start))
+            .unwrap()
+            .is_none()
+    );
+    for &c in order {
+        let s = state(
+            n,
+            c as u64,
+            t.masks[c],
+            &t.tensions[c],
+            start + (c as u64 + 1) * MS,
+        );
+        assert!(
+            md.on_state(&s).is_none(),
+            "cycle {c} must not finish the trial"
+        );
+    }
+    md.on_event(&event(K::ENDED, n, 21, start + 20 * MS))
+        .unwrap()
+        .expect("ENDED after the last cycle's state finishes the trial")
+}
+
+fn payload(md: &Modifier) -> (CorrectionsHeader, Vec<f64>) {
+    let mut h = empty_header();
+    let mut p = vec![f64::NAN; md.corrections_len()];
+    md.fill_corrections(&mut h, &mut p).unwrap();
+    (h, p)
+}
+
+#[test]
+fn corrections_equal_the_laws_recorder_output() {
+    let robot = robot();
+    let m = robot.muscle_count();
+    let mut md = Modifier::new(&robot, &short_motion(&robot), params()).unwrap();
+    let t = trial(m, 0);
+    let all: Vec<usize> = (0..21).collect();
+    let r = play(&mut md, 1, &t, &all);
+    assert_eq!((r.trial, r.for_trial, r.recorded_cycles), (1, 2, 21));
+    assert_eq!(r.finished_by, FinishCause::LastCycle);
+    assert!(matches!(
+        r.antagonist,
+        AntagonistOutcome::Updated {
+            filled_cycles: 0,
+            ..
+        }
+    ));
+    let (h, p) = payload(&md);
+    assert_eq!((h.for_trial, h.muscles as usize, h.cycles), (2, m, 21));
+    assert_eq!(h.agonist_valid, 0);
+    let want = expected(&t, &params().antagonist, &all);
+    assert_eq!(p, want.as_slice());
+    // Not a vacuous comparison: some corrections are non-zero, and only where a muscle
+    // was an antagonist above threshold within the window.
+    assert!(p.iter().filter(|&&x| x > 0.0).count() > 50);
+}
+
+#[test]
+fn without_smoothing_it_is_eq1_by_hand() {
+    let robot = robot();
+    let m = robot.muscle_count();
+    let mut p = params();
+    p.antagonist.window_cycles = 1;
+    let mut md = Modifier::new(&robot, &short_motion(&robot), p).unwrap();
+    let t = trial(m, 3);
+    play(&mut md, 1, &t, &(0..21).collect::<Vec<_>>());
+    let (_, out) = payload(&md);
+    for c in 0..21 {
+        for i in 0..m {
+            let want = if t.masks[c] & (1 << i) != 0 {
+                1e-4 * (t.tensions[c][i] - KGF_N).max(0.0)
+            } else {
+                0.0
+            };
+            assert_eq!(out[c * m + i], want, "cycle {c} muscle {i}");
+        }
+    }
+}
+
+#[test]
+fn dropped_repeated_and_reordered_samples_are_indexed_by_cycle() {
+    let robot = robot();
+    let m = robot.muscle_count();
+    let mut md = Modifier::new(&robot, &short_motion(&robot), params()).unwrap();
+    let t = trial(m, 1);
+    let n = 1;
+    let start = 7_000 * MS;
+    md.on_event(&event(K::STARTED, n, 21, start)).unwrap();
+    let send = |md: &mut Modifier, c: usize, tens: &[f64]| {
+        md.on_state(&state(n, c as u64, t.masks[c], tens, start + c as u64 * MS))
+    };
+    // Cycle 7 dropped; cycle 4 first arrives with garbage, then again with the right value
+    // (the newest wins); cycles 10 and 11 swapped; a state past the end, one outside any
+    // trial and one during the driver's watchdog are not recorded.
+    for c in 0..21 {
+        match c {
+            7 => continue,
+            4 => {
+                send(&mut md, 4, &vec![250.0; m]);
+                send(&mut md, 4, &t.tensions[4]);
+            }
+            10 => send(&mut md, 11, &t.tensions[11]).map_or((), |_| panic!()),
+            11 => send(&mut md, 10, &t.tensions[10]).map_or((), |_| panic!()),
+            _ => send(&mut md, c, &t.tensions[c]).map_or((), |_| panic!()),
+        }
+    }
+    let mut late = state(n, 21, 0, &vec![250.0; m], start);
+    assert!(md.on_state(&late).is_none());
+    late.cycle = 3;
+    late.watchdog = 1;
+    assert!(md.on_state(&late).is_none());
+    late.watchdog = 0;
+    late.trial = 0;
+    assert!(
+        md.on_state(&late).is_none(),
+        "no ENDED yet: the trial stays open"
+    );
+    assert_eq!(md.ignored().states, 3);
+    // Back on the trial (the driver is still on it), then ENDED.
+    assert!(send(&mut md, 20, &t.tensions[20]).is_none());
+    let r = md
+        .on_event(&event(K::ENDED, n, 21, start + 20 * MS))
+        .unwrap()
+        .unwrap();
+    assert_eq!((r.recorded_cycles, r.repeated_samples), (20, 2));
+    assert!(matches!(
+        r.antagonist,
+        AntagonistOutcome::Updated {
+            filled_cycles: 1,
+            ..
+        }
+    ));
+    // The dropped cycle 7 holds cycle 6's sample.
+    let rows: Vec<usize> = (0..21).map(|c| if c == 7 { 6 } else { c }).collect();
+    let (_, p) = payload(&md);
+    assert_eq!(p, expected(&t, &params().antagonist, &rows).as_slice());
+}
+
+#[test]
+fn accumulates_over_two_trials_or_replaces() {
+    let robot = robot();
+    let m = robot.muscle_count();
+    let all: Vec<usize> = (0..21).collect();
+    let (t1, t2) = (trial(m, 0), trial(m, 5));
+    let ap = params().antagonist;
+    let mut sum = expected(&t1, &ap, &all);
+    sum.accumulate(&expected(&t2, &ap, &all)).unwrap();
+
+    let mut md = Modifier::new(&robot, &short_motion(&robot), params()).unwrap();
+    play(&mut md, 1, &t1, &all);
+    let r = play(&mut md, 2, &t2, &all);
+    assert_eq!(r.for_trial, 3);
+    let (h, p) = payload(&md);
+    assert_eq!(h.for_trial, 3);
+    assert_eq!(p, sum.as_slice());
+
+    let mut p2 = params();
+    p2.accumulate_antagonist = false;
+    let mut md = Modifier::new(&robot, &short_motion(&robot), p2).unwrap();
+    play(&mut md, 1, &t1, &all);
+    play(&mut md, 2, &t2, &all);
+    assert_eq!(payload(&md).1, expected(&t2, &ap, &all).as_slice());
+}
+
+#[test]
+fn too_few_recorded_cycles_learn_nothing() {
+    let robot = robot();
+    let m = robot.muscle_count();
+    let mut md = Modifier::new(&robot, &short_motion(&robot), params()).unwrap();
+    let t = trial(m, 0);
+    // 18 of 21 cycles < 90 %: ceil(0.9 * 21) = 19 needed.
+    let r = play(&mut md, 1, &t, &(3..21).collect::<Vec<_>>());
+    assert_eq!(
+        r.antagonist,
+        AntagonistOutcome::Skipped(AntagonistSkip::TooFewCycles {
+            recorded: 18,
+            cycles: 21,
+            needed: 19
+        })
+    );
+    assert!(payload(&md).1.iter().all(|&x| x == 0.0));
+}
+
+#[test]
+fn how_a_trial_finishes() {
+    let robot = robot();
+    let m = robot.muscle_count();
+    let t = trial(m, 0);
+    let new = || Modifier::new(&robot, &short_motion(&robot), params()).unwrap();
+    let st = |n: u32, c: usize| state(n, c as u64, t.masks[c], &t.tensions[c], 0);
+    // ENDED first, then the last cycle's state finishes it.
+    let mut md = new();
+    md.on_event(&event(K::STARTED, 1, 21, 0)).unwrap();
+    for c in 0..20 {
+        md.on_state(&st(1, c));
+    }
+    assert!(
+        md.on_event(&event(K::ENDED, 1, 21, 20 * MS))
+            .unwrap()
+            .is_none()
+    );
+    let r = md.on_state(&st(1, 20)).unwrap();
+    assert_eq!(r.finished_by, FinishCause::LastCycle);
+    // Last state lost: the driver's next state (no trial) finishes it.
+    let mut md = new();
+    md.on_event(&event(K::STARTED, 1, 21, 0)).unwrap();
+    for c in 0..20 {
+        md.on_state(&st(1, c));
+    }
+    md.on_event(&event(K::ENDED, 1, 21, 20 * MS)).unwrap();
+    let mut pause = st(1, 0);
+    pause.trial = 0;
+    let r = md.on_state(&pause).unwrap();
+    assert_eq!(r.finished_by, FinishCause::DriverMovedOn);
+    assert_eq!(r.recorded_cycles, 20);
+    // Nothing after ENDED: poll's timeout finishes it.
+    let mut md = new();
+    md.on_event(&event(K::STARTED, 1, 21, 0)).unwrap();
+    for c in 0..20 {
+        md.on_state(&st(1, c));
+    }
+    md.on_event(&event(K::ENDED, 1, 21, 20 * MS)).unwrap();
+    assert!(md.poll(20 * MS + 99 * MS).is_none());
+    assert_eq!(
+        md.poll(20 * MS + 100 * MS).unwrap().finished_by,
+        FinishCause::Timeout
+    );
+    // Late states of the finished trial change nothing.
+    let before = md.antagonist_total().clone();
+    assert!(md.on_state(&st(1, 20)).is_none());
+    assert_eq!(md.antagonist_total(), &before);
+}
+
+#[test]
+fn events_of_another_motion_are_errors_and_nothing_is_there_before_a_trial() {
+    let robot = robot();
+    let md0 = Modifier::new(&robot, &short_motion(&robot), params()).unwrap();
+    let mut h = empty_header();
+    let mut p = vec![0.0; md0.corrections_len()];
+    assert!(md0.fill_corrections(&mut h, &mut p).is_err());
+    let mut md = md0.clone();
+    let e = md.on_event(&event(K::STARTED, 1, 2401, 0)).unwrap_err();
+    assert!(e.to_string().contains("2401 cycles"), "{e}");
+    let mut ev = event(K::STARTED, 1, 21, 0);
+    ev.period_ns = 2 * PERIOD_NS;
+    assert!(md.on_event(&ev).is_err());
+    let t = trial(robot.muscle_count(), 0);
+    play(&mut md, 1, &t, &(0..21).collect::<Vec<_>>());
+    assert!(md.fill_corrections(&mut h, &mut p[1..]).is_err());
+}

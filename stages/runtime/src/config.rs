@@ -1,0 +1,141 @@
+//! How a stage is configured: from code or from the shared command-line arguments.
+
+use crate::Error;
+use std::time::Duration;
+
+/// What wakes the stage loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Schedule {
+    /// Real time: a tick at absolute deadlines `start + k * period` on CLOCK_MONOTONIC (missed
+    /// deadlines are counted, never caught up one by one); attached inputs wake it in between.
+    Periodic { period: Duration },
+    /// Only attached inputs wake it.
+    Event,
+    /// Simulated time: a tick for every `LockstepTick` from the supervisor; after each ticked
+    /// step the runtime answers with a `LockstepDone` carrying `stage_index`. The pipeline clock
+    /// ([`crate::Stage::now_ns`]) is then the tick's simulated time.
+    Lockstep { stage_index: u32 },
+}
+
+/// Everything the runtime needs to run one stage.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StageConfig {
+    /// Pipeline namespace (see `myoflow_schema::ServiceName`).
+    pub namespace: String,
+    /// Stage name: names the iceoryx2 node and the heartbeat.
+    pub name: String,
+    pub schedule: Schedule,
+    /// Spin on the wake-up sources instead of sleeping (for a stage pinned to its own core).
+    pub busy_poll: bool,
+    /// CPU to pin the stage's thread to.
+    pub cpu: Option<usize>,
+    /// SCHED_FIFO priority (1..=99) for the stage's thread.
+    pub priority: Option<i32>,
+    /// Time between two heartbeats.
+    pub heartbeat_period: Duration,
+}
+
+impl StageConfig {
+    /// Defaults: no busy-poll, no pinning, normal scheduling, a heartbeat every 100 ms.
+    pub fn new(namespace: &str, name: &str, schedule: Schedule) -> Self {
+        StageConfig {
+            namespace: namespace.to_owned(),
+            name: name.to_owned(),
+            schedule,
+            busy_poll: false,
+            cpu: None,
+            priority: None,
+            heartbeat_period: Duration::from_millis(100),
+        }
+    }
+}
+
+/// The command-line arguments every stage binary shares; `#[command(flatten)]` them in.
+#[derive(Debug, Clone, clap::Args)]
+pub struct StageArgs {
+    /// Pipeline namespace: all services live under myoflow/<namespace>/.
+    #[arg(long, default_value = "default")]
+    pub namespace: String,
+    /// Stage name (node and heartbeat name); defaults to the binary's own.
+    #[arg(long)]
+    pub stage_name: Option<String>,
+    /// Period of the real-time loop, µs.
+    #[arg(long, conflicts_with_all = ["rate_hz", "event", "lockstep_index"])]
+    pub period_us: Option<u64>,
+    /// Rate of the real-time loop, Hz.
+    #[arg(long, conflicts_with_all = ["event", "lockstep_index"])]
+    pub rate_hz: Option<f64>,
+    /// Wake only on input (no periodic deadline), overriding the stage's default.
+    #[arg(long, conflicts_with = "lockstep_index")]
+    pub event: bool,
+    /// Run in lockstep with the supervisor's clock, answering as this stage index.
+    #[arg(long)]
+    pub lockstep_index: Option<u32>,
+    /// Spin instead of sleeping (pin the stage to its own core with --cpu).
+    #[arg(long)]
+    pub busy_poll: bool,
+    /// CPU to pin the stage to.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// SCHED_FIFO priority 1..=99 (needs CAP_SYS_NICE or an rtprio limit; warns and runs
+    /// normally otherwise).
+    #[arg(long)]
+    pub priority: Option<i32>,
+    /// Heartbeat period, ms.
+    #[arg(long, default_value_t = 100)]
+    pub heartbeat_ms: u64,
+}
+
+impl StageArgs {
+    /// The stage configuration, using `default_name` and `default_schedule` where the command
+    /// line says nothing.
+    pub fn config(
+        &self,
+        default_name: &str,
+        default_schedule: Schedule,
+    ) -> Result<StageConfig, Error> {
+        let schedule = if let Some(stage_index) = self.lockstep_index {
+            Schedule::Lockstep { stage_index }
+        } else if self.event {
+            Schedule::Event
+        } else if let Some(us) = self.period_us {
+            if us == 0 {
+                return Err(Error::Config("--period-us must be positive".into()));
+            }
+            Schedule::Periodic {
+                period: Duration::from_micros(us),
+            }
+        } else if let Some(hz) = self.rate_hz {
+            if !(hz.is_finite() && hz > 0.0 && hz <= 1e6) {
+                return Err(Error::Config(format!("--rate-hz {hz} must be in (0, 1e6]")));
+            }
+            Schedule::Periodic {
+                period: Duration::from_nanos((1e9 / hz).round() as u64),
+            }
+        } else {
+            default_schedule
+        };
+        if let Some(p) = self.priority
+            && !(1..=99).contains(&p)
+        {
+            return Err(Error::Config(format!(
+                "--priority {p} must be a SCHED_FIFO priority in 1..=99"
+            )));
+        }
+        if self.heartbeat_ms == 0 {
+            return Err(Error::Config("--heartbeat-ms must be positive".into()));
+        }
+        Ok(StageConfig {
+            namespace: self.namespace.clone(),
+            name: self
+                .stage_name
+                .clone()
+                .unwrap_or_else(|| default_name.to_owned()),
+            schedule,
+            busy_poll: self.busy_poll,
+            cpu: self.cpu,
+            priority: self.priority,
+            heartbeat_period: Duration::from_millis(self.heartbeat_ms),
+        })
+    }
+}

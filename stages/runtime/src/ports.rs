@@ -1,0 +1,427 @@
+//! Typed publishers and subscribers over iceoryx2, each paired with an event service so that
+//! consumers can sleep until data arrives.
+//!
+//! Every publisher owns an iceoryx2 `Notifier` on the event service of the same name (iceoryx2
+//! keys services by name *and* messaging pattern, so the pub-sub and event services share the
+//! schema's name) and notifies after each send; a stage that calls [`crate::Stage::wake_on`]
+//! owns the matching `Listener`. Notifications coalesce in iceoryx2 (no syscall while the
+//! listener has not drained the previous one), so a 1 kHz publisher costs at most one datagram
+//! per consumer wake-up.
+
+use crate::Error;
+use crate::stats::Shared;
+use crate::wire::{Element, Message, UserHeader};
+use core::mem::MaybeUninit;
+use core::ops::{Deref, DerefMut};
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher as IoxPublisher;
+use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
+use iceoryx2::prelude::ipc;
+use iceoryx2::sample::Sample as IoxSample;
+use iceoryx2::sample_mut::SampleMut;
+use iceoryx2::sample_mut_uninit::SampleMutUninit;
+use myoflow_schema::Service;
+use std::rc::Rc;
+
+type Ipc = ipc::Service;
+
+/// What a port needs for bookkeeping and error messages.
+pub(crate) struct PortCtx {
+    pub(crate) shared: Rc<Shared>,
+    pub(crate) stage: Rc<str>,
+    pub(crate) service: Service,
+    /// Counted in the heartbeat's messages in/out (the runtime's own ports are not).
+    pub(crate) counted: bool,
+}
+
+impl PortCtx {
+    fn err(&self, action: &'static str, detail: impl core::fmt::Debug) -> Error {
+        Error::iox(&self.stage, Some(self.service), action, detail)
+    }
+
+    fn sent(&self, notifier: &Notifier<Ipc>) -> Result<(), Error> {
+        if self.counted {
+            self.shared.count_out();
+        }
+        notifier
+            .notify()
+            .map(|_| ())
+            .map_err(|e| self.err("notify listeners", e))
+    }
+
+    fn received(&self, header: Option<&myoflow_schema::Header>) {
+        if self.counted {
+            self.shared.count_in(
+                header
+                    .map(|h| h.trace.origin_capture_ns)
+                    .filter(|&o| o != 0),
+            );
+        }
+    }
+}
+
+/// Something a stage can wake on.
+pub trait Input {
+    /// The service it reads.
+    fn service(&self) -> Service;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Fixed-size messages
+// ---------------------------------------------------------------------------------------------
+
+/// Publishes a fixed-size schema message.
+pub struct Publisher<T: Message> {
+    pub(crate) port: IoxPublisher<Ipc, T, ()>,
+    pub(crate) notifier: Notifier<Ipc>,
+    pub(crate) ctx: PortCtx,
+}
+
+impl<T: Message> Publisher<T> {
+    /// Loans a zeroed sample in shared memory; fill it through `DerefMut` and [`Loan::send`] it.
+    /// Nothing is copied: subscribers read the very bytes written here.
+    pub fn loan(&self) -> Result<Loan<'_, T>, Error> {
+        let mut uninit: SampleMutUninit<Ipc, MaybeUninit<T>, ()> = self
+            .port
+            .loan_uninit()
+            .map_err(|e| self.ctx.err("loan sample", e))?;
+        // SAFETY: `Message` guarantees that all-zero bytes are a valid T.
+        let sample = unsafe {
+            uninit.payload_mut().as_mut_ptr().write_bytes(0, 1);
+            uninit.assume_init()
+        };
+        Ok(Loan {
+            sample,
+            owner: self,
+        })
+    }
+
+    /// Copies `value` into a loaned sample and sends it (for small messages built on the stack).
+    pub fn publish(&self, value: &T) -> Result<(), Error> {
+        let uninit = self
+            .port
+            .loan_uninit()
+            .map_err(|e| self.ctx.err("loan sample", e))?;
+        uninit
+            .write_payload(*value)
+            .send()
+            .map_err(|e| self.ctx.err("send sample", e))?;
+        self.ctx.sent(&self.notifier)
+    }
+
+    /// The service this publisher writes.
+    pub fn service(&self) -> Service {
+        self.ctx.service
+    }
+}
+
+/// A loaned, zero-initialised message in shared memory.
+pub struct Loan<'a, T: Message> {
+    sample: SampleMut<Ipc, T, ()>,
+    owner: &'a Publisher<T>,
+}
+
+impl<T: Message> Loan<'_, T> {
+    /// Delivers the sample to every subscriber and wakes their stages.
+    pub fn send(self) -> Result<(), Error> {
+        let owner = self.owner;
+        self.sample
+            .send()
+            .map_err(|e| owner.ctx.err("send sample", e))?;
+        owner.ctx.sent(&owner.notifier)
+    }
+}
+
+impl<T: Message> Deref for Loan<'_, T> {
+    type Target = T;
+    fn deref(&self) -> &T {
+        self.sample.payload()
+    }
+}
+
+impl<T: Message> DerefMut for Loan<'_, T> {
+    fn deref_mut(&mut self) -> &mut T {
+        self.sample.payload_mut()
+    }
+}
+
+/// A received fixed-size message, read in place in shared memory; dropping it returns the
+/// memory to the publisher.
+pub struct Received<T: Message>(IoxSample<Ipc, T, ()>);
+
+impl<T: Message> Deref for Received<T> {
+    type Target = T;
+    fn deref(&self) -> &T {
+        self.0.payload()
+    }
+}
+
+impl<T: Message> core::fmt::Debug for Received<T> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        core::fmt::Debug::fmt(&**self, f)
+    }
+}
+
+/// Subscribes to a fixed-size schema message.
+///
+/// Use either the `take*` calls (the caller holds the samples) or [`Subscriber::refresh`] +
+/// [`Subscriber::last`] (the subscriber holds the newest one), not both at once: a subscriber may
+/// hold only a few samples (the service's `max_borrowed`).
+pub struct Subscriber<T: Message> {
+    pub(crate) port: IoxSubscriber<Ipc, T, ()>,
+    pub(crate) held: Option<IoxSample<Ipc, T, ()>>,
+    pub(crate) ctx: PortCtx,
+}
+
+impl<T: Message> Subscriber<T> {
+    fn receive(&self) -> Result<Option<IoxSample<Ipc, T, ()>>, Error> {
+        let sample = self
+            .port
+            .receive()
+            .map_err(|e| self.ctx.err("receive sample", e))?;
+        if let Some(s) = &sample {
+            self.ctx.received(s.payload().header());
+        }
+        Ok(sample)
+    }
+
+    /// The oldest sample not yet taken (call until `None` to drain the queue).
+    pub fn take(&self) -> Result<Option<Received<T>>, Error> {
+        Ok(self.receive()?.map(Received))
+    }
+
+    /// The newest sample, dropping the older ones still queued.
+    pub fn take_latest(&self) -> Result<Option<Received<T>>, Error> {
+        let mut newest = None;
+        while let Some(s) = self.receive()? {
+            newest = Some(s);
+        }
+        Ok(newest.map(Received))
+    }
+
+    /// Moves the newest queued sample (if any) into [`Subscriber::last`]; true if there was one.
+    pub fn refresh(&mut self) -> Result<bool, Error> {
+        let mut fresh = false;
+        while let Some(s) = self.receive()? {
+            // Dropping the previous one first keeps at most two samples borrowed.
+            self.held = Some(s);
+            fresh = true;
+        }
+        Ok(fresh)
+    }
+
+    /// The newest sample seen by [`Subscriber::refresh`], read in place (latest-value semantics:
+    /// stays available across steps until a newer one arrives).
+    pub fn last(&self) -> Option<&T> {
+        self.held.as_ref().map(|s| s.payload())
+    }
+
+    /// True if samples are queued.
+    pub fn has_pending(&self) -> Result<bool, Error> {
+        self.port
+            .has_samples()
+            .map_err(|e| self.ctx.err("check queued samples", e))
+    }
+}
+
+impl<T: Message> Input for Subscriber<T> {
+    fn service(&self) -> Service {
+        self.ctx.service
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Slices with a user header
+// ---------------------------------------------------------------------------------------------
+
+/// Publishes `[E]` slices (up to a length fixed at creation) with a user header `H`.
+pub struct SlicePublisher<E: Element, H: Message> {
+    pub(crate) port: IoxPublisher<Ipc, [E], UserHeader<H>>,
+    pub(crate) notifier: Notifier<Ipc>,
+    pub(crate) ctx: PortCtx,
+    pub(crate) max_len: usize,
+}
+
+impl<E: Element, H: Message> SlicePublisher<E, H> {
+    /// Loans `len` zeroed elements and a zeroed header in shared memory.
+    pub fn loan(&self, len: usize) -> Result<SliceLoan<'_, E, H>, Error> {
+        let mut uninit = self.loan_uninit(len)?;
+        let payload = uninit.sample.payload_mut();
+        // SAFETY: `Element` guarantees that all-zero bytes are a valid E.
+        unsafe { payload.as_mut_ptr().write_bytes(0, payload.len()) };
+        // SAFETY: every element was just initialised.
+        Ok(unsafe { uninit.assume_init() })
+    }
+
+    /// Loans `len` uninitialised elements (the header is zeroed): for writers that fill every
+    /// byte anyway (a camera writing a whole frame), saving the zeroing pass.
+    pub fn loan_uninit(&self, len: usize) -> Result<SliceLoanUninit<'_, E, H>, Error> {
+        if len > self.max_len {
+            return Err(Error::Config(format!(
+                "stage {:?}: slice of {len} elements on service {:?} exceeds the publisher's \
+                 maximum of {}",
+                &*self.ctx.stage, self.ctx.service, self.max_len
+            )));
+        }
+        let sample = self
+            .port
+            .loan_slice_uninit(len)
+            .map_err(|e| self.ctx.err("loan slice", e))?;
+        Ok(SliceLoanUninit {
+            sample,
+            owner: self,
+        })
+    }
+
+    /// The longest slice this publisher can loan.
+    pub fn max_len(&self) -> usize {
+        self.max_len
+    }
+
+    /// The service this publisher writes.
+    pub fn service(&self) -> Service {
+        self.ctx.service
+    }
+}
+
+/// A loaned slice whose elements are not initialised yet.
+pub struct SliceLoanUninit<'a, E: Element, H: Message> {
+    sample: SampleMutUninit<Ipc, [MaybeUninit<E>], UserHeader<H>>,
+    owner: &'a SlicePublisher<E, H>,
+}
+
+impl<'a, E: Element, H: Message> SliceLoanUninit<'a, E, H> {
+    /// The header and the uninitialised payload, both writable at once.
+    pub fn parts_mut(&mut self) -> (&mut H, &mut [MaybeUninit<E>]) {
+        let payload = self.sample.payload_mut();
+        let (ptr, len) = (payload.as_mut_ptr(), payload.len());
+        let header: *mut H = &mut self.sample.user_header_mut().0;
+        // SAFETY: header and payload are disjoint regions of the loaned chunk, both owned by
+        // this loan for as long as the returned borrows live.
+        unsafe { (&mut *header, core::slice::from_raw_parts_mut(ptr, len)) }
+    }
+
+    /// Declares every element written.
+    ///
+    /// # Safety
+    ///
+    /// Every element of the payload must have been initialised.
+    pub unsafe fn assume_init(self) -> SliceLoan<'a, E, H> {
+        SliceLoan {
+            // SAFETY: forwarded to the caller.
+            sample: unsafe { self.sample.assume_init() },
+            owner: self.owner,
+        }
+    }
+}
+
+/// A loaned slice with its user header, ready to fill in place and send.
+pub struct SliceLoan<'a, E: Element, H: Message> {
+    sample: SampleMut<Ipc, [E], UserHeader<H>>,
+    owner: &'a SlicePublisher<E, H>,
+}
+
+impl<E: Element, H: Message> SliceLoan<'_, E, H> {
+    pub fn header(&self) -> &H {
+        &self.sample.user_header().0
+    }
+
+    pub fn header_mut(&mut self) -> &mut H {
+        &mut self.sample.user_header_mut().0
+    }
+
+    pub fn payload(&self) -> &[E] {
+        self.sample.payload()
+    }
+
+    pub fn payload_mut(&mut self) -> &mut [E] {
+        self.sample.payload_mut()
+    }
+
+    /// The header and the payload, both writable at once.
+    pub fn parts_mut(&mut self) -> (&mut H, &mut [E]) {
+        let payload = self.sample.payload_mut();
+        let (ptr, len) = (payload.as_mut_ptr(), payload.len());
+        let header: *mut H = &mut self.sample.user_header_mut().0;
+        // SAFETY: header and payload are disjoint regions of the loaned chunk, both owned by
+        // this loan for as long as the returned borrows live.
+        unsafe { (&mut *header, core::slice::from_raw_parts_mut(ptr, len)) }
+    }
+
+    /// Delivers the slice to every subscriber and wakes their stages.
+    pub fn send(self) -> Result<(), Error> {
+        let owner = self.owner;
+        self.sample
+            .send()
+            .map_err(|e| owner.ctx.err("send slice", e))?;
+        owner.ctx.sent(&owner.notifier)
+    }
+}
+
+/// A received slice with its user header, read in place in shared memory.
+pub struct ReceivedSlice<E: Element, H: Message>(IoxSample<Ipc, [E], UserHeader<H>>);
+
+impl<E: Element, H: Message> ReceivedSlice<E, H> {
+    pub fn header(&self) -> &H {
+        &self.0.user_header().0
+    }
+
+    pub fn payload(&self) -> &[E] {
+        self.0.payload()
+    }
+}
+
+impl<E: Element, H: Message> core::fmt::Debug for ReceivedSlice<E, H> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("ReceivedSlice")
+            .field("header", self.header())
+            .field("len", &self.payload().len())
+            .finish()
+    }
+}
+
+/// Subscribes to `[E]` slices with user header `H`.
+pub struct SliceSubscriber<E: Element, H: Message> {
+    pub(crate) port: IoxSubscriber<Ipc, [E], UserHeader<H>>,
+    pub(crate) ctx: PortCtx,
+}
+
+impl<E: Element, H: Message> SliceSubscriber<E, H> {
+    fn receive(&self) -> Result<Option<ReceivedSlice<E, H>>, Error> {
+        let sample = self
+            .port
+            .receive()
+            .map_err(|e| self.ctx.err("receive slice", e))?;
+        if let Some(s) = &sample {
+            self.ctx.received(s.user_header().0.header());
+        }
+        Ok(sample.map(ReceivedSlice))
+    }
+
+    /// The oldest slice not yet taken.
+    pub fn take(&self) -> Result<Option<ReceivedSlice<E, H>>, Error> {
+        self.receive()
+    }
+
+    /// The newest slice, dropping the older ones still queued.
+    pub fn take_latest(&self) -> Result<Option<ReceivedSlice<E, H>>, Error> {
+        let mut newest = None;
+        while let Some(s) = self.receive()? {
+            newest = Some(s);
+        }
+        Ok(newest)
+    }
+
+    /// True if slices are queued.
+    pub fn has_pending(&self) -> Result<bool, Error> {
+        self.port
+            .has_samples()
+            .map_err(|e| self.ctx.err("check queued samples", e))
+    }
+}
+
+impl<E: Element, H: Message> Input for SliceSubscriber<E, H> {
+    fn service(&self) -> Service {
+        self.ctx.service
+    }
+}

@@ -1,0 +1,122 @@
+//! One quality-of-service table for every service of the pipeline.
+//!
+//! iceoryx2 fixes a service's limits when the first process creates it and treats the
+//! limits of every later opener as minimum requirements, so all stages must ask for the same
+//! numbers: they live here, not in the stages.
+//!
+//! Slow subscribers: every service has iceoryx2's *safe overflow* enabled. A publisher never
+//! blocks and never fails because a subscriber is behind; instead the subscriber's queue drops
+//! its oldest sample for the newest. A real-time loop therefore cannot be stalled by a slow
+//! consumer, and a consumer that falls behind sees the newest data plus a gap in the
+//! publisher's `header.seq`. Consumers that must see every sample (the modifier recording a
+//! motion) ask for a deep queue with [`Keep::All`].
+
+use myoflow_schema::Service;
+
+/// How much of a stream a subscriber keeps between two reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Keep {
+    /// Only the newest sample (queue depth 1): latest-value semantics for control streams.
+    Latest,
+    /// Up to `n` samples, oldest dropped first when full (capped at the service's maximum).
+    All(usize),
+}
+
+/// iceoryx2 limits of one service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Qos {
+    pub max_publishers: usize,
+    pub max_subscribers: usize,
+    /// Deepest subscriber queue any subscriber may ask for.
+    pub max_buffer: usize,
+    /// Samples a subscriber may hold at once (e.g. the last value plus the one being read).
+    pub max_borrowed: usize,
+    /// Samples replayed to a subscriber that connects late.
+    pub history: usize,
+}
+
+impl Qos {
+    /// The limits of `service`.
+    pub const fn of(service: Service) -> Qos {
+        match service {
+            // 3 MB per sample: keep few. publisher memory = subscribers * (buffer + borrowed)
+            // + history + loans = 2 * (2 + 2) + 0 + 2 = 10 frames = 31 MB.
+            Service::StereoFrame => Qos {
+                max_publishers: 1,
+                max_subscribers: 2,
+                max_buffer: 2,
+                max_borrowed: 2,
+                history: 0,
+            },
+            // Rare, large, must not be missed by a late converter: history 1.
+            Service::Corrections => Qos {
+                max_publishers: 1,
+                max_subscribers: 2,
+                max_buffer: 4,
+                max_borrowed: 2,
+                history: 1,
+            },
+            // Edges, not levels: a late subscriber must not see an old STARTED/ENDED.
+            Service::MotionEvent => Qos {
+                max_publishers: 2,
+                max_subscribers: 8,
+                max_buffer: 64,
+                max_borrowed: 4,
+                history: 0,
+            },
+            Service::Heartbeat => Qos {
+                max_publishers: 32,
+                max_subscribers: 4,
+                max_buffer: 256,
+                max_borrowed: 4,
+                history: 1,
+            },
+            // Lockstep ticks must never be replayed; every stage listens.
+            Service::LockstepTick => Qos {
+                max_publishers: 1,
+                max_subscribers: 32,
+                max_buffer: 8,
+                max_borrowed: 2,
+                history: 0,
+            },
+            Service::LockstepDone => Qos {
+                max_publishers: 32,
+                max_subscribers: 2,
+                max_buffer: 256,
+                max_borrowed: 4,
+                history: 0,
+            },
+            // Small control and vision streams (<= 1 kB per sample at <= 1 kHz): deep enough
+            // for a recorder to drain 0.25 s of 1 kHz muscle state at once, history 1 so a late
+            // subscriber starts from the current value.
+            Service::Targets
+            | Service::MuscleRef
+            | Service::MotorCommand
+            | Service::SensorReading
+            | Service::MuscleState
+            | Service::WorldState => Qos {
+                max_publishers: 2,
+                max_subscribers: 8,
+                max_buffer: 256,
+                max_borrowed: 4,
+                history: 1,
+            },
+        }
+    }
+
+    /// The queue depth a subscriber with `keep` gets on this service.
+    pub const fn buffer_for(&self, keep: Keep) -> usize {
+        match keep {
+            Keep::Latest => 1,
+            Keep::All(n) => {
+                if n == 0 {
+                    1
+                } else if n > self.max_buffer {
+                    self.max_buffer
+                } else {
+                    n
+                }
+            }
+        }
+    }
+}

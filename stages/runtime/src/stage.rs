@@ -1,0 +1,768 @@
+//! The stage: one iceoryx2 node, its ports, and the loop that wakes it.
+
+use crate::config::{Schedule, StageConfig};
+use crate::ports::{Input, PortCtx, Publisher, SlicePublisher, SliceSubscriber, Subscriber};
+use crate::qos::{Keep, Qos};
+use crate::realtime::{self, RealtimeStatus};
+use crate::stats::{Histograms, Shared};
+use crate::waker::{
+    StopHandle, TOKEN_LOCKSTEP, TOKEN_SIGNAL, TOKEN_STOP, TOKEN_TIMER, Waker, monotonic_ns,
+};
+use crate::wire::{Element, Message, UserHeader};
+use crate::{Error, signals};
+use iceoryx2::config::Config;
+use iceoryx2::node::Node;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::{
+    AllocationStrategy, FileDescriptorBased, FileName, NodeBuilder, NodeName, SemanticString,
+    SignalHandlingMode, ipc,
+};
+use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
+use myoflow_schema::{
+    Header, Heartbeat, LockstepDone, LockstepTick, Service, ServiceName, StageHealth, Trace,
+};
+use std::mem::ManuallyDrop;
+use std::rc::Rc;
+use std::time::Duration;
+
+type Ipc = ipc::Service;
+
+/// Most nodes (processes/stages) that may open one service.
+const MAX_NODES: usize = 40;
+/// Most listeners and notifiers on one event service.
+const MAX_EVENT_PORTS: usize = 40;
+/// Most inputs one stage can wake on (bits of [`Inputs`]).
+pub const MAX_INPUTS: usize = 64;
+
+/// The iceoryx2 configuration of a pipeline: iceoryx2's defaults, with every file it creates
+/// (in /dev/shm and under /tmp/iceoryx2) prefixed `iox2_mf_<namespace>.`. Namespaces cannot
+/// contain '.', so no namespace's prefix is a prefix of another's: node lists, dead-node
+/// cleanup and leftover checks see exactly one pipeline.
+pub fn iceoryx_config(namespace: &str) -> Result<Config, Error> {
+    names_of(namespace)?;
+    let mut config = Config::default();
+    config.global.prefix = FileName::new(file_prefix(namespace).as_bytes()).map_err(|e| {
+        Error::Config(format!(
+            "namespace {namespace:?} gives no valid iceoryx2 file prefix: {e:?}"
+        ))
+    })?;
+    Ok(config)
+}
+
+/// The schema's service names of `namespace`, or why the namespace is invalid.
+pub(crate) fn names_of(namespace: &str) -> Result<ServiceName, Error> {
+    ServiceName::new(namespace).map_err(|e| Error::Namespace(e.to_string()))
+}
+
+/// The file-name prefix of every iceoryx2 file of the pipeline `namespace`.
+pub fn file_prefix(namespace: &str) -> String {
+    format!("iox2_mf_{namespace}.")
+}
+
+/// An input registered with [`Stage::wake_on`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct InputId(u8);
+
+impl InputId {
+    /// Position in registration order (0 = first `wake_on`).
+    pub fn index(self) -> usize {
+        self.0 as usize
+    }
+}
+
+/// The set of inputs that have new samples.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Inputs(u64);
+
+impl Inputs {
+    pub fn contains(self, id: InputId) -> bool {
+        self.0 & (1 << id.0) != 0
+    }
+
+    pub fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+}
+
+/// A deadline (periodic mode) or a supervisor tick (lockstep mode).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Tick {
+    /// Periodic: number of deadlines since the loop started (1 = first); lockstep: the tick
+    /// number from the supervisor.
+    pub index: u64,
+    /// The deadline this wake-up serves, ns on the pipeline clock (lockstep: the tick's
+    /// simulated time).
+    pub deadline_ns: u64,
+    /// Deadlines that passed without a step since the previous tick (they are skipped, not
+    /// run late one after another).
+    pub missed: u64,
+}
+
+/// Why [`Stage::wait`] returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Wake {
+    /// The pipeline clock at the wake-up, ns (monotonic; lockstep: simulated time).
+    pub now_ns: u64,
+    /// Set when a deadline or lockstep tick is due: run one cycle.
+    pub tick: Option<Tick>,
+    /// Inputs (registered with [`Stage::wake_on`]) that received samples.
+    pub inputs: Inputs,
+}
+
+struct StepStart {
+    mono_ns: u64,
+    now_ns: u64,
+}
+
+struct Lockstep {
+    stage_index: u32,
+    ticks: Subscriber<LockstepTick>,
+    done: Publisher<LockstepDone>,
+    listener: Listener<Ipc>,
+    current: Option<LockstepTick>,
+    out_at_tick: u64,
+    sim_now_ns: u64,
+}
+
+/// One stage process's runtime: its iceoryx2 node, its wake-up sources, its heartbeat and
+/// statistics. Build it first, create the ports from it, then loop on [`Stage::wait`].
+pub struct Stage {
+    // Drop order = field order: ports before the node.
+    lockstep: Option<Lockstep>,
+    heartbeat: ManuallyDrop<Publisher<Heartbeat>>,
+    listeners: Vec<Listener<Ipc>>,
+    waker: Waker,
+    hist: Histograms,
+    shared: Rc<Shared>,
+    node: ManuallyDrop<Node<Ipc>>,
+    names: ServiceName,
+    config: StageConfig,
+    stage: Rc<str>,
+    realtime: RealtimeStatus,
+    template: Heartbeat,
+    started: bool,
+    stopped: bool,
+    step: Option<StepStart>,
+    steps: u64,
+    tick_index: u64,
+    deadline_misses: u64,
+    t0_ns: u64,
+    period_ns: u64,
+    next_heartbeat_ns: u64,
+    heartbeat_seq: u64,
+    health: StageHealth,
+    log_hash: u64,
+}
+
+impl Stage {
+    /// Installs the SIGINT/SIGTERM handling, applies CPU pinning and priority (warning once if
+    /// not permitted), creates the node `myoflow/<namespace>/<name>` and the heartbeat.
+    pub fn new(config: StageConfig) -> Result<Stage, Error> {
+        let signal_fd = signals::install();
+        if config.name.is_empty() {
+            return Err(Error::Config("the stage name is empty".into()));
+        }
+        if config.heartbeat_period.is_zero() {
+            return Err(Error::Config(format!(
+                "stage {:?}: heartbeat period is zero",
+                config.name
+            )));
+        }
+        let period_ns = match config.schedule {
+            Schedule::Periodic { period } => {
+                if period.is_zero() {
+                    return Err(Error::Config(format!(
+                        "stage {:?}: periodic schedule with a zero period",
+                        config.name
+                    )));
+                }
+                period.as_nanos() as u64
+            }
+            _ => 0,
+        };
+        let names = names_of(&config.namespace)?;
+        let stage: Rc<str> = Rc::from(config.name.as_str());
+        let realtime = realtime::apply(&config.name, config.cpu, config.priority);
+
+        let iox_config = iceoryx_config(&config.namespace)?;
+        let node_name = NodeName::new(&format!("myoflow/{}/{}", config.namespace, config.name))
+            .map_err(|e| Error::iox(&stage, None, "name node", e))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(&iox_config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Ipc>()
+            .map_err(|e| Error::iox(&stage, None, "create node", e))?;
+
+        let waker = Waker::new(&stage, signal_fd)?;
+        let shared = Rc::new(Shared::default());
+        let hist = Histograms::new()
+            .map_err(|e| Error::Config(format!("stage {stage:?}: histogram: {e}")))?;
+        let heartbeat = make_publisher::<Heartbeat>(
+            &node,
+            &names,
+            Service::Heartbeat,
+            PortCtx {
+                shared: shared.clone(),
+                stage: stage.clone(),
+                service: Service::Heartbeat,
+                counted: false,
+            },
+        )?;
+        let lockstep = match config.schedule {
+            Schedule::Lockstep { stage_index } => {
+                let ctx = |service| PortCtx {
+                    shared: shared.clone(),
+                    stage: stage.clone(),
+                    service,
+                    counted: false,
+                };
+                let ticks = make_subscriber::<LockstepTick>(
+                    &node,
+                    &names,
+                    Service::LockstepTick,
+                    Keep::All(Qos::of(Service::LockstepTick).max_buffer),
+                    ctx(Service::LockstepTick),
+                )?;
+                let done = make_publisher::<LockstepDone>(
+                    &node,
+                    &names,
+                    Service::LockstepDone,
+                    ctx(Service::LockstepDone),
+                )?;
+                let listener = event_service(&node, &names, Service::LockstepTick, &stage)?
+                    .listener_builder()
+                    .create()
+                    .map_err(|e| {
+                        Error::iox(&stage, Some(Service::LockstepTick), "create listener", e)
+                    })?;
+                // SAFETY: the fd stays open as long as the listener, which the stage owns.
+                waker.add(
+                    unsafe { listener.file_descriptor().native_handle() },
+                    TOKEN_LOCKSTEP,
+                )?;
+                Some(Lockstep {
+                    stage_index,
+                    ticks,
+                    done,
+                    listener,
+                    current: None,
+                    out_at_tick: 0,
+                    sim_now_ns: 0,
+                })
+            }
+            _ => None,
+        };
+        Ok(Stage {
+            lockstep,
+            heartbeat: ManuallyDrop::new(heartbeat),
+            listeners: Vec::with_capacity(MAX_INPUTS),
+            waker,
+            hist,
+            shared,
+            node: ManuallyDrop::new(node),
+            names,
+            template: Heartbeat::new(&config.name, std::process::id()),
+            config,
+            stage,
+            realtime,
+            started: false,
+            stopped: false,
+            step: None,
+            steps: 0,
+            tick_index: 0,
+            deadline_misses: 0,
+            t0_ns: 0,
+            period_ns,
+            next_heartbeat_ns: 0,
+            heartbeat_seq: 0,
+            health: StageHealth::STARTING,
+            log_hash: 0,
+        })
+    }
+
+    fn ctx(&self, service: Service) -> PortCtx {
+        PortCtx {
+            shared: self.shared.clone(),
+            stage: self.stage.clone(),
+            service,
+            counted: true,
+        }
+    }
+
+    /// A publisher of a fixed-size message on `service` (counted in messages out).
+    pub fn publisher<T: Message>(&self, service: Service) -> Result<Publisher<T>, Error> {
+        make_publisher(&self.node, &self.names, service, self.ctx(service))
+    }
+
+    /// A publisher of `[E]` slices of at most `max_len` elements with user header `H`.
+    pub fn slice_publisher<E: Element, H: Message>(
+        &self,
+        service: Service,
+        max_len: usize,
+    ) -> Result<SlicePublisher<E, H>, Error> {
+        let ctx = self.ctx(service);
+        let qos = Qos::of(service);
+        let factory = self
+            .node
+            .service_builder(&iox_name(&self.names, service, &self.stage)?)
+            .publish_subscribe::<[E]>()
+            .user_header::<UserHeader<H>>()
+            .enable_safe_overflow(true)
+            .history_size(qos.history)
+            .subscriber_max_buffer_size(qos.max_buffer)
+            .subscriber_max_borrowed_samples(qos.max_borrowed)
+            .max_publishers(qos.max_publishers)
+            .max_subscribers(qos.max_subscribers)
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .map_err(|e| ctx.err_pub("open or create service", e))?;
+        let port = factory
+            .publisher_builder()
+            .initial_max_slice_len(max_len.max(1))
+            .allocation_strategy(AllocationStrategy::Static)
+            .create()
+            .map_err(|e| ctx.err_pub("create slice publisher", e))?;
+        let notifier = event_service(&self.node, &self.names, service, &self.stage)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| ctx.err_pub("create notifier", e))?;
+        Ok(SlicePublisher {
+            port,
+            notifier,
+            ctx,
+            max_len,
+        })
+    }
+
+    /// A subscriber of a fixed-size message on `service` (counted in messages in).
+    pub fn subscriber<T: Message>(
+        &self,
+        service: Service,
+        keep: Keep,
+    ) -> Result<Subscriber<T>, Error> {
+        make_subscriber(&self.node, &self.names, service, keep, self.ctx(service))
+    }
+
+    /// A subscriber of `[E]` slices with user header `H`.
+    pub fn slice_subscriber<E: Element, H: Message>(
+        &self,
+        service: Service,
+        keep: Keep,
+    ) -> Result<SliceSubscriber<E, H>, Error> {
+        let ctx = self.ctx(service);
+        let qos = Qos::of(service);
+        let factory = self
+            .node
+            .service_builder(&iox_name(&self.names, service, &self.stage)?)
+            .publish_subscribe::<[E]>()
+            .user_header::<UserHeader<H>>()
+            .enable_safe_overflow(true)
+            .history_size(qos.history)
+            .subscriber_max_buffer_size(qos.max_buffer)
+            .subscriber_max_borrowed_samples(qos.max_borrowed)
+            .max_publishers(qos.max_publishers)
+            .max_subscribers(qos.max_subscribers)
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .map_err(|e| ctx.err_pub("open or create service", e))?;
+        let port = factory
+            .subscriber_builder()
+            .buffer_size(qos.buffer_for(keep))
+            .create()
+            .map_err(|e| ctx.err_pub("create slice subscriber", e))?;
+        Ok(SliceSubscriber { port, ctx })
+    }
+
+    /// Makes new samples on `input` wake [`Stage::wait`] (reported in [`Wake::inputs`]).
+    pub fn wake_on(&mut self, input: &impl Input) -> Result<InputId, Error> {
+        let service = input.service();
+        let index = self.listeners.len();
+        if index >= MAX_INPUTS {
+            return Err(Error::Config(format!(
+                "stage {:?}: more than {MAX_INPUTS} inputs to wake on",
+                &*self.stage
+            )));
+        }
+        let listener = event_service(&self.node, &self.names, service, &self.stage)?
+            .listener_builder()
+            .create()
+            .map_err(|e| Error::iox(&self.stage, Some(service), "create listener", e))?;
+        // SAFETY: the fd stays open as long as the listener, which the stage owns.
+        self.waker.add(
+            unsafe { listener.file_descriptor().native_handle() },
+            index as u64,
+        )?;
+        self.listeners.push(listener);
+        Ok(InputId(index as u8))
+    }
+
+    /// Ends the previous step (recording its statistics), then blocks until the next tick,
+    /// input or stop. `None` means stop: drop the ports and the stage and return from `main`.
+    pub fn wait(&mut self) -> Result<Option<Wake>, Error> {
+        self.finish_step()?;
+        if self.stopped {
+            return Ok(None);
+        }
+        if !self.started {
+            self.start()?;
+        }
+        loop {
+            if self.waker.stop.is_stopped() || signals::termination_requested() {
+                self.stopped = true;
+                self.health = StageHealth::STOPPING;
+                return Ok(None);
+            }
+            let mono = monotonic_ns();
+            if mono >= self.next_heartbeat_ns {
+                self.publish_heartbeat(mono)?;
+            }
+            if let Some(wake) = self.poll_lockstep()? {
+                return Ok(Some(self.begin(wake)));
+            }
+            let timeout_ms = if self.config.busy_poll {
+                0
+            } else {
+                let ns = self.next_heartbeat_ns.saturating_sub(mono);
+                ns.div_ceil(1_000_000).min(i32::MAX as u64) as i32
+            };
+            let mut timer = false;
+            let mut lockstep = false;
+            let mut inputs = 0u64;
+            for event in self.waker.wait(timeout_ms)? {
+                let token = event.u64;
+                match token {
+                    TOKEN_TIMER => timer = true,
+                    TOKEN_LOCKSTEP => lockstep = true,
+                    TOKEN_STOP | TOKEN_SIGNAL => {}
+                    i if (i as usize) < MAX_INPUTS => inputs |= 1 << i,
+                    _ => {}
+                }
+            }
+            let mut bits = inputs;
+            while bits != 0 {
+                let i = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                self.listeners[i]
+                    .try_wait(|_| {})
+                    .map_err(|e| Error::iox(&self.stage, None, "drain listener", e))?;
+            }
+            if lockstep && let Some(ls) = &self.lockstep {
+                ls.listener.try_wait(|_| {}).map_err(|e| {
+                    Error::iox(
+                        &self.stage,
+                        Some(Service::LockstepTick),
+                        "drain listener",
+                        e,
+                    )
+                })?;
+            }
+            let mut tick = None;
+            if timer {
+                let expirations = self.waker.take_expirations();
+                if expirations > 0 {
+                    self.tick_index += expirations;
+                    self.deadline_misses += expirations - 1;
+                    tick = Some(Tick {
+                        index: self.tick_index,
+                        deadline_ns: self.t0_ns + self.tick_index * self.period_ns,
+                        missed: expirations - 1,
+                    });
+                }
+            }
+            if tick.is_some() || inputs != 0 {
+                let wake = Wake {
+                    now_ns: self.now_ns(),
+                    tick,
+                    inputs: Inputs(inputs),
+                };
+                return Ok(Some(self.begin(wake)));
+            }
+            if self.config.busy_poll {
+                std::hint::spin_loop();
+            }
+        }
+    }
+
+    fn start(&mut self) -> Result<(), Error> {
+        self.started = true;
+        self.health = StageHealth::RUNNING;
+        let now = monotonic_ns();
+        if self.period_ns > 0 {
+            self.t0_ns = now;
+            let period = Duration::from_nanos(self.period_ns);
+            self.waker.start_timer(now + self.period_ns, period)?;
+        }
+        self.publish_heartbeat(now)
+    }
+
+    fn begin(&mut self, wake: Wake) -> Wake {
+        self.steps += 1;
+        self.shared.newest_origin_ns.set(0);
+        self.step = Some(StepStart {
+            mono_ns: monotonic_ns(),
+            now_ns: wake.now_ns,
+        });
+        wake
+    }
+
+    fn finish_step(&mut self) -> Result<(), Error> {
+        let Some(step) = self.step.take() else {
+            return Ok(());
+        };
+        let elapsed = monotonic_ns().saturating_sub(step.mono_ns);
+        self.hist.processing.saturating_record(elapsed);
+        let origin = self.shared.newest_origin_ns.get();
+        if origin != 0 {
+            self.hist
+                .input_age
+                .saturating_record(step.now_ns.saturating_sub(origin));
+        }
+        let out = self.shared.messages_out.get();
+        if let Some(ls) = &mut self.lockstep
+            && let Some(tick) = ls.current.take()
+        {
+            ls.done.publish(&LockstepDone {
+                tick: tick.tick,
+                stage_index: ls.stage_index,
+                published: (out - ls.out_at_tick).min(u32::MAX as u64) as u32,
+                log_hash: self.log_hash,
+            })?;
+        }
+        Ok(())
+    }
+
+    fn poll_lockstep(&mut self) -> Result<Option<Wake>, Error> {
+        let Some(ls) = &mut self.lockstep else {
+            return Ok(None);
+        };
+        let Some(tick) = ls.ticks.take()? else {
+            return Ok(None);
+        };
+        let tick = *tick;
+        ls.current = Some(tick);
+        ls.sim_now_ns = tick.sim_time_ns;
+        ls.out_at_tick = self.shared.messages_out.get();
+        Ok(Some(Wake {
+            now_ns: tick.sim_time_ns,
+            tick: Some(Tick {
+                index: tick.tick,
+                deadline_ns: tick.sim_time_ns,
+                missed: 0,
+            }),
+            inputs: Inputs(0),
+        }))
+    }
+
+    fn fill_heartbeat(&self, hb: &mut Heartbeat) {
+        *hb = self.template;
+        hb.header = Header {
+            tick: self.steps,
+            seq: self.heartbeat_seq,
+            publish_ns: self.now_ns(),
+            trace: Trace::ZERO,
+        };
+        hb.health = self.health;
+        hb.messages_in = self.shared.messages_in.get();
+        hb.messages_out = self.shared.messages_out.get();
+        hb.deadline_misses = self.deadline_misses;
+        hb.processing_ns = Histograms::summary(&self.hist.processing);
+        hb.input_age_ns = Histograms::summary(&self.hist.input_age);
+    }
+
+    fn publish_heartbeat(&mut self, mono: u64) -> Result<(), Error> {
+        self.heartbeat_seq += 1;
+        let period = self.config.heartbeat_period.as_nanos() as u64;
+        // Next beat on the original grid, never in the past (no bursts after a stall).
+        self.next_heartbeat_ns = if self.next_heartbeat_ns == 0 {
+            mono + period
+        } else {
+            let mut next = self.next_heartbeat_ns + period;
+            if next <= mono {
+                next = mono + period;
+            }
+            next
+        };
+        let mut loan = self.heartbeat.loan()?;
+        self.fill_heartbeat(&mut loan);
+        loan.send()
+    }
+
+    /// The pipeline clock, ns: CLOCK_MONOTONIC in real-time modes, the current tick's simulated
+    /// time in lockstep mode.
+    pub fn now_ns(&self) -> u64 {
+        match &self.lockstep {
+            Some(ls) => ls.sim_now_ns,
+            None => monotonic_ns(),
+        }
+    }
+
+    /// The statistics as the next heartbeat would report them.
+    pub fn stats(&self) -> Heartbeat {
+        let mut hb = self.template;
+        self.fill_heartbeat(&mut hb);
+        hb
+    }
+
+    /// Reported in every following heartbeat (e.g. the motor driver's watchdog state).
+    pub fn set_health(&mut self, health: StageHealth) {
+        self.health = health;
+    }
+
+    /// Folds `value` into the running hash reported in `LockstepDone::log_hash` (lockstep
+    /// determinism checks: stages mix in what they publish).
+    pub fn mix_log_hash(&mut self, value: u64) {
+        // FNV-1a over the 8 bytes.
+        let mut h = if self.log_hash == 0 {
+            0xcbf2_9ce4_8422_2325
+        } else {
+            self.log_hash
+        };
+        for b in value.to_le_bytes() {
+            h ^= b as u64;
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+        self.log_hash = h;
+    }
+
+    /// A handle that stops this stage's loop from any thread.
+    pub fn stop_handle(&self) -> StopHandle {
+        self.waker.stop.clone()
+    }
+
+    /// The service names of this stage's pipeline.
+    pub fn names(&self) -> &ServiceName {
+        &self.names
+    }
+
+    pub fn config(&self) -> &StageConfig {
+        &self.config
+    }
+
+    /// Which real-time settings were applied.
+    pub fn realtime(&self) -> &RealtimeStatus {
+        &self.realtime
+    }
+
+    /// Deadlines missed since start (periodic mode).
+    pub fn deadline_misses(&self) -> u64 {
+        self.deadline_misses
+    }
+}
+
+impl Drop for Stage {
+    /// Sends a last heartbeat (health STOPPING, final counts) so the supervisor's summary has
+    /// the whole run, drops the stage's own ports and node (iceoryx2 removes their resources
+    /// once the caller's ports are gone too: drop those first), then, if this was the
+    /// pipeline's last live node, releases the namespace ([`crate::release_namespace`]).
+    fn drop(&mut self) {
+        let _ = self.finish_step();
+        self.health = StageHealth::STOPPING;
+        let mono = monotonic_ns();
+        let _ = self.publish_heartbeat(mono);
+        self.lockstep = None;
+        self.listeners.clear();
+        // SAFETY: neither field is used after this point.
+        unsafe {
+            ManuallyDrop::drop(&mut self.heartbeat);
+            ManuallyDrop::drop(&mut self.node);
+        }
+        let _ = crate::cleanup::release_namespace(&self.config.namespace);
+    }
+}
+
+impl PortCtx {
+    pub(crate) fn err_pub(&self, action: &'static str, detail: impl core::fmt::Debug) -> Error {
+        Error::iox(&self.stage, Some(self.service), action, detail)
+    }
+}
+
+fn iox_name(
+    names: &ServiceName,
+    service: Service,
+    stage: &str,
+) -> Result<iceoryx2::prelude::ServiceName, Error> {
+    iceoryx2::prelude::ServiceName::new(&names.of(service))
+        .map_err(|e| Error::iox(stage, Some(service), "name service", e))
+}
+
+fn event_service(
+    node: &Node<Ipc>,
+    names: &ServiceName,
+    service: Service,
+    stage: &str,
+) -> Result<EventFactory<Ipc>, Error> {
+    node.service_builder(&iox_name(names, service, stage)?)
+        .event()
+        .max_listeners(MAX_EVENT_PORTS)
+        .max_notifiers(MAX_EVENT_PORTS)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| Error::iox(stage, Some(service), "open or create event service", e))
+}
+
+fn make_publisher<T: Message>(
+    node: &Node<Ipc>,
+    names: &ServiceName,
+    service: Service,
+    ctx: PortCtx,
+) -> Result<Publisher<T>, Error> {
+    let qos = Qos::of(service);
+    let factory = node
+        .service_builder(&iox_name(names, service, &ctx.stage)?)
+        .publish_subscribe::<T>()
+        .enable_safe_overflow(true)
+        .history_size(qos.history)
+        .subscriber_max_buffer_size(qos.max_buffer)
+        .subscriber_max_borrowed_samples(qos.max_borrowed)
+        .max_publishers(qos.max_publishers)
+        .max_subscribers(qos.max_subscribers)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| ctx.err_pub("open or create service", e))?;
+    let port = factory
+        .publisher_builder()
+        .create()
+        .map_err(|e| ctx.err_pub("create publisher", e))?;
+    let notifier = event_service(node, names, service, &ctx.stage)?
+        .notifier_builder()
+        .create()
+        .map_err(|e| ctx.err_pub("create notifier", e))?;
+    Ok(Publisher {
+        port,
+        notifier,
+        ctx,
+    })
+}
+
+fn make_subscriber<T: Message>(
+    node: &Node<Ipc>,
+    names: &ServiceName,
+    service: Service,
+    keep: Keep,
+    ctx: PortCtx,
+) -> Result<Subscriber<T>, Error> {
+    let qos = Qos::of(service);
+    let factory = node
+        .service_builder(&iox_name(names, service, &ctx.stage)?)
+        .publish_subscribe::<T>()
+        .enable_safe_overflow(true)
+        .history_size(qos.history)
+        .subscriber_max_buffer_size(qos.max_buffer)
+        .subscriber_max_borrowed_samples(qos.max_borrowed)
+        .max_publishers(qos.max_publishers)
+        .max_subscribers(qos.max_subscribers)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| ctx.err_pub("open or create service", e))?;
+    let port = factory
+        .subscriber_builder()
+        .buffer_size(qos.buffer_for(keep))
+        .create()
+        .map_err(|e| ctx.err_pub("create subscriber", e))?;
+    Ok(Subscriber {
+        port,
+        held: None,
+        ctx,
+    })
+}

@@ -1,0 +1,712 @@
+//! The stage runtime end to end: ports, wake-ups, clocks, heartbeat, cleanliness.
+//!
+//! Tests run in parallel threads of one process (and beside other test binaries), so each
+//! uses its own namespace; cleanliness is checked per namespace (iceoryx2 files carry the
+//! namespace in their prefix). No test asserts a duration.
+
+use clap::Parser;
+use myoflow_runtime::{
+    Keep, Schedule, Stage, StageArgs, StageConfig, leftover_files, list_nodes, list_services,
+};
+use myoflow_schema::{
+    CorrectionsHeader, FrameHeader, Header, Heartbeat, LockstepDone, LockstepTick, MAX_JOINTS,
+    MuscleRef, MuscleState, PixelFormat, Service, StageHealth, Trace,
+};
+use std::io::{BufRead, BufReader};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::mpsc;
+use std::time::Duration;
+
+static COUNTER: AtomicU32 = AtomicU32::new(0);
+
+/// A namespace no other test (or test process) uses.
+fn unique_ns(tag: &str) -> String {
+    format!(
+        "rt-{tag}-{}-{}",
+        std::process::id(),
+        COUNTER.fetch_add(1, Ordering::Relaxed)
+    )
+}
+
+fn event_stage(ns: &str, name: &str) -> Stage {
+    Stage::new(StageConfig::new(ns, name, Schedule::Event)).expect("stage")
+}
+
+fn muscle_ref(cycle: u64) -> MuscleRef {
+    let mut r = MuscleRef::zeroed();
+    r.header = Header {
+        tick: cycle,
+        seq: cycle + 1,
+        publish_ns: 0,
+        trace: Trace {
+            origin_seq: cycle,
+            origin_capture_ns: 1 + cycle,
+        },
+    };
+    r.trial = 1;
+    r.count = 3;
+    r.cycle = cycle;
+    r.length_ref_m[..3].copy_from_slice(&[0.1, 0.2, cycle as f64]);
+    r
+}
+
+fn assert_clean(ns: &str) {
+    assert_eq!(
+        list_services(ns).unwrap(),
+        Vec::<String>::new(),
+        "services of {ns}"
+    );
+    assert_eq!(list_nodes(ns).unwrap(), vec![], "nodes of {ns}");
+    assert_eq!(
+        leftover_files(ns).unwrap(),
+        Vec::<std::path::PathBuf>::new(),
+        "files of {ns}"
+    );
+}
+
+#[test]
+fn schema_type_between_threads_with_event_wakeup() {
+    let ns = unique_ns("pubsub");
+    let (ready_tx, ready_rx) = mpsc::channel();
+    let ns2 = ns.clone();
+    let consumer = std::thread::spawn(move || {
+        let mut stage = event_stage(&ns2, "consumer");
+        let refs = stage
+            .subscriber::<MuscleRef>(Service::MuscleRef, Keep::All(64))
+            .unwrap();
+        let input = stage.wake_on(&refs).unwrap();
+        ready_tx.send(()).unwrap();
+        let mut got = Vec::new();
+        while got.len() < 10 {
+            let wake = stage.wait().unwrap().expect("not stopped");
+            assert!(wake.tick.is_none(), "event mode has no ticks");
+            assert!(wake.inputs.contains(input));
+            while let Some(r) = refs.take().unwrap() {
+                got.push(*r);
+            }
+        }
+        let stats = stage.stats();
+        (got, stats)
+    });
+    ready_rx.recv().unwrap();
+    let producer = event_stage(&ns, "producer");
+    let refs = producer.publisher::<MuscleRef>(Service::MuscleRef).unwrap();
+    for cycle in 0..10 {
+        let mut loan = refs.loan().unwrap();
+        assert_eq!(*loan, MuscleRef::zeroed(), "loans start zeroed");
+        *loan = muscle_ref(cycle);
+        loan.send().unwrap();
+    }
+    let (got, stats) = consumer.join().unwrap();
+    assert_eq!(got, (0..10).map(muscle_ref).collect::<Vec<_>>());
+    assert_eq!(stats.messages_in, 10);
+    assert_eq!(producer.stats().messages_out, 10);
+    drop(refs);
+    drop(producer);
+    assert_clean(&ns);
+}
+
+#[test]
+fn latest_value_semantics() {
+    let ns = unique_ns("latest");
+    let stage = event_stage(&ns, "solo");
+    let mut sub = stage
+        .subscriber::<MuscleRef>(Service::MuscleRef, Keep::Latest)
+        .unwrap();
+    let publisher = stage.publisher::<MuscleRef>(Service::MuscleRef).unwrap();
+    assert!(!sub.refresh().unwrap());
+    assert!(sub.last().is_none());
+    for cycle in 0..5 {
+        publisher.publish(&muscle_ref(cycle)).unwrap();
+    }
+    assert!(sub.refresh().unwrap());
+    assert_eq!(sub.last().unwrap().cycle, 4, "only the newest survives");
+    assert!(!sub.refresh().unwrap(), "nothing new");
+    assert_eq!(sub.last().unwrap().cycle, 4, "the last value stays");
+    publisher.publish(&muscle_ref(7)).unwrap();
+    assert_eq!(sub.take_latest().unwrap().unwrap().cycle, 7);
+}
+
+#[test]
+fn slow_subscriber_loses_oldest_not_newest() {
+    let ns = unique_ns("overflow");
+    let stage = event_stage(&ns, "solo");
+    let sub = stage
+        .subscriber::<MuscleRef>(Service::MuscleRef, Keep::All(4))
+        .unwrap();
+    let publisher = stage.publisher::<MuscleRef>(Service::MuscleRef).unwrap();
+    for cycle in 0..10 {
+        publisher.publish(&muscle_ref(cycle)).unwrap();
+    }
+    let mut got = Vec::new();
+    while let Some(r) = sub.take().unwrap() {
+        got.push(r.cycle);
+    }
+    assert_eq!(got, vec![6, 7, 8, 9]);
+}
+
+#[test]
+fn slices_with_user_header() {
+    let ns = unique_ns("slice");
+    let mut stage = event_stage(&ns, "solo");
+    let frames = stage
+        .slice_publisher::<u8, FrameHeader>(Service::StereoFrame, 2 * 40 * 30 * 3)
+        .unwrap();
+    let frame_sub = stage
+        .slice_subscriber::<u8, FrameHeader>(Service::StereoFrame, Keep::Latest)
+        .unwrap();
+    let corrections = stage
+        .slice_publisher::<f64, CorrectionsHeader>(Service::Corrections, 64)
+        .unwrap();
+    let corr_sub = stage
+        .slice_subscriber::<f64, CorrectionsHeader>(Service::Corrections, Keep::All(2))
+        .unwrap();
+    let frame_input = stage.wake_on(&frame_sub).unwrap();
+    let corr_input = stage.wake_on(&corr_sub).unwrap();
+
+    assert!(
+        frames.loan(frames.max_len() + 1).is_err(),
+        "longer than max"
+    );
+    let mut loan = frames.loan(2 * 40 * 30 * 3).unwrap();
+    {
+        let (header, pixels) = loan.parts_mut();
+        assert!(pixels.iter().all(|&b| b == 0), "zeroed");
+        *header = FrameHeader {
+            header: Header {
+                trace: Trace {
+                    origin_seq: 9,
+                    origin_capture_ns: 1234,
+                },
+                ..Header::ZERO
+            },
+            sequence: 9,
+            capture_ns: [1234, 1235],
+            width: 40,
+            height: 30,
+            stride: 120,
+            pixel_format: PixelFormat::BGR8,
+        };
+        for (i, p) in pixels.iter_mut().enumerate() {
+            *p = (i % 251) as u8;
+        }
+    }
+    loan.send().unwrap();
+
+    let mut loan = corrections.loan(6).unwrap();
+    loan.header_mut().for_trial = 2;
+    loan.header_mut().muscles = 3;
+    loan.header_mut().cycles = 2;
+    loan.header_mut().theta_diff_rad = [0.5; MAX_JOINTS];
+    loan.payload_mut()
+        .copy_from_slice(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+    loan.send().unwrap();
+
+    let wake = stage.wait().unwrap().unwrap();
+    assert!(wake.inputs.contains(frame_input) || wake.inputs.contains(corr_input));
+
+    let frame = frame_sub.take_latest().unwrap().expect("frame");
+    assert_eq!(frame.header().sequence, 9);
+    assert_eq!(frame.header().payload_bytes(), frame.payload().len());
+    assert!(
+        frame
+            .payload()
+            .iter()
+            .enumerate()
+            .all(|(i, &b)| b == (i % 251) as u8)
+    );
+    let corr = corr_sub.take().unwrap().expect("corrections");
+    assert_eq!(corr.header().for_trial, 2);
+    assert_eq!(corr.header().theta_diff_rad, [0.5; MAX_JOINTS]);
+    assert_eq!(corr.payload(), &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+    assert_eq!(stage.stats().messages_in, 2);
+    assert_eq!(stage.stats().messages_out, 2);
+}
+
+#[test]
+fn namespaces_side_by_side_do_not_see_each_other() {
+    let ns_a = unique_ns("side-a");
+    let ns_b = unique_ns("side-b");
+    let a = event_stage(&ns_a, "same-name");
+    let b = event_stage(&ns_b, "same-name");
+    let pub_a = a.publisher::<MuscleRef>(Service::MuscleRef).unwrap();
+    let pub_b = b.publisher::<MuscleRef>(Service::MuscleRef).unwrap();
+    let sub_a = a
+        .subscriber::<MuscleRef>(Service::MuscleRef, Keep::All(16))
+        .unwrap();
+    let sub_b = b
+        .subscriber::<MuscleRef>(Service::MuscleRef, Keep::All(16))
+        .unwrap();
+    pub_a.publish(&muscle_ref(1)).unwrap();
+    pub_b.publish(&muscle_ref(2)).unwrap();
+    pub_b.publish(&muscle_ref(3)).unwrap();
+    let drain = |s: &myoflow_runtime::Subscriber<MuscleRef>| {
+        let mut v = Vec::new();
+        while let Some(r) = s.take().unwrap() {
+            v.push(r.cycle);
+        }
+        v
+    };
+    assert_eq!(drain(&sub_a), vec![1]);
+    assert_eq!(drain(&sub_b), vec![2, 3]);
+    let services_a = list_services(&ns_a).unwrap();
+    assert!(!services_a.is_empty());
+    assert!(
+        services_a
+            .iter()
+            .all(|s| s.starts_with(&format!("myoflow/{ns_a}/")))
+    );
+    let nodes_a = list_nodes(&ns_a).unwrap();
+    assert_eq!(nodes_a.len(), 1);
+    assert_eq!(nodes_a[0].name, format!("myoflow/{ns_a}/same-name"));
+    assert!(nodes_a[0].alive);
+}
+
+#[test]
+fn heartbeat_carries_counts_and_a_final_beat() {
+    let ns = unique_ns("heartbeat");
+    let monitor = event_stage(&ns, "monitor");
+    let beats = monitor
+        .subscriber::<Heartbeat>(Service::Heartbeat, Keep::All(256))
+        .unwrap();
+    let mut config = StageConfig::new(
+        &ns,
+        "worker",
+        Schedule::Periodic {
+            period: Duration::from_millis(1),
+        },
+    );
+    config.heartbeat_period = Duration::from_millis(5);
+    let mut worker = Stage::new(config).unwrap();
+    let out = worker.publisher::<MuscleRef>(Service::MuscleRef).unwrap();
+    let input = worker
+        .subscriber::<MuscleRef>(Service::MuscleRef, Keep::All(64))
+        .unwrap();
+    let mut received = 0;
+    let mut ticks = 0;
+    let mut from_worker = Vec::new();
+    let mut collect = |beats: &myoflow_runtime::Subscriber<Heartbeat>| {
+        while let Some(hb) = beats.take().unwrap() {
+            assert_eq!(hb.stage_name(), "worker");
+            from_worker.push(*hb);
+        }
+    };
+    while ticks < 20 {
+        // A supervisor reads heartbeats as they come (iceoryx2 connects on receive).
+        collect(&beats);
+        let wake = worker.wait().unwrap().unwrap();
+        if wake.tick.is_some() {
+            ticks += 1;
+            let mut r = muscle_ref(ticks);
+            r.header.trace.origin_capture_ns = wake.now_ns;
+            out.publish(&r).unwrap();
+            while input.take().unwrap().is_some() {
+                received += 1;
+            }
+        }
+    }
+    let live = worker.stats();
+    assert_eq!(live.messages_out, 20);
+    assert_eq!(live.messages_in, received);
+    assert!(live.processing_ns[2] >= live.processing_ns[1]);
+    assert!(live.processing_ns[1] >= live.processing_ns[0]);
+    drop(input);
+    drop(out);
+    drop(worker);
+
+    collect(&beats);
+    assert!(from_worker.len() >= 2, "start beat and final beat");
+    assert!(
+        from_worker
+            .windows(2)
+            .all(|w| w[0].header.seq < w[1].header.seq)
+    );
+    let first = from_worker[0];
+    assert_eq!(first.health, StageHealth::RUNNING);
+    let last = *from_worker.last().unwrap();
+    assert_eq!(last.health, StageHealth::STOPPING);
+    assert_eq!(last.pid, std::process::id());
+    assert_eq!(last.messages_out, 20);
+    assert_eq!(last.messages_in, received);
+    assert!(last.processing_ns[2] > 0, "steps were timed");
+    assert!(last.input_age_ns[2] >= last.input_age_ns[0]);
+    assert_eq!(last.deadline_misses, live.deadline_misses);
+}
+
+#[test]
+fn periodic_ticks_are_absolute_and_misses_counted() {
+    let ns = unique_ns("periodic");
+    let period = Duration::from_millis(1);
+    let mut stage = Stage::new(StageConfig::new(
+        &ns,
+        "clock",
+        Schedule::Periodic { period },
+    ))
+    .unwrap();
+    let mut last_index = 0;
+    let mut first_deadline = None;
+    let mut missed_total = 0;
+    let mut stalled = false;
+    while last_index < 30 {
+        let wake = stage.wait().unwrap().unwrap();
+        let tick = wake.tick.expect("only ticks wake a stage without inputs");
+        assert_eq!(
+            tick.index,
+            last_index + 1 + tick.missed,
+            "no deadline lost or doubled"
+        );
+        let first = *first_deadline.get_or_insert(tick.deadline_ns - tick.index * 1_000_000);
+        assert_eq!(
+            tick.deadline_ns,
+            first + tick.index * 1_000_000,
+            "absolute grid"
+        );
+        assert!(wake.now_ns >= tick.deadline_ns, "never woken early");
+        missed_total += tick.missed;
+        last_index = tick.index;
+        if !stalled && tick.index >= 10 {
+            stalled = true;
+            // Overrun four periods: at least three deadlines pass inside this step.
+            std::thread::sleep(4 * period);
+            let next = stage.wait().unwrap().unwrap().tick.unwrap();
+            assert!(next.missed >= 3, "missed {}", next.missed);
+            assert_eq!(next.index, last_index + 1 + next.missed);
+            missed_total += next.missed;
+            last_index = next.index;
+        }
+    }
+    assert_eq!(stage.deadline_misses(), missed_total);
+    assert_eq!(stage.stats().deadline_misses, missed_total);
+}
+
+#[test]
+fn stop_handle_wakes_a_blocked_loop() {
+    let ns = unique_ns("stop");
+    let (tx, rx) = mpsc::channel();
+    let worker = std::thread::spawn(move || {
+        let mut stage = event_stage(&ns, "idle");
+        tx.send(stage.stop_handle()).unwrap();
+        // No inputs, no period: only the stop can end this wait.
+        let first = stage.wait().unwrap();
+        let again = stage.wait().unwrap();
+        (first, again, ns)
+    });
+    let stop = rx.recv().unwrap();
+    stop.stop();
+    let (first, again, ns) = worker.join().unwrap();
+    assert_eq!(first, None);
+    assert_eq!(again, None, "stays stopped");
+    assert_clean(&ns);
+}
+
+#[test]
+fn busy_poll_delivers_like_blocking() {
+    let ns = unique_ns("busy");
+    let (ready_tx, ready_rx) = mpsc::channel();
+    let ns2 = ns.clone();
+    let consumer = std::thread::spawn(move || {
+        let mut config = StageConfig::new(&ns2, "spinner", Schedule::Event);
+        config.busy_poll = true;
+        let mut stage = Stage::new(config).unwrap();
+        let refs = stage
+            .subscriber::<MuscleRef>(Service::MuscleRef, Keep::All(16))
+            .unwrap();
+        stage.wake_on(&refs).unwrap();
+        ready_tx.send(()).unwrap();
+        let mut got = Vec::new();
+        while got.len() < 3 {
+            stage.wait().unwrap().unwrap();
+            while let Some(r) = refs.take().unwrap() {
+                got.push(r.cycle);
+            }
+        }
+        got
+    });
+    ready_rx.recv().unwrap();
+    let producer = event_stage(&ns, "producer");
+    let refs = producer.publisher::<MuscleRef>(Service::MuscleRef).unwrap();
+    for cycle in 0..3 {
+        refs.publish(&muscle_ref(cycle)).unwrap();
+    }
+    assert_eq!(consumer.join().unwrap(), vec![0, 1, 2]);
+}
+
+#[test]
+fn lockstep_ticks_and_done_reports() {
+    let ns = unique_ns("lockstep");
+    let (ready_tx, ready_rx) = mpsc::channel();
+    let ns2 = ns.clone();
+    let stage_thread = std::thread::spawn(move || {
+        let mut stage = Stage::new(StageConfig::new(
+            &ns2,
+            "stepper",
+            Schedule::Lockstep { stage_index: 3 },
+        ))
+        .unwrap();
+        let out = stage.publisher::<MuscleRef>(Service::MuscleRef).unwrap();
+        ready_tx.send(stage.stop_handle()).unwrap();
+        let mut seen = Vec::new();
+        while let Some(wake) = stage.wait().unwrap() {
+            let Some(tick) = wake.tick else { continue };
+            assert_eq!(
+                stage.now_ns(),
+                wake.now_ns,
+                "pipeline clock = simulated time"
+            );
+            seen.push((tick.index, wake.now_ns));
+            for i in 0..tick.index {
+                out.publish(&muscle_ref(i)).unwrap();
+            }
+            stage.mix_log_hash(tick.index);
+        }
+        seen
+    });
+    let stop = ready_rx.recv().unwrap();
+    let mut supervisor = event_stage(&ns, "supervisor");
+    let done = supervisor
+        .subscriber::<LockstepDone>(Service::LockstepDone, Keep::All(16))
+        .unwrap();
+    let done_input = supervisor.wake_on(&done).unwrap();
+    let ticks = supervisor
+        .publisher::<LockstepTick>(Service::LockstepTick)
+        .unwrap();
+    let mut reports = Vec::new();
+    for tick in 1..=3u64 {
+        ticks
+            .publish(&LockstepTick {
+                tick,
+                sim_time_ns: tick * 1_000_000,
+            })
+            .unwrap();
+        loop {
+            let wake = supervisor.wait().unwrap().unwrap();
+            if !wake.inputs.contains(done_input) {
+                continue;
+            }
+            if let Some(d) = done.take().unwrap() {
+                reports.push(*d);
+                break;
+            }
+        }
+    }
+    stop.stop();
+    let seen = stage_thread.join().unwrap();
+    assert_eq!(seen, vec![(1, 1_000_000), (2, 2_000_000), (3, 3_000_000)]);
+    assert_eq!(
+        reports
+            .iter()
+            .map(|d| (d.tick, d.stage_index, d.published))
+            .collect::<Vec<_>>(),
+        vec![(1, 3, 1), (2, 3, 2), (3, 3, 3)]
+    );
+    assert!(reports.iter().all(|d| d.log_hash != 0));
+    assert_ne!(reports[0].log_hash, reports[1].log_hash);
+}
+
+#[derive(Parser)]
+struct Cli {
+    #[command(flatten)]
+    stage: StageArgs,
+}
+
+#[test]
+fn command_line_arguments() {
+    let parse = |args: &[&str]| {
+        Cli::try_parse_from(std::iter::once("stage").chain(args.iter().copied())).map(|c| c.stage)
+    };
+    let c = parse(&[
+        "--namespace",
+        "ci-1",
+        "--rate-hz",
+        "1000",
+        "--cpu",
+        "1",
+        "--priority",
+        "80",
+    ])
+    .unwrap()
+    .config("converter", Schedule::Event)
+    .unwrap();
+    assert_eq!(c.namespace, "ci-1");
+    assert_eq!(c.name, "converter");
+    assert_eq!(
+        c.schedule,
+        Schedule::Periodic {
+            period: Duration::from_millis(1)
+        }
+    );
+    assert_eq!((c.cpu, c.priority, c.busy_poll), (Some(1), Some(80), false));
+    let c = parse(&["--period-us", "500", "--busy-poll", "--stage-name", "md"])
+        .unwrap()
+        .config("motor-driver", Schedule::Event)
+        .unwrap();
+    assert_eq!(
+        c.schedule,
+        Schedule::Periodic {
+            period: Duration::from_micros(500)
+        }
+    );
+    assert!(c.busy_poll);
+    assert_eq!(c.name, "md");
+    let periodic = Schedule::Periodic {
+        period: Duration::from_millis(1),
+    };
+    assert_eq!(
+        parse(&[]).unwrap().config("x", periodic).unwrap().schedule,
+        periodic,
+        "the stage's default"
+    );
+    assert_eq!(
+        parse(&["--event"])
+            .unwrap()
+            .config("x", periodic)
+            .unwrap()
+            .schedule,
+        Schedule::Event
+    );
+    assert_eq!(
+        parse(&["--lockstep-index", "2"])
+            .unwrap()
+            .config("x", periodic)
+            .unwrap()
+            .schedule,
+        Schedule::Lockstep { stage_index: 2 }
+    );
+    assert!(parse(&["--period-us", "5", "--rate-hz", "5"]).is_err());
+    assert!(
+        parse(&["--priority", "0"])
+            .unwrap()
+            .config("x", periodic)
+            .is_err()
+    );
+    assert!(
+        parse(&["--rate-hz", "0"])
+            .unwrap()
+            .config("x", periodic)
+            .is_err()
+    );
+    assert!(
+        Stage::new(StageConfig::new("bad/ns", "x", Schedule::Event)).is_err(),
+        "namespace validated"
+    );
+}
+
+/// `n` of the `"extra":{"echoed":n}` member.
+fn echoed_count(summary: &str) -> u64 {
+    let tail = summary.split("\"echoed\":").nth(1).expect("echoed count");
+    tail.trim_end_matches(['}', ' ']).parse().expect("a number")
+}
+
+#[test]
+fn cross_process_echo_and_clean_stop_on_sigterm() {
+    let ns = unique_ns("process");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_myoflow-ping"))
+        .args(["--namespace", &ns, "--stage-name", "pong"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn myoflow-ping");
+    let mut child_out = BufReader::new(child.stdout.take().unwrap());
+    let mut line = String::new();
+    child_out.read_line(&mut line).unwrap();
+    assert_eq!(line.trim(), "ready");
+
+    let mut stage = Stage::new(StageConfig::new(
+        &ns,
+        "ping",
+        Schedule::Periodic {
+            period: Duration::from_millis(5),
+        },
+    ))
+    .unwrap();
+    let refs = stage.publisher::<MuscleRef>(Service::MuscleRef).unwrap();
+    let states = stage
+        .subscriber::<MuscleState>(Service::MuscleState, Keep::All(64))
+        .unwrap();
+    let input = stage.wake_on(&states).unwrap();
+    let mut echoed = None;
+    let mut woke_on_input = false;
+    // Bounded so that a broken child fails the test instead of hanging it.
+    for _ in 0..20_000 {
+        let wake = stage.wait().unwrap().unwrap();
+        woke_on_input |= wake.inputs.contains(input);
+        if let Some(s) = states.take().unwrap() {
+            echoed = Some(*s);
+            break;
+        }
+        if wake.tick.is_some() {
+            assert!(child.try_wait().unwrap().is_none(), "child died");
+            refs.publish(&muscle_ref(42)).unwrap();
+        }
+    }
+    let echoed = echoed.expect("echo from the other process");
+    assert!(woke_on_input, "the echo woke us through its event");
+    assert_eq!(echoed.cycle, 42);
+    assert_eq!(echoed.header.trace, muscle_ref(42).header.trace);
+    assert_eq!(echoed.length_m, muscle_ref(42).length_ref_m);
+    let names: Vec<_> = list_nodes(&ns)
+        .unwrap()
+        .into_iter()
+        .map(|n| n.name)
+        .collect();
+    assert!(names.contains(&format!("myoflow/{ns}/pong")));
+
+    // SAFETY: plain kill(2) on our own child.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+    let status = child.wait().unwrap();
+    assert!(status.success(), "clean exit on SIGTERM: {status:?}");
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut child_out, &mut rest).unwrap();
+    let summary = rest
+        .lines()
+        .find_map(|l| l.strip_prefix(myoflow_runtime::SUMMARY_PREFIX))
+        .expect("summary line");
+    assert!(summary.starts_with("{\"stage\":\"pong\","), "{summary}");
+    assert!(
+        summary.contains(&format!("\"pid\":{},", child.id())),
+        "{summary}"
+    );
+    let echoed = echoed_count(summary);
+    assert!(echoed >= 1);
+    assert!(
+        summary.contains(&format!(
+            "\"messages_in\":{echoed},\"messages_out\":{echoed},"
+        )),
+        "{summary}"
+    );
+    let nodes = list_nodes(&ns).unwrap();
+    assert_eq!(nodes.len(), 1, "the child removed its node: {nodes:?}");
+    assert_eq!(nodes[0].name, format!("myoflow/{ns}/ping"));
+
+    drop(states);
+    drop(refs);
+    drop(stage);
+    assert_clean(&ns);
+}
+
+#[test]
+fn killed_stage_resources_are_removed_by_release() {
+    let ns = unique_ns("killed");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_myoflow-ping"))
+        .args(["--namespace", &ns, "--stage-name", "victim"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn myoflow-ping");
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    assert_eq!(line.trim(), "ready");
+    assert!(!leftover_files(&ns).unwrap().is_empty());
+    child.kill().unwrap(); // SIGKILL: no chance to clean up
+    child.wait().unwrap();
+    let nodes = list_nodes(&ns).unwrap();
+    assert_eq!(nodes.len(), 1);
+    assert!(!nodes[0].alive, "{nodes:?}");
+    assert!(!leftover_files(&ns).unwrap().is_empty(), "stale resources");
+
+    let release = myoflow_runtime::release_namespace(&ns).unwrap();
+    assert_eq!(release.alive_nodes, 0);
+    assert_eq!(release.dead_nodes.removed, 1);
+    assert!(release.removed_node_counter);
+    assert_clean(&ns);
+}

@@ -1,0 +1,64 @@
+//! The triangulation process: wakes on each stereo frame, reads it in place in shared
+//! memory, and publishes the racket face centre and the shuttle in 3D.
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use myoflow_runtime::{Keep, Schedule, Stage, StageArgs, print_summary};
+use myoflow_schema::{FrameHeader, Service, Targets};
+use myoflow_triangulation::{Triangulator, TriangulatorParams};
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(about = "Triangulation: ArUco racket and shuttle in 3D from the stereo frames")]
+struct Args {
+    #[command(flatten)]
+    stage: StageArgs,
+    /// Robot description (racket and marker geometry).
+    #[arg(long)]
+    robot: PathBuf,
+    /// Stereo calibration (OpenCV FileStorage YAML).
+    #[arg(long)]
+    calibration: PathBuf,
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    let mut tri = Triangulator::from_files(
+        &args.calibration,
+        &args.robot,
+        TriangulatorParams::default(),
+    )?;
+    let config = args.stage.config("triangulation", Schedule::Event)?;
+    let mut stage = Stage::new(config).context("starting the stage")?;
+    let frames = stage.slice_subscriber::<u8, FrameHeader>(Service::StereoFrame, Keep::Latest)?;
+    stage.wake_on(&frames)?;
+    let targets = stage.publisher::<Targets>(Service::Targets)?;
+    let (mut seq, mut racket_seen, mut shuttle_seen, mut failures) = (0u64, 0u64, 0u64, 0u64);
+    while let Some(wake) = stage.wait()? {
+        // Only the newest frame matters: vision that falls behind skips, never queues.
+        let Some(frame) = frames.take_latest()? else {
+            continue;
+        };
+        let mut out = targets.loan()?;
+        if let Err(e) = tri.step_payload(frame.header(), frame.payload(), &mut out) {
+            failures += 1;
+            if failures == 1 || failures % 30 == 0 {
+                eprintln!("triangulation: {e} ({failures} frames failed)");
+            }
+        }
+        racket_seen += u64::from(out.racket.valid != 0);
+        shuttle_seen += u64::from(out.shuttle.valid != 0);
+        seq += 1;
+        out.header.tick = frame.header().header.tick;
+        out.header.seq = seq;
+        out.header.publish_ns = wake.now_ns.max(stage.now_ns());
+        out.send()?;
+    }
+    print_summary(
+        &stage,
+        &format!(
+            "{{\"frames\":{seq},\"racket_seen\":{racket_seen},\"shuttle_seen\":{shuttle_seen},\"failed\":{failures}}}"
+        ),
+    );
+    Ok(())
+}
