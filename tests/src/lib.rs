@@ -1,1 +1,2 @@
-//! End-to-end tests that start the pipeline as real processes (filled by the stages and supervisor issues).
+//! End-to-end tests that start the pipeline as real processes (`tests/`); they run the
+//! `myoflow` and stage binaries of the same build.

@@ -8,12 +8,25 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
+/// The `myoflow` binary of this build: next to the test's own directory (target/<profile>).
+fn myoflow() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let dir = exe.parent().and_then(|d| d.parent()).unwrap();
+    let bin = dir.join("myoflow");
+    assert!(
+        bin.is_file(),
+        "{} not built: run `cargo build --workspace --bins`",
+        bin.display()
+    );
+    bin
+}
+
 fn namespace(tag: &str) -> String {
     format!("e2e-{}-{tag}", std::process::id())
 }
 
 fn run(pipeline: &str, ns: &str, duration: &str) -> std::process::Child {
-    Command::new(env!("CARGO_BIN_EXE_myoflow"))
+    Command::new(myoflow())
         .current_dir(root())
         .args([
             "run",
