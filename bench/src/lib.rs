@@ -1,1 +1,18 @@
-//! Latency benchmarks: transport ping-pong, pipeline end-to-end and per hop, micro benches (built by the benchmarks issue).
+//! Latency benchmarks of the myoflow pipeline's transports.
+//!
+//! * [`transport`]: one hop as a ping-pong between two processes (or two threads), over raw
+//!   iceoryx2, the stage runtime over iceoryx2, a Unix domain socket and a crossbeam channel,
+//!   each payload size side by side in one run, recorded in hdrhistogram.
+//! * [`report`]: what a person reads (a terminal table, the ratios the project's targets are
+//!   stated in) and what a machine reads (JSON), plus the `.hgrm` percentile files.
+//! * [`plot`]: SVG latency percentile curves.
+//!
+//! The criterion micro benchmarks of the hot math live in `benches/hot_math.rs`.
+
+pub mod error;
+pub mod hgrm;
+pub mod plot;
+pub mod report;
+pub mod transport;
+
+pub use error::Error;

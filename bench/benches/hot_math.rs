@@ -1,0 +1,237 @@
+//! The hot math of the pipeline, one call each, on the shipped robot and head cameras:
+//! `cargo bench -p myoflow-bench --bench hot_math` (add `-- --warm-up-time 1
+//! --measurement-time 3` for a quick run).
+//!
+//! * G(θ): forward kinematics + muscle Jacobian (converter, modifier, motor driver).
+//! * θ̂: joint estimation from muscle lengths, default parameters (motor driver, 1 kHz).
+//! * Eq. (2) over all muscles, then the tension clamp (motor driver, 1 kHz).
+//! * Triangulation of one rendered stereo pair, tracking (windowed search, the steady state)
+//!   and from scratch (whole-image search, after a loss).
+//! * Rendering one stereo pair (fake camera, 30 Hz).
+//! * The plant step: 1 ms of simulated arm (fake hardware, 1 kHz).
+//!
+//! OpenCV runs on one thread so the figures are per core.
+
+use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
+use glam::{DQuat, DVec2, DVec3};
+use myoflow_fakehw::camera::{
+    Marker, Racket, RenderOptions, Scene, Shuttle, StereoCalibration, StereoRenderer,
+};
+use myoflow_fakehw::plant::{Plant, PlantConfig};
+use myoflow_model::laws::motor::{clamp_tensions, target_tensions};
+use myoflow_model::{EstimatorParams, JointEstimator, Kinematics, Robot};
+use myoflow_schema::{FrameHeader, Header, PixelFormat, Targets, Trace};
+use myoflow_triangulation::{Triangulator, TriangulatorParams};
+use nalgebra::DMatrix;
+use std::hint::black_box;
+use std::path::PathBuf;
+
+/// The forehand hit pose (config/motions/forehand.toml at hit_time_s), rad: the racket's
+/// marker faces the eyes.
+const Q_HIT: [f64; 13] = [
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.6, 0.9, 0.9, 0.5, -0.8, 0.0, 0.0,
+];
+/// A hanging shuttle beside the racket at the hit, in view of both eyes, m.
+const CORK: DVec3 = DVec3::new(0.64, -0.25, 1.22);
+
+fn workspace(rel: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join(rel)
+}
+
+fn robot() -> Robot {
+    Robot::load(workspace("config/robots/kengoro-right-arm.toml")).expect("the shipped robot")
+}
+
+fn calibration_file() -> PathBuf {
+    workspace("config/cameras/kengoro-head.yaml")
+}
+
+/// The pose with every joint moved by `d` rad (clamped into the limits).
+fn offset_pose(robot: &Robot, d: f64) -> Vec<f64> {
+    robot
+        .joints
+        .iter()
+        .zip(Q_HIT)
+        .map(|(j, q)| j.clamp(q + d))
+        .collect()
+}
+
+fn kinematics(c: &mut Criterion) {
+    let robot = robot();
+    let (m, n) = (robot.muscle_count(), robot.dof());
+    let mut kin = Kinematics::new(&robot);
+    let mut g = DMatrix::zeros(m, n);
+    let q = offset_pose(&robot, 0.0);
+    c.bench_function("G(theta): kinematics update + muscle jacobian", |b| {
+        b.iter(|| {
+            kin.update(&robot, black_box(&q));
+            kin.muscle_jacobian(&robot, &mut g);
+        })
+    });
+}
+
+fn estimation(c: &mut Criterion) {
+    let robot = robot();
+    let mut kin = Kinematics::new(&robot);
+    kin.update(&robot, &offset_pose(&robot, 0.0));
+    let mut lengths = vec![0.0; robot.muscle_count()];
+    kin.muscle_lengths(&robot, &mut lengths);
+    // Every muscle taut (above the slack threshold), the previous estimate 0.02 rad off.
+    let tensions: Vec<f64> = robot.muscles.iter().map(|m| m.t_offset + 10.0).collect();
+    let start = offset_pose(&robot, 0.02);
+    let mut est = JointEstimator::new(&robot, EstimatorParams::default());
+    let mut theta = start.clone();
+    c.bench_function(
+        "theta-hat: JointEstimator::estimate (default params)",
+        |b| {
+            b.iter(|| {
+                theta.copy_from_slice(&start);
+                black_box(est.estimate(&robot, black_box(&lengths), Some(&tensions), &mut theta))
+            })
+        },
+    );
+}
+
+fn motor_law(c: &mut Criterion) {
+    let robot = robot();
+    let m = robot.muscle_count();
+    let mut kin = Kinematics::new(&robot);
+    kin.update(&robot, &offset_pose(&robot, 0.0));
+    let mut length_ref = vec![0.0; m];
+    kin.muscle_lengths(&robot, &mut length_ref);
+    // Half the wires longer than their reference (spring active), half shorter (offset only).
+    let length: Vec<f64> = length_ref
+        .iter()
+        .enumerate()
+        .map(|(i, l)| l + if i % 2 == 0 { 0.004 } else { -0.004 })
+        .collect();
+    let k: Vec<f64> = robot.muscles.iter().map(|x| x.k).collect();
+    let offset: Vec<f64> = robot.muscles.iter().map(|x| x.t_offset).collect();
+    let t_max: Vec<f64> = robot.muscles.iter().map(|x| x.t_max).collect();
+    let mut out = vec![0.0; m];
+    c.bench_function(
+        "Eq. (2): target_tensions + clamp_tensions, all muscles",
+        |b| {
+            b.iter(|| {
+                target_tensions(&k, black_box(&length), &length_ref, &offset, &mut out)
+                    .expect("equal lengths");
+                black_box(clamp_tensions(&mut out, &t_max).expect("equal lengths"))
+            })
+        },
+    );
+}
+
+/// What the cameras see at the hit pose, built from the robot description as the fake
+/// hardware's ground truth does (stages/triangulation/tests/common).
+fn hit_scene(robot: &Robot) -> Scene {
+    let mut kin = Kinematics::new(robot);
+    kin.update(robot, &offset_pose(robot, 0.0));
+    let (rot, face) = kin.racket_face_frame(robot);
+    let r = &robot.racket;
+    let rim_bottom = face - rot.col(0) * r.face_semi_axes[0];
+    Scene {
+        racket: Racket {
+            centre: face,
+            orientation: DQuat::from_mat3(&rot),
+            semi_axes: DVec2::from_array(r.face_semi_axes),
+            shaft: [rim_bottom, kin.racket_grip(robot)],
+        },
+        marker: Marker {
+            id: r.marker.id as i32,
+            corners: kin.marker_corners(robot),
+        },
+        shuttle: Shuttle::hanging(CORK),
+        racket_image_velocity_px_s: None,
+    }
+}
+
+/// The camera stage's header of frame 1.
+fn frame_header(width: u32, height: u32) -> FrameHeader {
+    let capture = 1_000_000_000;
+    FrameHeader {
+        header: Header {
+            tick: 1,
+            seq: 1,
+            publish_ns: capture + 2_000_000,
+            trace: Trace {
+                origin_seq: 1,
+                origin_capture_ns: capture,
+            },
+        },
+        sequence: 1,
+        capture_ns: [capture, capture + 200_001],
+        width,
+        height,
+        stride: width * 3,
+        pixel_format: PixelFormat::BGR8,
+    }
+}
+
+fn vision(c: &mut Criterion) {
+    opencv::core::set_num_threads(1).expect("setting OpenCV to one thread");
+    let robot = robot();
+    let calib = StereoCalibration::load(&calibration_file()).expect("the shipped calibration");
+    let mut renderer = StereoRenderer::new(
+        &calib,
+        RenderOptions {
+            seed: 3,
+            ..RenderOptions::default()
+        },
+    )
+    .expect("building the renderer");
+    let n = renderer.image_bytes();
+    let (mut left, mut right) = (vec![0u8; n], vec![0u8; n]);
+    let scene = hit_scene(&robot);
+    c.bench_function("render one stereo pair (960x540 BGR8)", |b| {
+        b.iter(|| {
+            renderer
+                .render(black_box(&scene), &mut left, &mut right)
+                .expect("render")
+        })
+    });
+
+    let header = frame_header(calib.image_width, calib.image_height);
+    let mut tri = Triangulator::from_files(
+        &calibration_file(),
+        &workspace("config/robots/kengoro-right-arm.toml"),
+        TriangulatorParams::default(),
+    )
+    .expect("the triangulator from the shipped files");
+    let mut out = Targets::default();
+    tri.step(&header, &left, &right, &mut out)
+        .expect("triangulating the rendered pair");
+    assert!(
+        out.racket.detections == 2,
+        "the rendered marker must be seen by both eyes for the benchmark to mean anything"
+    );
+    c.bench_function("triangulate one stereo pair, tracking", |b| {
+        b.iter(|| {
+            tri.step(&header, black_box(&left), &right, &mut out)
+                .expect("triangulate")
+        })
+    });
+    c.bench_function("triangulate one stereo pair, from scratch", |b| {
+        b.iter(|| {
+            tri.reset();
+            tri.step(&header, black_box(&left), &right, &mut out)
+                .expect("triangulate")
+        })
+    });
+}
+
+fn plant(c: &mut Criterion) {
+    let robot = robot();
+    let mut plant = Plant::new(&robot, &PlantConfig::default(), 1).expect("the default plant");
+    plant
+        .settle_held(&robot, &offset_pose(&robot, 0.0), 0.5)
+        .expect("settling at the hit pose");
+    // Every step starts from the same settled state (cloned outside the timing).
+    c.bench_function("plant step (1 ms simulated, default substeps)", |b| {
+        b.iter_batched_ref(|| plant.clone(), |p| p.step(), BatchSize::SmallInput)
+    });
+}
+
+criterion_group!(benches, kinematics, estimation, motor_law, vision, plant);
+criterion_main!(benches);
