@@ -11,7 +11,9 @@
 //!   header and `&mut [E]` of a slice); subscribers read samples in place. After start-up the
 //!   data path allocates nothing, takes no lock and copies nothing.
 //! * Wake-ups: iceoryx2 event listeners, an absolute periodic timerfd and a stop eventfd in one
-//!   epoll (see `waker.rs` for why not iceoryx2's `WaitSet`); busy-poll spins on the same set.
+//!   epoll (see `waker.rs` for why not iceoryx2's `WaitSet`). Busy-poll creates no listeners
+//!   and no timerfd: it spins on the subscribers' queues and the clock (shared memory and
+//!   vDSO only) and polls the epoll every 1024 spins, so the data path makes no syscall.
 //! * Heartbeat every 100 ms on `Service::Heartbeat` with messages in/out, deadline misses and
 //!   p50/p99/max of step processing time and input age.
 //!
@@ -63,8 +65,8 @@ pub use cleanup::{
 pub use config::{Schedule, StageArgs, StageConfig};
 pub use error::Error;
 pub use ports::{
-    Input, Loan, Publisher, Received, ReceivedSlice, SliceLoan, SliceLoanUninit, SlicePublisher,
-    SliceSubscriber, Subscriber,
+    Input, Loan, PendingProbe, Publisher, Received, ReceivedSlice, SliceLoan, SliceLoanUninit,
+    SlicePublisher, SliceSubscriber, Subscriber,
 };
 pub use qos::{Keep, Qos};
 pub use realtime::RealtimeStatus;

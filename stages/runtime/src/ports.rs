@@ -6,7 +6,9 @@
 //! schema's name) and notifies after each send; a stage that calls [`crate::Stage::wake_on`]
 //! owns the matching `Listener`. Notifications coalesce in iceoryx2 (no syscall while the
 //! listener has not drained the previous one), so a 1 kHz publisher costs at most one datagram
-//! per consumer wake-up.
+//! per consumer wake-up. A busy-polling stage creates no listener (it reads the queue through a
+//! [`PendingProbe`]); iceoryx2's notify with no listener sends nothing, so a publisher whose
+//! consumers all busy-poll makes no syscall, and one with an event-driven consumer still wakes it.
 
 use crate::Error;
 use crate::stats::Shared;
@@ -21,7 +23,7 @@ use iceoryx2::sample::Sample as IoxSample;
 use iceoryx2::sample_mut::SampleMut;
 use iceoryx2::sample_mut_uninit::SampleMutUninit;
 use myoflow_schema::Service;
-use std::rc::Rc;
+use std::rc::{Rc, Weak};
 
 type Ipc = ipc::Service;
 
@@ -64,6 +66,44 @@ impl PortCtx {
 pub trait Input {
     /// The service it reads.
     fn service(&self) -> Service;
+
+    /// How a busy-polling stage checks this input for queued samples without holding it.
+    /// `None` (the default) makes the stage fall back to an iceoryx2 listener.
+    fn pending_probe(&self) -> Option<PendingProbe> {
+        None
+    }
+}
+
+/// Asks a subscriber's queue (in shared memory, no syscall) whether samples are waiting.
+///
+/// A busy-polling stage keeps one per input instead of an iceoryx2 listener: with no listener
+/// on the event service, the publishers' notify sends nothing, so the data path makes no
+/// syscall at all. It holds the port weakly: a dropped subscriber never reports samples and is
+/// not kept alive past its owner.
+pub struct PendingProbe(Weak<dyn Queue>);
+
+impl PendingProbe {
+    /// True if samples are queued; an error also counts, so the stage's next `take` reports it.
+    pub(crate) fn pending(&self) -> bool {
+        self.0.upgrade().is_some_and(|q| q.has_samples())
+    }
+}
+
+/// The part of a subscriber port a [`PendingProbe`] reads.
+trait Queue {
+    fn has_samples(&self) -> bool;
+}
+
+impl<T: Message> Queue for IoxSubscriber<Ipc, T, ()> {
+    fn has_samples(&self) -> bool {
+        IoxSubscriber::has_samples(self).unwrap_or(true)
+    }
+}
+
+impl<E: Element, H: Message> Queue for IoxSubscriber<Ipc, [E], UserHeader<H>> {
+    fn has_samples(&self) -> bool {
+        IoxSubscriber::has_samples(self).unwrap_or(true)
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -168,7 +208,7 @@ impl<T: Message> core::fmt::Debug for Received<T> {
 /// [`Subscriber::last`] (the subscriber holds the newest one), not both at once: a subscriber may
 /// hold only a few samples (the service's `max_borrowed`).
 pub struct Subscriber<T: Message> {
-    pub(crate) port: IoxSubscriber<Ipc, T, ()>,
+    pub(crate) port: Rc<IoxSubscriber<Ipc, T, ()>>,
     pub(crate) held: Option<IoxSample<Ipc, T, ()>>,
     pub(crate) ctx: PortCtx,
 }
@@ -227,6 +267,11 @@ impl<T: Message> Subscriber<T> {
 impl<T: Message> Input for Subscriber<T> {
     fn service(&self) -> Service {
         self.ctx.service
+    }
+
+    fn pending_probe(&self) -> Option<PendingProbe> {
+        let queue: Weak<dyn Queue> = Rc::downgrade(&self.port) as Weak<dyn Queue>;
+        Some(PendingProbe(queue))
     }
 }
 
@@ -382,7 +427,7 @@ impl<E: Element, H: Message> core::fmt::Debug for ReceivedSlice<E, H> {
 
 /// Subscribes to `[E]` slices with user header `H`.
 pub struct SliceSubscriber<E: Element, H: Message> {
-    pub(crate) port: IoxSubscriber<Ipc, [E], UserHeader<H>>,
+    pub(crate) port: Rc<IoxSubscriber<Ipc, [E], UserHeader<H>>>,
     pub(crate) ctx: PortCtx,
 }
 
@@ -423,5 +468,10 @@ impl<E: Element, H: Message> SliceSubscriber<E, H> {
 impl<E: Element, H: Message> Input for SliceSubscriber<E, H> {
     fn service(&self) -> Service {
         self.ctx.service
+    }
+
+    fn pending_probe(&self) -> Option<PendingProbe> {
+        let queue: Weak<dyn Queue> = Rc::downgrade(&self.port) as Weak<dyn Queue>;
+        Some(PendingProbe(queue))
     }
 }

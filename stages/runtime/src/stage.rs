@@ -1,7 +1,9 @@
 //! The stage: one iceoryx2 node, its ports, and the loop that wakes it.
 
 use crate::config::{Schedule, StageConfig};
-use crate::ports::{Input, PortCtx, Publisher, SlicePublisher, SliceSubscriber, Subscriber};
+use crate::ports::{
+    Input, PendingProbe, PortCtx, Publisher, SlicePublisher, SliceSubscriber, Subscriber,
+};
 use crate::qos::{Keep, Qos};
 use crate::realtime::{self, RealtimeStatus};
 use crate::stats::{Histograms, Shared};
@@ -33,6 +35,10 @@ const MAX_NODES: usize = 40;
 const MAX_EVENT_PORTS: usize = 40;
 /// Most inputs one stage can wake on (bits of [`Inputs`]).
 pub const MAX_INPUTS: usize = 64;
+/// Busy-poll spins between two epoll_wait(0) calls: enough to keep the syscall off the data
+/// path, few enough that the lockstep listener and fallback listeners stay drained (stop and
+/// signals are atomic flags, checked on every spin).
+const SPINS_PER_EPOLL: u32 = 1024;
 
 /// The iceoryx2 configuration of a pipeline: iceoryx2's defaults, with every file it creates
 /// (in /dev/shm and under /tmp/iceoryx2) prefixed `iox2_mf_<namespace>.`. Namespaces cannot
@@ -109,6 +115,15 @@ pub struct Wake {
     pub inputs: Inputs,
 }
 
+/// How a registered input wakes the stage.
+enum Source {
+    /// Event-driven: the listener's fd is in the epoll, drained on each wake-up.
+    Listener(Box<Listener<Ipc>>),
+    /// Busy-poll: the subscriber's queue is read on every spin; no listener, so publishers'
+    /// notify has nobody to send to and costs no syscall.
+    Probe(PendingProbe),
+}
+
 struct StepStart {
     mono_ns: u64,
     now_ns: u64,
@@ -130,7 +145,11 @@ pub struct Stage {
     // Drop order = field order: ports before the node.
     lockstep: Option<Lockstep>,
     heartbeat: ManuallyDrop<Publisher<Heartbeat>>,
-    listeners: Vec<Listener<Ipc>>,
+    sources: Vec<Source>,
+    /// Some input has a listener although the stage busy-polls (an `Input` without a probe):
+    /// epoll on every spin then.
+    listener_inputs: bool,
+    spins: u32,
     waker: Waker,
     hist: Histograms,
     shared: Rc<Shared>,
@@ -148,6 +167,9 @@ pub struct Stage {
     deadline_misses: u64,
     t0_ns: u64,
     period_ns: u64,
+    /// Busy-poll periodic mode: the next deadline, ns on CLOCK_MONOTONIC (compared with the
+    /// clock on every spin instead of reading a timerfd).
+    next_deadline_ns: u64,
     next_heartbeat_ns: u64,
     heartbeat_seq: u64,
     health: StageHealth,
@@ -256,7 +278,9 @@ impl Stage {
         Ok(Stage {
             lockstep,
             heartbeat: ManuallyDrop::new(heartbeat),
-            listeners: Vec::with_capacity(MAX_INPUTS),
+            sources: Vec::with_capacity(MAX_INPUTS),
+            listener_inputs: false,
+            spins: 0,
             waker,
             hist,
             shared,
@@ -274,6 +298,7 @@ impl Stage {
             deadline_misses: 0,
             t0_ns: 0,
             period_ns,
+            next_deadline_ns: 0,
             next_heartbeat_ns: 0,
             heartbeat_seq: 0,
             health: StageHealth::STARTING,
@@ -371,18 +396,31 @@ impl Stage {
             .buffer_size(qos.buffer_for(keep))
             .create()
             .map_err(|e| ctx.err_pub("create slice subscriber", e))?;
-        Ok(SliceSubscriber { port, ctx })
+        Ok(SliceSubscriber {
+            port: Rc::new(port),
+            ctx,
+        })
     }
 
     /// Makes new samples on `input` wake [`Stage::wait`] (reported in [`Wake::inputs`]).
+    ///
+    /// In busy-poll mode no listener is created: the stage reads the subscriber's queue on
+    /// every spin, so an input is reported for as long as samples are queued (drain it after
+    /// each wake-up, as event-driven stages do anyway).
     pub fn wake_on(&mut self, input: &impl Input) -> Result<InputId, Error> {
         let service = input.service();
-        let index = self.listeners.len();
+        let index = self.sources.len();
         if index >= MAX_INPUTS {
             return Err(Error::Config(format!(
                 "stage {:?}: more than {MAX_INPUTS} inputs to wake on",
                 &*self.stage
             )));
+        }
+        if self.config.busy_poll
+            && let Some(probe) = input.pending_probe()
+        {
+            self.sources.push(Source::Probe(probe));
+            return Ok(InputId(index as u8));
         }
         let listener = event_service(&self.node, &self.names, service, &self.stage)?
             .listener_builder()
@@ -393,7 +431,8 @@ impl Stage {
             unsafe { listener.file_descriptor().native_handle() },
             index as u64,
         )?;
-        self.listeners.push(listener);
+        self.sources.push(Source::Listener(Box::new(listener)));
+        self.listener_inputs = true;
         Ok(InputId(index as u8))
     }
 
@@ -420,54 +459,21 @@ impl Stage {
             if let Some(wake) = self.poll_lockstep()? {
                 return Ok(Some(self.begin(wake)));
             }
-            let timeout_ms = if self.config.busy_poll {
-                0
-            } else {
-                let ns = self.next_heartbeat_ns.saturating_sub(mono);
-                ns.div_ceil(1_000_000).min(i32::MAX as u64) as i32
-            };
-            let mut timer = false;
-            let mut lockstep = false;
-            let mut inputs = 0u64;
-            for event in self.waker.wait(timeout_ms)? {
-                let token = event.u64;
-                match token {
-                    TOKEN_TIMER => timer = true,
-                    TOKEN_LOCKSTEP => lockstep = true,
-                    TOKEN_STOP | TOKEN_SIGNAL => {}
-                    i if (i as usize) < MAX_INPUTS => inputs |= 1 << i,
-                    _ => {}
+            if self.config.busy_poll {
+                if let Some(wake) = self.spin(mono)? {
+                    return Ok(Some(self.begin(wake)));
                 }
+                std::hint::spin_loop();
+                continue;
             }
-            let mut bits = inputs;
-            while bits != 0 {
-                let i = bits.trailing_zeros() as usize;
-                bits &= bits - 1;
-                self.listeners[i]
-                    .try_wait(|_| {})
-                    .map_err(|e| Error::iox(&self.stage, None, "drain listener", e))?;
-            }
-            if lockstep && let Some(ls) = &self.lockstep {
-                ls.listener.try_wait(|_| {}).map_err(|e| {
-                    Error::iox(
-                        &self.stage,
-                        Some(Service::LockstepTick),
-                        "drain listener",
-                        e,
-                    )
-                })?;
-            }
+            let ns = self.next_heartbeat_ns.saturating_sub(mono);
+            let timeout_ms = ns.div_ceil(1_000_000).min(i32::MAX as u64) as i32;
+            let (timer, inputs) = self.service_epoll(timeout_ms)?;
             let mut tick = None;
             if timer {
                 let expirations = self.waker.take_expirations();
                 if expirations > 0 {
-                    self.tick_index += expirations;
-                    self.deadline_misses += expirations - 1;
-                    tick = Some(Tick {
-                        index: self.tick_index,
-                        deadline_ns: self.t0_ns + self.tick_index * self.period_ns,
-                        missed: expirations - 1,
-                    });
+                    tick = Some(self.advance_ticks(expirations));
                 }
             }
             if tick.is_some() || inputs != 0 {
@@ -478,10 +484,91 @@ impl Stage {
                 };
                 return Ok(Some(self.begin(wake)));
             }
-            if self.config.busy_poll {
-                std::hint::spin_loop();
+        }
+    }
+
+    /// One busy-poll round: the inputs' queues and the deadline from shared memory and the
+    /// (vDSO) clock, the epoll only every [`SPINS_PER_EPOLL`] rounds or at a deadline.
+    fn spin(&mut self, mono: u64) -> Result<Option<Wake>, Error> {
+        let mut inputs = 0u64;
+        for (i, source) in self.sources.iter().enumerate() {
+            if let Source::Probe(probe) = source
+                && probe.pending()
+            {
+                inputs |= 1 << i;
             }
         }
+        let mut tick = None;
+        if self.period_ns > 0 && mono >= self.next_deadline_ns {
+            let due = (mono - self.t0_ns) / self.period_ns;
+            let expirations = due.saturating_sub(self.tick_index).max(1);
+            tick = Some(self.advance_ticks(expirations));
+            self.next_deadline_ns = self.t0_ns + (self.tick_index + 1) * self.period_ns;
+        }
+        self.spins += 1;
+        if self.listener_inputs || self.spins >= SPINS_PER_EPOLL || tick.is_some() {
+            self.spins = 0;
+            let (_, polled) = self.service_epoll(0)?;
+            inputs |= polled;
+        }
+        if tick.is_none() && inputs == 0 {
+            return Ok(None);
+        }
+        Ok(Some(Wake {
+            now_ns: self.now_ns(),
+            tick,
+            inputs: Inputs(inputs),
+        }))
+    }
+
+    /// Counts `expirations` deadlines as one tick (the extra ones are misses).
+    fn advance_ticks(&mut self, expirations: u64) -> Tick {
+        self.tick_index += expirations;
+        self.deadline_misses += expirations - 1;
+        Tick {
+            index: self.tick_index,
+            deadline_ns: self.t0_ns + self.tick_index * self.period_ns,
+            missed: expirations - 1,
+        }
+    }
+
+    /// Waits on the epoll, drains the listeners that fired and returns whether the timer fired
+    /// and which listener inputs did.
+    fn service_epoll(&mut self, timeout_ms: i32) -> Result<(bool, u64), Error> {
+        let mut timer = false;
+        let mut lockstep = false;
+        let mut inputs = 0u64;
+        for event in self.waker.wait(timeout_ms)? {
+            let token = event.u64;
+            match token {
+                TOKEN_TIMER => timer = true,
+                TOKEN_LOCKSTEP => lockstep = true,
+                TOKEN_STOP | TOKEN_SIGNAL => {}
+                i if (i as usize) < MAX_INPUTS => inputs |= 1 << i,
+                _ => {}
+            }
+        }
+        let mut bits = inputs;
+        while bits != 0 {
+            let i = bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            if let Some(Source::Listener(listener)) = self.sources.get(i) {
+                listener
+                    .try_wait(|_| {})
+                    .map_err(|e| Error::iox(&self.stage, None, "drain listener", e))?;
+            }
+        }
+        if lockstep && let Some(ls) = &self.lockstep {
+            ls.listener.try_wait(|_| {}).map_err(|e| {
+                Error::iox(
+                    &self.stage,
+                    Some(Service::LockstepTick),
+                    "drain listener",
+                    e,
+                )
+            })?;
+        }
+        Ok((timer, inputs))
     }
 
     fn start(&mut self) -> Result<(), Error> {
@@ -490,8 +577,11 @@ impl Stage {
         let now = monotonic_ns();
         if self.period_ns > 0 {
             self.t0_ns = now;
-            let period = Duration::from_nanos(self.period_ns);
-            self.waker.start_timer(now + self.period_ns, period)?;
+            self.next_deadline_ns = now + self.period_ns;
+            if !self.config.busy_poll {
+                let period = Duration::from_nanos(self.period_ns);
+                self.waker.start_timer(now + self.period_ns, period)?;
+            }
         }
         self.publish_heartbeat(now)
     }
@@ -661,7 +751,7 @@ impl Drop for Stage {
         let mono = monotonic_ns();
         let _ = self.publish_heartbeat(mono);
         self.lockstep = None;
-        self.listeners.clear();
+        self.sources.clear();
         // SAFETY: neither field is used after this point.
         unsafe {
             ManuallyDrop::drop(&mut self.heartbeat);
@@ -761,7 +851,7 @@ fn make_subscriber<T: Message>(
         .create()
         .map_err(|e| ctx.err_pub("create subscriber", e))?;
     Ok(Subscriber {
-        port,
+        port: Rc::new(port),
         held: None,
         ctx,
     })

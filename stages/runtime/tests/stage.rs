@@ -335,14 +335,20 @@ fn heartbeat_carries_counts_and_a_final_beat() {
 
 #[test]
 fn periodic_ticks_are_absolute_and_misses_counted() {
+    periodic_ticks(false);
+}
+
+#[test]
+fn busy_poll_periodic_ticks_are_absolute_and_misses_counted() {
+    periodic_ticks(true);
+}
+
+fn periodic_ticks(busy_poll: bool) {
     let ns = unique_ns("periodic");
     let period = Duration::from_millis(1);
-    let mut stage = Stage::new(StageConfig::new(
-        &ns,
-        "clock",
-        Schedule::Periodic { period },
-    ))
-    .unwrap();
+    let mut config = StageConfig::new(&ns, "clock", Schedule::Periodic { period });
+    config.busy_poll = busy_poll;
+    let mut stage = Stage::new(config).unwrap();
     let mut last_index = 0;
     let mut first_deadline = None;
     let mut missed_total = 0;
@@ -429,6 +435,67 @@ fn busy_poll_delivers_like_blocking() {
         refs.publish(&muscle_ref(cycle)).unwrap();
     }
     assert_eq!(consumer.join().unwrap(), vec![0, 1, 2]);
+}
+
+/// The iceoryx2 files of `ns` that belong to event listeners (their sockets carry the
+/// event-concept suffix; notifiers and pub-sub ports create none of these).
+fn listener_files(ns: &str) -> Vec<std::path::PathBuf> {
+    leftover_files(ns)
+        .unwrap()
+        .into_iter()
+        .filter(|p| p.to_string_lossy().ends_with(".event"))
+        .collect()
+}
+
+#[test]
+fn busy_poll_wakes_on_input_without_a_listener() {
+    let ns = unique_ns("busy-nolistener");
+    let mut config = StageConfig::new(&ns, "spinner", Schedule::Event);
+    config.busy_poll = true;
+    let mut stage = Stage::new(config).unwrap();
+    let refs = stage
+        .subscriber::<MuscleRef>(Service::MuscleRef, Keep::All(16))
+        .unwrap();
+    let input = stage.wake_on(&refs).unwrap();
+    assert_eq!(listener_files(&ns), Vec::<std::path::PathBuf>::new());
+    let mut producer_config = StageConfig::new(&ns, "producer", Schedule::Event);
+    producer_config.busy_poll = true;
+    let producer = Stage::new(producer_config).unwrap();
+    let out = producer.publisher::<MuscleRef>(Service::MuscleRef).unwrap();
+    for cycle in 0..3 {
+        out.publish(&muscle_ref(cycle)).unwrap();
+        let wake = stage.wait().unwrap().expect("not stopped");
+        assert!(wake.tick.is_none(), "event mode has no ticks");
+        assert!(wake.inputs.contains(input), "woken by the input");
+        let r = refs
+            .take()
+            .unwrap()
+            .expect("the sample that woke the stage");
+        assert_eq!(r.cycle, cycle);
+        assert!(refs.take().unwrap().is_none());
+    }
+    // An event-driven consumer of the same service still gets woken: it has a listener, so the
+    // busy-poll publisher notifies it.
+    let mut evented = event_stage(&ns, "evented");
+    let evented_refs = evented
+        .subscriber::<MuscleRef>(Service::MuscleRef, Keep::All(16))
+        .unwrap();
+    let evented_input = evented.wake_on(&evented_refs).unwrap();
+    assert!(!listener_files(&ns).is_empty(), "event mode has a listener");
+    out.publish(&muscle_ref(7)).unwrap();
+    let wake = evented.wait().unwrap().expect("not stopped");
+    assert!(wake.inputs.contains(evented_input));
+    // (a late subscriber may first get the service's history)
+    assert_eq!(
+        evented_refs.take_latest().unwrap().expect("sample").cycle,
+        7
+    );
+    let wake = stage.wait().unwrap().expect("not stopped");
+    assert!(wake.inputs.contains(input));
+    assert_eq!(refs.take().unwrap().expect("sample").cycle, 7);
+    drop((out, evented_refs, refs));
+    drop((producer, evented, stage));
+    assert_clean(&ns);
 }
 
 #[test]
