@@ -21,24 +21,8 @@
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
-/// A pipeline file that could not be used.
-#[derive(Debug, thiserror::Error)]
-pub enum PipelineError {
-    #[error("{file}: cannot read: {source}")]
-    Io {
-        file: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("{file}: {message}")]
-    Parse { file: PathBuf, message: String },
-    #[error("{file}: {item}: {problem}")]
-    Invalid {
-        file: PathBuf,
-        item: String,
-        problem: String,
-    },
-}
+/// A pipeline file that could not be used (names the file, item and problem).
+pub use myoflow_model::FileError as PipelineError;
 
 /// Clock of the pipeline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
