@@ -1,9 +1,15 @@
 //! `myoflow`: the command line of the pipeline (and, in later issues, its supervisor).
 
+mod inprocess;
+mod lockstep;
 mod model_cmd;
 mod pipeline;
+mod preflight;
+mod record;
 mod run_cmd;
 mod sim_cmd;
+mod status_cmd;
+mod supervise;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -29,6 +35,8 @@ enum Command {
     /// The fake hardware on its own: camera snapshots, motion tracking.
     #[command(subcommand)]
     Sim(sim_cmd::SimCommand),
+    /// The running pipeline's stages: pids, health, rates, latencies, restarts (live).
+    Status(status_cmd::StatusArgs),
 }
 
 /// Errors in what the user gave us (files, arguments): exit code 2, as for usage errors.
@@ -49,6 +57,7 @@ fn main() -> ExitCode {
         Command::Model(cmd) => model_cmd::run(cmd),
         Command::Sim(cmd) => sim_cmd::run(cmd),
         Command::Run(args) => run_cmd::run(args),
+        Command::Status(args) => status_cmd::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

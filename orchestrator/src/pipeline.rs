@@ -4,7 +4,8 @@
 //! [pipeline]
 //! name = "fake"
 //! namespace = "fake"        # iceoryx2 services live under myoflow/<namespace>/
-//! clock = "realtime"        # "lockstep" comes with the supervisor
+//! clock = "realtime"        # or "lockstep": the supervisor is the clock (no restarts)
+//! heartbeat_timeout_ms = 300   # no heartbeat for this long = hung (SIGKILL, restart)
 //!
 //! [[stage]]
 //! name = "motor-driver"
@@ -13,13 +14,18 @@
 //! stop_order = 9                    # stopped after lower numbers (motor driver last)
 //! cpu = 1                           # optional affinity
 //! priority = 80                     # optional SCHED_FIFO priority
+//! restart = "on-failure"            # "never" | "on-failure" (default) | "always"
+//! max_restarts = 3                  # then the run fails
+//! backoff_ms = 100                  # before restart n: backoff_ms * 2^(n-1), at most 5 s
 //! ```
 //!
-//! The supervisor appends `--namespace <ns> --stage-name <name>` (and `--cpu`,
-//! `--priority` when given) to each stage's arguments.
+//! The supervisor appends `--namespace <ns> --stage-name <name> --restarts <n>` (and
+//! `--cpu`, `--priority` when given, `--lockstep-index <i>` in lockstep mode, i = the
+//! stage's position in the file) to each stage's arguments.
 
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 /// A pipeline file that could not be used (names the file, item and problem).
 pub use myoflow_model::FileError as PipelineError;
@@ -31,7 +37,43 @@ pub enum ClockMode {
     /// Periodic stages keep deadlines on the monotonic clock; the others wake on events.
     #[default]
     Realtime,
+    /// The supervisor publishes simulated ticks and waits for every stage to finish each.
+    Lockstep,
 }
+
+/// When the supervisor restarts a stage whose process ended while the pipeline runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartPolicy {
+    /// Any end of the stage fails the run.
+    Never,
+    /// Restart after a crash, a signal or a hang; a clean exit (status 0) fails the run,
+    /// since a pipeline missing a stage cannot do its job.
+    #[default]
+    OnFailure,
+    /// Restart after any end, clean exits included.
+    Always,
+}
+
+impl RestartPolicy {
+    /// Whether an end with `clean` (exit status 0) is restarted under this policy.
+    pub fn restarts(self, clean: bool) -> bool {
+        match self {
+            RestartPolicy::Never => false,
+            RestartPolicy::OnFailure => !clean,
+            RestartPolicy::Always => true,
+        }
+    }
+}
+
+/// Upper bound of the doubling back-off (unless `backoff_ms` itself is larger).
+pub const MAX_BACKOFF: Duration = Duration::from_secs(5);
+/// Largest accepted `max_restarts`.
+pub const MAX_RESTARTS_LIMIT: u32 = 1000;
+/// Largest accepted `backoff_ms`.
+pub const MAX_BACKOFF_MS: u64 = 60_000;
+/// Accepted range of `heartbeat_timeout_ms`: above the 100 ms heartbeat period.
+pub const HEARTBEAT_TIMEOUT_MS: std::ops::RangeInclusive<u64> = 150..=60_000;
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -54,6 +96,22 @@ pub struct PipelineSection {
     /// Default seed, substituted for `{seed}`.
     #[serde(default = "one_u64")]
     pub seed: u64,
+    /// A running stage that sent no heartbeat for this long is hung, ms (default 300: three
+    /// 100 ms heartbeat periods).
+    #[serde(default = "heartbeat_timeout_ms")]
+    pub heartbeat_timeout_ms: u64,
+}
+
+fn heartbeat_timeout_ms() -> u64 {
+    300
+}
+
+fn three() -> u32 {
+    3
+}
+
+fn hundred() -> u64 {
+    100
 }
 
 fn one() -> u32 {
@@ -77,6 +135,26 @@ pub struct StageSpec {
     pub stop_order: i32,
     pub cpu: Option<usize>,
     pub priority: Option<i32>,
+    #[serde(default)]
+    pub restart: RestartPolicy,
+    /// Restarts allowed before the run fails.
+    #[serde(default = "three")]
+    pub max_restarts: u32,
+    /// Wait before the first restart, ms (doubling per restart, at most [`MAX_BACKOFF`]).
+    #[serde(default = "hundred")]
+    pub backoff_ms: u64,
+}
+
+impl StageSpec {
+    /// Wait before restart number `n` (1-based): `backoff_ms * 2^(n-1)`, capped at
+    /// [`MAX_BACKOFF`] (or at `backoff_ms` when that is larger), so a stage that crashes at
+    /// once does not spin but a one-off crash comes back quickly.
+    pub fn backoff(&self, n: u32) -> Duration {
+        let base = Duration::from_millis(self.backoff_ms);
+        let cap = MAX_BACKOFF.max(base);
+        let factor = 1u32 << n.saturating_sub(1).min(16);
+        base.saturating_mul(factor).min(cap)
+    }
 }
 
 /// A validated pipeline.
@@ -96,11 +174,13 @@ impl Pipeline {
         let raw: RawFile = toml::from_str(&text).map_err(|e| PipelineError::Parse {
             file: file.to_owned(),
             message: match e.span() {
-                Some(s) => format!(
-                    "line {}: {}",
-                    text[..s.start.min(text.len())].matches('\n').count() + 1,
-                    e.message().trim()
-                ),
+                Some(s) => {
+                    let start = s.start.min(text.len());
+                    let line = text[..start].matches('\n').count() + 1;
+                    // The line itself names the field (serde's type errors do not).
+                    let source = text.lines().nth(line - 1).unwrap_or("").trim();
+                    format!("line {line} (`{source}`): {}", e.message().trim())
+                }
                 None => e.message().trim().to_owned(),
             },
         })?;
@@ -114,8 +194,23 @@ impl Pipeline {
         if raw.stage.is_empty() {
             return Err(invalid("stage".into(), "the pipeline has no stages".into()));
         }
+        let p = &raw.pipeline;
+        if !HEARTBEAT_TIMEOUT_MS.contains(&p.heartbeat_timeout_ms) {
+            return Err(invalid(
+                "pipeline.heartbeat_timeout_ms".into(),
+                format!(
+                    "{} ms is outside {}..={} ms",
+                    p.heartbeat_timeout_ms,
+                    HEARTBEAT_TIMEOUT_MS.start(),
+                    HEARTBEAT_TIMEOUT_MS.end()
+                ),
+            ));
+        }
         let mut names = std::collections::BTreeSet::new();
         for s in &raw.stage {
+            check_stage(s).map_err(|(field, problem)| {
+                invalid(format!("stage '{}': {field}", s.name), problem)
+            })?;
             if !names.insert(s.name.as_str()) {
                 return Err(invalid(
                     format!("stage '{}'", s.name),
@@ -139,6 +234,15 @@ impl Pipeline {
         })
     }
 
+    /// The stage's restart policy as the clock allows: lockstep runs never restart (a
+    /// restart cannot be deterministic).
+    pub fn effective_policy(&self, stage: &StageSpec) -> RestartPolicy {
+        match self.section.clock {
+            ClockMode::Lockstep => RestartPolicy::Never,
+            ClockMode::Realtime => stage.restart,
+        }
+    }
+
     /// Where a stage's binary is: a path as given if it has a slash, else next to the
     /// running `myoflow`, else the bare name for the PATH search.
     pub fn resolve_binary(&self, stage: &StageSpec) -> PathBuf {
@@ -154,5 +258,78 @@ impl Pipeline {
             }
         }
         PathBuf::from(&stage.binary)
+    }
+}
+
+/// Value checks serde cannot express: (field, problem).
+fn check_stage(s: &StageSpec) -> Result<(), (&'static str, String)> {
+    myoflow_schema::ServiceName::new(&s.name).map_err(|e| ("name", e.to_string()))?;
+    if s.binary.trim().is_empty() {
+        return Err(("binary", "is empty".into()));
+    }
+    if let Some(p) = s.priority
+        && !(1..=99).contains(&p)
+    {
+        return Err((
+            "priority",
+            format!("{p} is not a SCHED_FIFO priority (1..=99)"),
+        ));
+    }
+    if let Some(c) = s.cpu
+        && c >= libc::CPU_SETSIZE as usize
+    {
+        return Err(("cpu", format!("{c} is not a CPU number")));
+    }
+    if s.max_restarts > MAX_RESTARTS_LIMIT {
+        return Err((
+            "max_restarts",
+            format!("{} is more than {MAX_RESTARTS_LIMIT}", s.max_restarts),
+        ));
+    }
+    if s.backoff_ms > MAX_BACKOFF_MS {
+        return Err((
+            "backoff_ms",
+            format!("{} ms is more than {MAX_BACKOFF_MS} ms", s.backoff_ms),
+        ));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(backoff_ms: u64) -> StageSpec {
+        StageSpec {
+            name: "a".into(),
+            binary: "b".into(),
+            args: vec![],
+            stop_order: 0,
+            cpu: None,
+            priority: None,
+            restart: RestartPolicy::OnFailure,
+            max_restarts: 3,
+            backoff_ms,
+        }
+    }
+
+    #[test]
+    fn backoff_doubles_up_to_the_cap() {
+        let s = spec(100);
+        let ms = |n| s.backoff(n).as_millis();
+        assert_eq!([ms(1), ms(2), ms(3), ms(4)], [100, 200, 400, 800]);
+        assert_eq!(ms(7), 5000);
+        assert_eq!(ms(40), 5000);
+        assert_eq!(spec(9000).backoff(3).as_millis(), 9000);
+        assert_eq!(spec(0).backoff(5).as_millis(), 0);
+    }
+
+    #[test]
+    fn policies_restart_what_they_say() {
+        use RestartPolicy::*;
+        assert_eq!(
+            [Never, OnFailure, Always].map(|p| (p.restarts(true), p.restarts(false))),
+            [(false, false), (false, true), (true, true)]
+        );
     }
 }

@@ -1,175 +1,69 @@
-//! `myoflow run`: start every stage of a pipeline as its own process, watch them, stop
-//! them in order, and summarise.
+//! `myoflow run`: check the pipeline, start every stage as its own process under the
+//! [`Supervisor`], stop them in order (at the end, on a failure, on SIGINT/SIGTERM) and
+//! summarise.
 
 use crate::InputError;
-use crate::pipeline::{Pipeline, StageSpec};
-use anyhow::{Context, Result, anyhow, bail};
+use crate::inprocess;
+use crate::lockstep::{self, LockstepClock, StopRule, TICK_NS};
+use crate::pipeline::Pipeline;
+use crate::preflight;
+use crate::record::{FrameRecording, Recorder};
+use crate::supervise::monitor::Monitor;
+use crate::supervise::report::print_table;
+use crate::supervise::stale::{SUPERVISOR_STAGE, clear_namespace};
+use crate::supervise::{Plan, Status, Supervisor};
+use anyhow::{Result, anyhow, bail};
 use clap::Args;
-use myoflow_runtime::{Keep, Schedule, Stage, StageConfig, cleanup_dead_nodes, leftover_files};
-use myoflow_schema::{
-    CorrectionsHeader, FrameHeader, Header, Heartbeat, MotionEvent, MotionEventKind, MotorCommand,
-    MuscleRef, MuscleState, SensorReading, Service, Targets, WorldState,
+use myoflow_runtime::{
+    Keep, Schedule, Stage, StageConfig, last_signal, leftover_files, list_nodes,
 };
+use myoflow_schema::{MotionEvent, MotionEventKind, Service};
 use serde_json::{Value, json};
-use std::collections::BTreeMap;
-use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
-use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-
-/// Prefix of the one line each stage prints on stdout when it stops.
-use myoflow_runtime::SUMMARY_PREFIX;
 
 #[derive(Args)]
 pub struct RunArgs {
     /// The pipeline file.
-    pipeline: PathBuf,
+    pub pipeline: PathBuf,
     /// Stop after this many seconds (default: when the last trial has ended).
     #[arg(long)]
-    duration: Option<f64>,
+    pub duration: Option<f64>,
     /// Trials to play (replaces {trials} in stage arguments).
     #[arg(long)]
-    trials: Option<u32>,
+    pub trials: Option<u32>,
     /// Seed (replaces {seed} in stage arguments).
     #[arg(long)]
-    seed: Option<u64>,
+    pub seed: Option<u64>,
     /// Run under another namespace than the file's (parallel pipelines, tests).
     #[arg(long)]
-    namespace: Option<String>,
+    pub namespace: Option<String>,
     /// Print the summary as one JSON object.
     #[arg(long)]
-    json: bool,
+    pub json: bool,
+    /// Record every message of every service into this MCAP file.
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// How stereo frames go into the recording.
+    #[arg(long, value_enum, default_value = "off")]
+    pub record_frames: FrameRecording,
+    /// Run the stage libraries in this process, one thread, in file order (lockstep rules;
+    /// the same log_hash as the multi-process lockstep run).
+    #[arg(long)]
+    pub in_process: bool,
 }
 
-/// First and last (sequence, publish time) seen on one service: its rate without counting
-/// every sample (the supervisor only peeks at the newest one).
-#[derive(Default, Clone, Copy)]
-struct Flow {
-    first: Option<(u64, u64)>,
-    last: Option<(u64, u64)>,
+/// A checked pipeline, ready to start: everything `run` needs after the input checks.
+pub struct Prepared {
+    pub pipeline: Pipeline,
+    pub plan: Plan,
+    pub trials: u32,
+    pub seed: u64,
 }
 
-impl Flow {
-    fn see(&mut self, h: &Header) {
-        if h.seq == 0 {
-            return;
-        }
-        let v = (h.seq, h.publish_ns);
-        self.first.get_or_insert(v);
-        self.last = Some(v);
-    }
-
-    fn report(&self) -> Value {
-        match (self.first, self.last) {
-            (Some((s0, t0)), Some((s1, t1))) if t1 > t0 => json!({
-                "messages": s1 - s0 + 1,
-                "rate_hz": (s1 - s0) as f64 / ((t1 - t0) as f64 * 1e-9),
-            }),
-            (Some(_), Some(_)) => json!({"messages": 1, "rate_hz": null}),
-            _ => json!({"messages": 0, "rate_hz": null}),
-        }
-    }
-}
-
-/// Peeks at the newest sample of every data service.
-struct Monitor {
-    muscle_ref: myoflow_runtime::Subscriber<MuscleRef>,
-    muscle_state: myoflow_runtime::Subscriber<MuscleState>,
-    motor_command: myoflow_runtime::Subscriber<MotorCommand>,
-    sensor_reading: myoflow_runtime::Subscriber<SensorReading>,
-    world_state: myoflow_runtime::Subscriber<WorldState>,
-    targets: myoflow_runtime::Subscriber<Targets>,
-    frames: myoflow_runtime::SliceSubscriber<u8, FrameHeader>,
-    corrections: myoflow_runtime::SliceSubscriber<f64, CorrectionsHeader>,
-    flows: BTreeMap<&'static str, Flow>,
-}
-
-impl Monitor {
-    fn new(me: &Stage) -> Result<Self> {
-        Ok(Self {
-            muscle_ref: me.subscriber(Service::MuscleRef, Keep::Latest)?,
-            muscle_state: me.subscriber(Service::MuscleState, Keep::Latest)?,
-            motor_command: me.subscriber(Service::MotorCommand, Keep::Latest)?,
-            sensor_reading: me.subscriber(Service::SensorReading, Keep::Latest)?,
-            world_state: me.subscriber(Service::WorldState, Keep::Latest)?,
-            targets: me.subscriber(Service::Targets, Keep::Latest)?,
-            frames: me.slice_subscriber(Service::StereoFrame, Keep::Latest)?,
-            corrections: me.slice_subscriber(Service::Corrections, Keep::Latest)?,
-            flows: [
-                "muscle_ref",
-                "muscle_state",
-                "motor_command",
-                "sensor_reading",
-                "world_state",
-                "targets",
-                "stereo_frame",
-                "corrections",
-            ]
-            .into_iter()
-            .map(|n| (n, Flow::default()))
-            .collect(),
-        })
-    }
-
-    fn poll(&mut self) -> Result<()> {
-        for (name, h) in [
-            (
-                "muscle_ref",
-                self.muscle_ref.take_latest()?.map(|x| x.header),
-            ),
-            (
-                "muscle_state",
-                self.muscle_state.take_latest()?.map(|x| x.header),
-            ),
-            (
-                "motor_command",
-                self.motor_command.take_latest()?.map(|x| x.header),
-            ),
-            (
-                "sensor_reading",
-                self.sensor_reading.take_latest()?.map(|x| x.header),
-            ),
-            (
-                "world_state",
-                self.world_state.take_latest()?.map(|x| x.header),
-            ),
-            ("targets", self.targets.take_latest()?.map(|x| x.header)),
-            (
-                "stereo_frame",
-                self.frames.take_latest()?.map(|x| x.header().header),
-            ),
-            (
-                "corrections",
-                self.corrections.take_latest()?.map(|x| x.header().header),
-            ),
-        ] {
-            if let Some(h) = h {
-                self.flows.entry(name).or_default().see(&h);
-            }
-        }
-        Ok(())
-    }
-
-    fn report(&self) -> Value {
-        Value::Object(
-            self.flows
-                .iter()
-                .map(|(k, f)| (k.to_string(), f.report()))
-                .collect(),
-        )
-    }
-}
-
-struct Running {
-    spec: StageSpec,
-    child: Child,
-    pid: u32,
-    summary: Arc<Mutex<Option<Value>>>,
-    exit: Option<std::process::ExitStatus>,
-}
-
-pub fn run(args: RunArgs) -> Result<()> {
+/// Loads and checks everything the user gave (input errors, exit code 2) and clears the
+/// namespace of a killed earlier run; nothing of the pipeline is started yet.
+pub fn prepare(args: &RunArgs) -> Result<Prepared> {
     let pipeline = Pipeline::load(&args.pipeline).map_err(|e| InputError(anyhow!(e)))?;
     let ns = args
         .namespace
@@ -186,299 +80,286 @@ pub fn run(args: RunArgs) -> Result<()> {
         ))
         .into());
     }
+    if trials == 0 && args.duration.is_none() {
+        return Err(InputError(anyhow!(
+            "0 trials means forever: give --duration (or --trials N)"
+        ))
+        .into());
+    }
     let binaries: Vec<PathBuf> = pipeline
         .stages
         .iter()
         .map(|s| pipeline.resolve_binary(s))
         .collect();
-    for (s, b) in pipeline.stages.iter().zip(&binaries) {
-        if b.components().count() > 1 && !b.is_file() {
-            return Err(InputError(anyhow!(
-                "{}: stage '{}': binary {} does not exist (build it: cargo build --release)",
-                pipeline.file.display(),
-                s.name,
-                b.display()
-            ))
-            .into());
-        }
-    }
+    let plan = Plan::new(&pipeline, &binaries, &ns, trials, seed);
+    preflight::check(&pipeline, &plan)?;
+    clear_namespace(&plan)?;
+    Ok(Prepared {
+        pipeline,
+        plan,
+        trials,
+        seed,
+    })
+}
 
-    let stale = cleanup_dead_nodes(&ns).context("cleaning up dead nodes")?;
-    if stale.removed > 0 {
-        eprintln!(
-            "run: removed the resources of {} dead node(s) of namespace '{ns}'",
-            stale.removed
-        );
-    }
-
-    // The supervisor's own port on the pipeline: heartbeats and motion events.
-    let mut me = Stage::new(StageConfig::new(
-        &ns,
-        "supervisor",
-        Schedule::Periodic {
-            period: Duration::from_millis(10),
-        },
-    ))?;
-    let heartbeats = me.subscriber::<Heartbeat>(Service::Heartbeat, Keep::All(256))?;
-    let events = me.subscriber::<MotionEvent>(Service::MotionEvent, Keep::All(64))?;
-    let mut monitor = Monitor::new(&me)?;
-
-    let mut running = Vec::new();
-    for (spec, bin) in pipeline.stages.iter().zip(&binaries) {
-        match spawn(spec, bin, &ns, trials, seed) {
-            Ok(r) => running.push(r),
-            Err(e) => {
-                stop_all(&mut running);
-                return Err(e);
-            }
-        }
-    }
-
-    let started = Instant::now();
-    let mut last: BTreeMap<String, Heartbeat> = BTreeMap::new();
-    let mut ended_trials = 0u32;
-    let mut failure = None;
-    let mut all_ended_at = None;
-    while let Some(_wake) = me.wait()? {
-        monitor.poll()?;
-        while let Some(hb) = heartbeats.take()? {
-            last.insert(hb.stage_name().to_owned(), *hb);
-        }
-        while let Some(e) = events.take()? {
-            if e.kind == MotionEventKind::ENDED {
-                ended_trials = ended_trials.max(e.trial);
-            }
-        }
-        if let Some(r) = running
-            .iter_mut()
-            .find_map(|r| match r.child.try_wait() {
-                Ok(Some(status)) => Some((r, status)),
-                _ => None,
-            })
-            .map(|(r, status)| {
-                r.exit = Some(status);
-                r
-            })
-        {
-            let status = r.exit;
-            failure = Some(format!(
-                "stage '{}' (pid {}) exited early: {}",
-                r.spec.name,
-                r.pid,
-                status.map_or("unknown status".into(), |s| s.to_string())
-            ));
-            break;
-        }
-        let elapsed = started.elapsed().as_secs_f64();
-        match args.duration {
-            Some(d) if elapsed >= d => break,
-            None if ended_trials >= trials => {
-                // Let the last samples reach everyone before stopping.
-                let t = *all_ended_at.get_or_insert(elapsed);
-                if elapsed - t > 0.2 {
-                    break;
-                }
-            }
-            _ => {}
-        }
-    }
-    let wall_s = started.elapsed().as_secs_f64();
-    stop_all(&mut running);
-    while let Some(hb) = heartbeats.take()? {
-        last.insert(hb.stage_name().to_owned(), *hb);
-    }
-    let services = monitor.report();
-    drop(monitor);
-    drop(heartbeats);
-    drop(events);
-    drop(me);
-    let leftovers = leftover_files(&ns).unwrap_or_default();
-
-    let stages: Vec<Value> = running
-        .iter()
-        .map(|r| {
-            let summary = r.summary.lock().ok().and_then(|s| s.clone());
-            let hb = last.get(&r.spec.name);
-            let field = |k: &str| summary.as_ref().and_then(|s| s.get(k).cloned());
-            let num = |k: &str, v: u64| field(k).and_then(|x| x.as_u64()).unwrap_or(v);
-            let msgs_in = num("messages_in", hb.map_or(0, |h| h.messages_in));
-            let msgs_out = num("messages_out", hb.map_or(0, |h| h.messages_out));
-            let proc_ns = field("processing_ns")
-                .unwrap_or_else(|| json!(hb.map_or([0; 3], |h| h.processing_ns)));
-            json!({
-                "name": r.spec.name,
-                "pid": r.pid,
-                "exit": r.exit.map(|s| s.to_string()),
-                "messages_in": msgs_in,
-                "messages_out": msgs_out,
-                "deadline_misses": num("deadline_misses", hb.map_or(0, |h| h.deadline_misses)),
-                "processing_ns_p50_p99_max": proc_ns,
-                "extra": field("extra"),
-            })
-        })
-        .collect();
-    let outcomes = stages
-        .iter()
-        .find_map(|s| s["extra"].get("trials").cloned())
-        .unwrap_or(Value::Null);
-    let report = json!({
-        "pipeline": pipeline.section.name,
-        "namespace": ns,
-        "clock": format!("{:?}", pipeline.section.clock).to_lowercase(),
-        "wall_s": wall_s,
-        "trials_ended": ended_trials,
-        "stages": stages,
-        "services": services,
-        "trials": outcomes,
-        "leftover_shm_files": leftovers.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
-        "failure": failure,
-    });
+pub fn run(args: RunArgs) -> Result<()> {
+    let report = execute(&args)?;
     if args.json {
         println!("{report}");
     } else {
         print_table(&report);
     }
-    if let Some(f) = failure {
+    if let Some(f) = report["failure"].as_str() {
         bail!("{f}");
     }
-    if !leftovers.is_empty() {
-        bail!(
-            "{} iceoryx2 file(s) of namespace '{ns}' were left behind",
-            leftovers.len()
-        );
+    if let Some(n) = report["leftover_error"].as_str() {
+        bail!("{n}");
     }
     Ok(())
 }
 
-fn spawn(spec: &StageSpec, bin: &PathBuf, ns: &str, trials: u32, seed: u64) -> Result<Running> {
-    let mut cmd = Command::new(bin);
-    for a in &spec.args {
-        cmd.arg(
-            a.replace("{trials}", &trials.to_string())
-                .replace("{seed}", &seed.to_string()),
-        );
+/// Runs a pipeline like `myoflow run` and returns its report (the object `--json` prints).
+/// A failed run still returns its report, with `failure` set.
+pub fn execute(args: &RunArgs) -> Result<Value> {
+    if args.in_process {
+        return in_process(args);
     }
-    cmd.args(["--namespace", ns, "--stage-name", &spec.name]);
-    if let Some(c) = spec.cpu {
-        cmd.args(["--cpu", &c.to_string()]);
-    }
-    if let Some(p) = spec.priority {
-        cmd.args(["--priority", &p.to_string()]);
-    }
-    cmd.stdout(Stdio::piped()).stdin(Stdio::null());
-    let mut child = cmd.spawn().map_err(|e| {
-        InputError(anyhow!(
-            "stage '{}': cannot start {}: {e}",
-            spec.name,
-            bin.display()
-        ))
-    })?;
-    let pid = child.id();
-    let summary = Arc::new(Mutex::new(None));
-    if let Some(out) = child.stdout.take() {
-        let (name, slot) = (spec.name.clone(), Arc::clone(&summary));
-        std::thread::spawn(move || {
-            for line in BufReader::new(out).lines().map_while(Result::ok) {
-                if let Some(js) = line.strip_prefix(SUMMARY_PREFIX) {
-                    if let (Ok(v), Ok(mut s)) = (serde_json::from_str::<Value>(js), slot.lock()) {
-                        *s = Some(v);
+    let Prepared {
+        pipeline,
+        plan,
+        trials,
+        seed,
+    } = prepare(args)?;
+    let ns = plan.namespace.clone();
+    let lockstep = plan.lockstep;
+    let names: Vec<String> = plan.stages.iter().map(|s| s.spec.name.clone()).collect();
+
+    // The supervisor's own node: heartbeats, motion events, rates; its wait() returns None
+    // on SIGINT/SIGTERM, which then stops the stages in order like any other end.
+    let mut me = Stage::new(StageConfig::new(
+        &ns,
+        SUPERVISOR_STAGE,
+        Schedule::Periodic {
+            period: Duration::from_millis(10),
+        },
+    ))?;
+    let events = me.subscriber::<MotionEvent>(Service::MotionEvent, Keep::All(64))?;
+    let mut monitor = Monitor::new(&me)?;
+    let mut recorder = match &args.record {
+        Some(path) => Some(Recorder::new(&me, path, args.record_frames)?),
+        None => None,
+    };
+    // Lockstep: the clock's ports before any stage exists (ready reports are not replayed).
+    let mut clock = if lockstep {
+        Some(LockstepClock::new(&mut me, names)?)
+    } else {
+        None
+    };
+    let mut sup = Supervisor::new(&me, plan)?;
+    sup.spawn_all()?;
+    let pids: Vec<String> = sup
+        .pids()
+        .iter()
+        .map(|(n, p)| format!("{n} pid {p}"))
+        .collect();
+    eprintln!("run: namespace '{ns}': started {}", pids.join(", "));
+
+    let started = Instant::now();
+    let mut ended_trials = 0u32;
+    let mut failure = None;
+    if let Some(clock) = clock.as_mut() {
+        let stop = StopRule::new(args.duration, trials);
+        let result = lockstep::drive(
+            &mut me,
+            clock,
+            stop,
+            || match sup.poll()? {
+                Status::Failed(why) => bail!("{why}"),
+                Status::Running => Ok(()),
+            },
+            |_tick| {
+                monitor.poll()?;
+                if let Some(r) = recorder.as_mut() {
+                    r.poll()?;
+                }
+                let mut seen = Vec::new();
+                while let Some(e) = events.take()? {
+                    if e.kind == MotionEventKind::ENDED {
+                        ended_trials = ended_trials.max(e.trial);
                     }
-                } else {
-                    eprintln!("[{name}] {line}");
+                    seen.push(*e);
+                }
+                Ok(seen)
+            },
+        );
+        if let Err(e) = result {
+            let why = format!("{e:#}");
+            eprintln!("run: {why}; stopping the pipeline");
+            failure = Some(why);
+        }
+    } else {
+        let mut all_ended_at = None;
+        while let Some(_wake) = me.wait()? {
+            monitor.poll()?;
+            if let Some(r) = recorder.as_mut() {
+                r.poll()?;
+            }
+            while let Some(e) = events.take()? {
+                if e.kind == MotionEventKind::ENDED {
+                    ended_trials = ended_trials.max(e.trial);
                 }
             }
-        });
-    }
-    Ok(Running {
-        spec: spec.clone(),
-        child,
-        pid,
-        summary,
-        exit: None,
-    })
-}
-
-/// SIGTERM in stop order (the motor driver last, after it has commanded offset tension),
-/// reaping each child; SIGKILL for one that does not stop within 3 s.
-fn stop_all(running: &mut [Running]) {
-    let mut order: Vec<usize> = (0..running.len()).collect();
-    order.sort_by_key(|&i| running[i].spec.stop_order);
-    for i in order {
-        let r = &mut running[i];
-        if r.exit.is_some() {
-            continue;
-        }
-        // SAFETY: kill(2) on our own child's pid, which is not reaped yet (so not reused).
-        unsafe { libc::kill(r.pid as libc::pid_t, libc::SIGTERM) };
-        let deadline = Instant::now() + Duration::from_secs(3);
-        loop {
-            match r.child.try_wait() {
-                Ok(Some(s)) => {
-                    r.exit = Some(s);
-                    break;
+            if let Status::Failed(why) = sup.poll()? {
+                eprintln!("run: {why}; stopping the pipeline");
+                failure = Some(why);
+                break;
+            }
+            let elapsed = started.elapsed().as_secs_f64();
+            match args.duration {
+                Some(d) if elapsed >= d => break,
+                None if ended_trials >= trials => {
+                    // Let the last samples reach everyone before stopping.
+                    let t = *all_ended_at.get_or_insert(elapsed);
+                    if elapsed - t > 0.2 {
+                        break;
+                    }
                 }
-                Ok(None) if Instant::now() < deadline => {
-                    std::thread::sleep(Duration::from_millis(5))
-                }
-                _ => {
-                    let _ = r.child.kill();
-                    r.exit = r.child.wait().ok();
-                    eprintln!(
-                        "run: stage '{}' did not stop on SIGTERM; killed",
-                        r.spec.name
-                    );
-                    break;
-                }
+                _ => {}
             }
         }
     }
-    // Give the summary readers a moment to see the closing lines.
-    std::thread::sleep(Duration::from_millis(50));
+    let stopped_by = last_signal().map(signal_name);
+    if let Some(s) = &stopped_by {
+        eprintln!("run: {s}: stopping the pipeline in stop order");
+    }
+    let wall_s = started.elapsed().as_secs_f64();
+    sup.stop_all();
+    let mut stages = sup.report();
+    let services = monitor.report();
+    let recording = match recorder.take() {
+        Some(r) => {
+            let s = r.finish()?;
+            json!({"file": args.record, "messages": s.messages, "bytes": s.bytes,
+                   "frames": s.frames, "lost": s.lost})
+        }
+        None => Value::Null,
+    };
+    let lockstep_report = clock.as_ref().map(|c| {
+        for (s, (n, h)) in stages
+            .iter_mut()
+            .zip(c.published().iter().zip(c.stage_hashes()))
+        {
+            s["published"] = json!(n);
+            s["log_hash"] = json!(lockstep::hex(*h));
+        }
+        (c.tick(), c.log_hash())
+    });
+    drop(clock);
+    drop(sup);
+    drop(monitor);
+    drop(events);
+    drop(me);
+    let leftovers = leftover_files(&ns).unwrap_or_default();
+    // A `myoflow status`, recorder or test probe still attached keeps its own files (and the
+    // namespace's node counter) until it stops: not the pipeline's leftovers.
+    let foreign: Vec<String> = list_nodes(&ns)
+        .unwrap_or_default()
+        .into_iter()
+        .filter(|n| n.alive)
+        .map(|n| format!("{} (pid {})", n.name, n.pid))
+        .collect();
+    if !foreign.is_empty() && !leftovers.is_empty() {
+        eprintln!(
+            "run: {} iceoryx2 file(s) remain while other nodes are attached to namespace '{ns}': {}",
+            leftovers.len(),
+            foreign.join(", ")
+        );
+    }
+    let outcomes = stages
+        .iter()
+        .find_map(|s| s["extra"].get("trials").cloned())
+        .unwrap_or(Value::Null);
+    let (ticks, log_hash) = match lockstep_report {
+        Some((t, h)) => (json!(t), json!(lockstep::hex(h))),
+        None => (Value::Null, Value::Null),
+    };
+    let sim_s = ticks.as_u64().map(|t| t as f64 * TICK_NS as f64 * 1e-9);
+    Ok(json!({
+        "pipeline": pipeline.section.name,
+        "namespace": ns,
+        "clock": if lockstep { "lockstep" } else { "realtime" },
+        "seed": seed,
+        "wall_s": wall_s,
+        "ticks": ticks,
+        "sim_s": sim_s,
+        "sim_per_wall": sim_s.map(|s| s / wall_s),
+        "log_hash": log_hash,
+        "trials_ended": ended_trials,
+        "stages": stages,
+        "services": services,
+        "trials": outcomes,
+        "recording": recording,
+        "leftover_shm_files": leftovers.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+        "leftover_error": (!leftovers.is_empty() && foreign.is_empty()).then(|| format!(
+            "{} iceoryx2 file(s) of namespace '{ns}' were left behind",
+            leftovers.len()
+        )),
+        "stopped_by": stopped_by,
+        "failure": failure,
+    }))
 }
 
-fn print_table(report: &Value) {
-    println!(
-        "pipeline '{}' (namespace '{}'): {:.2} s, {} trial(s) ended",
-        report["pipeline"].as_str().unwrap_or(""),
-        report["namespace"].as_str().unwrap_or(""),
-        report["wall_s"].as_f64().unwrap_or(0.0),
-        report["trials_ended"]
-    );
-    println!(
-        "{:16} {:>8} {:>10} {:>10} {:>10} {:>10} {:>8}",
-        "stage", "pid", "in", "out", "p50 us", "p99 us", "missed"
-    );
-    for s in report["stages"].as_array().into_iter().flatten() {
-        let p = |i: usize| s["processing_ns_p50_p99_max"][i].as_f64().unwrap_or(0.0) / 1000.0;
-        println!(
-            "{:16} {:>8} {:>10} {:>10} {:>10.1} {:>10.1} {:>8}",
-            s["name"].as_str().unwrap_or(""),
-            s["pid"],
-            s["messages_in"],
-            s["messages_out"],
-            p(0),
-            p(1),
-            s["deadline_misses"]
-        );
+/// `--in-process`: the same checks, then every stage library in this thread (lockstep
+/// rules, no iceoryx2, no processes), reporting the same `log_hash` as a lockstep run.
+fn in_process(args: &RunArgs) -> Result<Value> {
+    if args.record.is_some() {
+        return Err(InputError(anyhow!(
+            "--record needs the pipeline's processes; drop --in-process"
+        ))
+        .into());
     }
-    println!("{:16} {:>10} {:>10}", "service", "messages", "rate Hz");
-    for (name, f) in report["services"].as_object().into_iter().flatten() {
-        println!(
-            "{:16} {:>10} {:>10.1}",
-            name,
-            f["messages"],
-            f["rate_hz"].as_f64().unwrap_or(f64::NAN)
-        );
-    }
-    for t in report["trials"].as_array().into_iter().flatten() {
-        println!(
-            "  trial {}: {}",
-            t["trial"],
-            if t["hit"].as_bool() == Some(true) {
-                "HIT".to_owned()
-            } else {
-                format!("miss by {} m", t["miss_distance_m"])
-            }
-        );
+    let Prepared {
+        pipeline,
+        plan,
+        trials,
+        seed,
+    } = prepare(args)?;
+    let stages: Vec<inprocess::StagePlan> = plan
+        .stages
+        .iter()
+        .map(|s| inprocess::StagePlan {
+            name: s.spec.name.clone(),
+            binary: s.spec.binary.clone(),
+            args: s.args.clone(),
+        })
+        .collect();
+    let r = inprocess::run(&stages, StopRule::new(args.duration, trials))?;
+    let sim_s = r.ticks as f64 * TICK_NS as f64 * 1e-9;
+    Ok(json!({
+        "pipeline": pipeline.section.name,
+        "namespace": plan.namespace,
+        "clock": "lockstep",
+        "in_process": true,
+        "seed": seed,
+        "wall_s": r.wall_s,
+        "ticks": r.ticks,
+        "sim_s": sim_s,
+        "sim_per_wall": sim_s / r.wall_s,
+        "log_hash": lockstep::hex(r.log_hash),
+        "stages": r.stages.iter().map(|(name, n, h)| json!({
+            "name": name, "published": n, "log_hash": lockstep::hex(*h)
+        })).collect::<Vec<_>>(),
+        "services": {},
+        "trials": r.trials,
+        "leftover_shm_files": [],
+        "failure": Value::Null,
+    }))
+}
+
+fn signal_name(s: i32) -> String {
+    match s {
+        libc::SIGINT => "SIGINT".to_owned(),
+        libc::SIGTERM => "SIGTERM".to_owned(),
+        other => format!("signal {other}"),
     }
 }

@@ -36,8 +36,8 @@ pub struct Heartbeat {
     pub health: StageHealth,
     /// Schema version the stage was built with.
     pub schema_version: u32,
-    /// Reserved, zero.
-    pub reserved: u32,
+    /// How often the supervisor has restarted this stage, count.
+    pub restarts: u32,
     /// Samples received since start.
     pub messages_in: u64,
     /// Samples published since start.
@@ -65,7 +65,7 @@ impl Heartbeat {
             pid,
             health: StageHealth::STARTING,
             schema_version: crate::SCHEMA_VERSION,
-            reserved: 0,
+            restarts: 0,
             messages_in: 0,
             messages_out: 0,
             deadline_misses: 0,

@@ -73,7 +73,7 @@ fn assert_clean(ns: &str) {
 fn the_fake_pipeline_runs_as_separate_processes_at_its_rates() {
     let ns = namespace("full");
     let r = report(
-        run("config/pipelines/fake.toml", &ns, "4")
+        run("config/pipelines/fake-realtime.toml", &ns, "4")
             .wait_with_output()
             .unwrap(),
     );

@@ -17,6 +17,7 @@
 //! Time is never read here: every capture gets the pipeline clock as `now_ns`. Errors are
 //! values; a camera that disappears is reported and reopened after a back-off.
 
+mod args;
 mod config;
 mod error;
 mod fake;
@@ -26,6 +27,7 @@ mod thin;
 mod v4l2;
 mod video;
 
+pub use args::*;
 pub use config::{Device, SourceConfig};
 pub use error::CameraError;
 pub use fake::{FakeSource, scene_from_world};

@@ -2,85 +2,20 @@
 //! cameras (V4L2) or recordings, written straight into a loaned iceoryx2 slice.
 
 use anyhow::{Context, Result, bail};
-use clap::{Parser, ValueEnum};
-use myoflow_camera::{CaptureStatus, Device, SourceConfig, open};
-use myoflow_runtime::{Keep, Schedule, Stage, StageArgs, print_summary};
+use clap::Parser;
+use myoflow_camera::Args;
+use myoflow_camera::{CaptureStatus, open};
+use myoflow_runtime::{Keep, Schedule, Stage, print_summary};
 use myoflow_schema::{FrameHeader, Service, WorldState};
-use std::path::PathBuf;
 use std::time::Duration;
-
-#[derive(Clone, Copy, ValueEnum)]
-enum Source {
-    Fake,
-    V4l2,
-    File,
-}
-
-#[derive(Parser)]
-#[command(about = "Camera stage: stereo frames into shared memory")]
-struct Args {
-    #[command(flatten)]
-    stage: StageArgs,
-    #[arg(long, value_enum)]
-    source: Source,
-    /// fake: robot description (racket size).
-    #[arg(long)]
-    robot: Option<PathBuf>,
-    /// fake: the stereo calibration to render with.
-    #[arg(long)]
-    calibration: Option<PathBuf>,
-    /// fake: pixel-noise seed.
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
-    /// fake: blur the racket along its image velocity.
-    #[arg(long)]
-    motion_blur: bool,
-    /// v4l2: device path or index; file: video or image sequence (e.g. dir/left_%04d.png).
-    #[arg(long)]
-    left: Option<String>,
-    #[arg(long)]
-    right: Option<String>,
-    /// file: start again at the end.
-    #[arg(long = "loop")]
-    loop_: bool,
-}
-
-fn device(s: &str) -> Device {
-    s.parse()
-        .map(Device::Index)
-        .unwrap_or_else(|_| Device::Path(s.into()))
-}
-
-fn source_config(a: &Args) -> Result<SourceConfig> {
-    let need = |v: &Option<String>, name: &str| {
-        v.clone()
-            .with_context(|| format!("--source needs --{name}"))
-    };
-    Ok(match a.source {
-        Source::Fake => SourceConfig::Fake {
-            calibration: a
-                .calibration
-                .clone()
-                .context("--source fake needs --calibration")?,
-            robot: a.robot.clone().context("--source fake needs --robot")?,
-            seed: a.seed,
-            motion_blur: a.motion_blur,
-        },
-        Source::V4l2 => SourceConfig::V4l2 {
-            left: device(&need(&a.left, "left")?),
-            right: device(&need(&a.right, "right")?),
-        },
-        Source::File => SourceConfig::File {
-            left: need(&a.left, "left")?.into(),
-            right: need(&a.right, "right")?.into(),
-            loop_: a.loop_,
-        },
-    })
-}
 
 fn main() -> Result<()> {
     let args = Args::parse();
-    let source_config = source_config(&args)?;
+    let source_config = args.source_config()?;
+    if args.stage.check {
+        // Opening the source reads and validates its files (calibration, robot, recordings).
+        open(&source_config)?;
+    }
     let config = args.stage.config(
         "camera",
         Schedule::Periodic {

@@ -18,11 +18,13 @@
 //! into a preallocated buffer when they arrive and take effect at the start of their trial,
 //! never in the middle of one. The step reads no clock and does not allocate.
 
+mod args;
 mod converter;
 mod corrections;
 mod error;
 mod params;
 
+pub use args::*;
 pub use converter::{Converter, Phase, StepOutput};
 pub use corrections::CorrectionsDisposition;
 pub use error::ConverterError;

@@ -3,32 +3,12 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
+use myoflow_converter::Args;
 use myoflow_converter::{Converter, ConverterParams};
 use myoflow_model::{Motion, Robot};
-use myoflow_runtime::{Keep, Schedule, Stage, StageArgs, print_summary};
+use myoflow_runtime::{Keep, Schedule, Stage, print_summary};
 use myoflow_schema::{CorrectionsHeader, MotionEvent, MuscleRef, MuscleState, Service};
-use std::path::PathBuf;
 use std::time::Duration;
-
-#[derive(Parser)]
-#[command(about = "Joint-muscle converter: motion -> reference muscle lengths")]
-struct Args {
-    #[command(flatten)]
-    stage: StageArgs,
-    #[arg(long)]
-    robot: PathBuf,
-    #[arg(long)]
-    motion: PathBuf,
-    /// Trials to play (0: repeat forever).
-    #[arg(long, default_value_t = 1)]
-    trials: u32,
-    /// Hold the first pose this long before the first trial, ms.
-    #[arg(long, default_value_t = 500)]
-    lead_in_ms: u64,
-    /// Pause between trials, ms.
-    #[arg(long, default_value_t = 1000)]
-    pause_ms: u64,
-}
 
 fn main() -> Result<()> {
     let args = Args::parse();

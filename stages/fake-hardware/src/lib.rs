@@ -8,11 +8,13 @@
 //! each trial starts with the shuttle back at its launch state, and ends with a
 //! [`TrialOutcome`].
 
+mod args;
 mod error;
 mod hardware;
 mod outcome;
 mod scene;
 
+pub use args::*;
 pub use error::FakeHardwareError;
 pub use hardware::{FakeHardware, SETTLE_S};
 pub use outcome::TrialOutcome;

@@ -4,29 +4,12 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
+use myoflow_fake_hardware::Args;
 use myoflow_fake_hardware::{FakeHardware, SceneFile};
 use myoflow_model::{Motion, Robot};
-use myoflow_runtime::{Keep, Schedule, Stage, StageArgs, print_summary};
+use myoflow_runtime::{Keep, Schedule, Stage, print_summary};
 use myoflow_schema::{Header, MotionEvent, MotorCommand, SensorReading, Service, WorldState};
-use std::path::PathBuf;
 use std::time::Duration;
-
-#[derive(Parser)]
-#[command(about = "Fake hardware: simulated arm and badminton world over iceoryx2")]
-struct Args {
-    #[command(flatten)]
-    stage: StageArgs,
-    #[arg(long)]
-    robot: PathBuf,
-    #[arg(long)]
-    scene: PathBuf,
-    /// The motion whose first pose the arm starts settled at.
-    #[arg(long)]
-    motion: PathBuf,
-    /// Sensor-noise seed.
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
-}
 
 fn main() -> Result<()> {
     let args = Args::parse();

@@ -20,12 +20,14 @@
 //! The core reads no clock, does no I/O, and after [`Modifier::new`] allocates only at the
 //! end of a motion (the smoothed trajectory, once per trial).
 
+mod args;
 mod error;
 mod modifier;
 mod params;
 mod report;
 mod vision;
 
+pub use args::*;
 pub use error::ModifierError;
 pub use modifier::{Ignored, Modifier};
 pub use params::ModifierParams;

@@ -4,33 +4,24 @@
 use anyhow::{Context, Result};
 use clap::Parser;
 use myoflow_model::{Motion, Robot};
+use myoflow_modifier::Args;
 use myoflow_modifier::{Modifier, ModifierParams, TrialReport};
-use myoflow_runtime::{Keep, Schedule, SlicePublisher, Stage, StageArgs, print_summary};
+use myoflow_runtime::{Keep, Schedule, SlicePublisher, Stage, print_summary};
 use myoflow_schema::{CorrectionsHeader, MotionEvent, MuscleState, Service, Targets};
-use std::path::PathBuf;
 use std::time::Duration;
-
-#[derive(Parser)]
-#[command(about = "Antagonist and agonist modifier")]
-struct Args {
-    #[command(flatten)]
-    stage: StageArgs,
-    #[arg(long)]
-    robot: PathBuf,
-    #[arg(long)]
-    motion: PathBuf,
-}
 
 fn publish(
     modifier: &Modifier,
     out: &SlicePublisher<f64, CorrectionsHeader>,
     report: &TrialReport,
     now_ns: u64,
+    tick: u64,
     seq: u64,
 ) -> Result<()> {
     let mut loan = out.loan(modifier.corrections_len())?;
     let (header, payload) = loan.parts_mut();
     modifier.fill_corrections(header, payload)?;
+    header.header.tick = tick;
     header.header.seq = seq;
     header.header.publish_ns = now_ns;
     loan.send()?;
@@ -86,7 +77,11 @@ fn main() -> Result<()> {
         finished.extend(modifier.poll(wake.now_ns));
         for r in finished {
             seq += 1;
-            publish(&modifier, &out, &r, stage.now_ns(), seq)?;
+            let tick = stage
+                .lockstep_tick()
+                .or(wake.tick.map(|t| t.index))
+                .unwrap_or(0);
+            publish(&modifier, &out, &r, stage.now_ns(), tick, seq)?;
             reports.push(format!(
                 "{{\"trial\":{},\"antagonist_peak_N\":{},\"antagonist_mean_N\":{},\"agonist_valid\":{}}}",
                 r.trial, r.peak_antagonist_tension_n, r.mean_antagonist_tension_n, r.agonist_valid

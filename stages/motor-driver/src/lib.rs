@@ -13,10 +13,12 @@
 //! inside `[0, T_max]` of its muscle, and a broken input falls back to the offset tension,
 //! the one command that neither drives nor drops the arm.
 
+mod args;
 mod backend;
 mod driver;
 mod params;
 
+pub use args::*;
 pub use backend::{BackendError, MotorBackend};
 pub use driver::{DriverError, DriverMode, MotorDriver, StepReport};
 pub use params::MotorDriverParams;

@@ -3,33 +3,13 @@
 //! offset tensions before it exits.
 
 use anyhow::{Context, Result};
-use clap::{Parser, ValueEnum};
+use clap::Parser;
 use myoflow_model::Robot;
+use myoflow_motor_driver::{Args, Backend};
 use myoflow_motor_driver::{BackendError, MotorBackend, MotorDriver, MotorDriverParams};
-use myoflow_runtime::{Keep, Publisher, Schedule, Stage, StageArgs, Subscriber, print_summary};
+use myoflow_runtime::{Keep, Publisher, Schedule, Stage, Subscriber, print_summary};
 use myoflow_schema::{Header, MotorCommand, MuscleRef, MuscleState, SensorReading, Service};
-use std::path::PathBuf;
 use std::time::Duration;
-
-#[derive(Clone, Copy, ValueEnum)]
-enum Backend {
-    /// The fake-hardware process, over iceoryx2.
-    Fake,
-}
-
-#[derive(Parser)]
-#[command(about = "Motor driver: muscle-length control (Eq. 2) with limits and watchdog")]
-struct Args {
-    #[command(flatten)]
-    stage: StageArgs,
-    #[arg(long)]
-    robot: PathBuf,
-    #[arg(long, value_enum, default_value = "fake")]
-    backend: Backend,
-    /// A reference older than this holds, then ramps to offset tension, ms.
-    #[arg(long, default_value_t = 20)]
-    watchdog_ms: u64,
-}
 
 /// The fake motor boards: commands out and readings in over the pipeline's services.
 struct FakeBackend {

@@ -1,6 +1,9 @@
 //! How a stage is configured: from code or from the shared command-line arguments.
 
 use crate::Error;
+
+/// Prefix of the line a stage binary prints for `--check`.
+pub const CHECK_PREFIX: &str = "MYOFLOW-CHECK ";
 use std::time::Duration;
 
 /// What wakes the stage loop.
@@ -11,9 +14,18 @@ pub enum Schedule {
     Periodic { period: Duration },
     /// Only attached inputs wake it.
     Event,
-    /// Simulated time: a tick for every `LockstepTick` from the supervisor; after each ticked
-    /// step the runtime answers with a `LockstepDone` carrying `stage_index`. The pipeline clock
-    /// ([`crate::Stage::now_ns`]) is then the tick's simulated time.
+}
+
+/// Which clock drives the schedule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Clock {
+    /// CLOCK_MONOTONIC: deadlines in real time, inputs wake the stage when they arrive.
+    #[default]
+    Realtime,
+    /// Simulated time from the supervisor: for every `LockstepTick` k the stage steps if its
+    /// schedule is due at the tick's simulated time (a periodic deadline passed, or a
+    /// `wake_on` input holds samples published at earlier ticks), then answers `LockstepDone`
+    /// k with `stage_index`, so nothing it does depends on thread timing.
     Lockstep { stage_index: u32 },
 }
 
@@ -25,6 +37,9 @@ pub struct StageConfig {
     /// Stage name: names the iceoryx2 node and the heartbeat.
     pub name: String,
     pub schedule: Schedule,
+    pub clock: Clock,
+    /// How often the supervisor has restarted this stage (reported in its heartbeats).
+    pub restarts: u32,
     /// Spin on the wake-up sources instead of sleeping (for a stage pinned to its own core).
     pub busy_poll: bool,
     /// CPU to pin the stage's thread to.
@@ -42,6 +57,8 @@ impl StageConfig {
             namespace: namespace.to_owned(),
             name: name.to_owned(),
             schedule,
+            clock: Clock::Realtime,
+            restarts: 0,
             busy_poll: false,
             cpu: None,
             priority: None,
@@ -60,17 +77,25 @@ pub struct StageArgs {
     #[arg(long)]
     pub stage_name: Option<String>,
     /// Period of the real-time loop, µs.
-    #[arg(long, conflicts_with_all = ["rate_hz", "event", "lockstep_index"])]
+    #[arg(long, conflicts_with_all = ["rate_hz", "event"])]
     pub period_us: Option<u64>,
     /// Rate of the real-time loop, Hz.
-    #[arg(long, conflicts_with_all = ["event", "lockstep_index"])]
+    #[arg(long, conflicts_with = "event")]
     pub rate_hz: Option<f64>,
     /// Wake only on input (no periodic deadline), overriding the stage's default.
-    #[arg(long, conflicts_with = "lockstep_index")]
+    #[arg(long)]
     pub event: bool,
-    /// Run in lockstep with the supervisor's clock, answering as this stage index.
+    /// Run in lockstep with the supervisor's simulated clock, answering as this stage index
+    /// (the schedule then runs on simulated time).
     #[arg(long)]
     pub lockstep_index: Option<u32>,
+    /// How often the supervisor has restarted this stage (shown in heartbeats).
+    #[arg(long, default_value_t = 0)]
+    pub restarts: u32,
+    /// Check the arguments and the files they name, print one line
+    /// `MYOFLOW-CHECK {"schema_version":N}` and exit 0 without touching shared memory.
+    #[arg(long)]
+    pub check: bool,
     /// Spin instead of sleeping (pin the stage to its own core with --cpu).
     #[arg(long)]
     pub busy_poll: bool,
@@ -94,9 +119,7 @@ impl StageArgs {
         default_name: &str,
         default_schedule: Schedule,
     ) -> Result<StageConfig, Error> {
-        let schedule = if let Some(stage_index) = self.lockstep_index {
-            Schedule::Lockstep { stage_index }
-        } else if self.event {
+        let schedule = if self.event {
             Schedule::Event
         } else if let Some(us) = self.period_us {
             if us == 0 {
@@ -125,17 +148,33 @@ impl StageArgs {
         if self.heartbeat_ms == 0 {
             return Err(Error::Config("--heartbeat-ms must be positive".into()));
         }
-        Ok(StageConfig {
+        let config = StageConfig {
             namespace: self.namespace.clone(),
             name: self
                 .stage_name
                 .clone()
                 .unwrap_or_else(|| default_name.to_owned()),
             schedule,
+            clock: match self.lockstep_index {
+                Some(stage_index) => Clock::Lockstep { stage_index },
+                None => Clock::Realtime,
+            },
+            restarts: self.restarts,
             busy_poll: self.busy_poll,
             cpu: self.cpu,
             priority: self.priority,
             heartbeat_period: Duration::from_millis(self.heartbeat_ms),
-        })
+        };
+        if self.check {
+            // Every stage binary loads and validates its files before it asks for its
+            // configuration, so reaching this point means they are good.
+            println!(
+                "{CHECK_PREFIX}{{\"schema_version\":{},\"stage\":{:?}}}",
+                myoflow_schema::SCHEMA_VERSION,
+                config.name
+            );
+            std::process::exit(0);
+        }
+        Ok(config)
     }
 }

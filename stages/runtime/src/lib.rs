@@ -48,6 +48,7 @@
 mod cleanup;
 mod config;
 mod error;
+mod log_hash;
 mod ports;
 mod qos;
 mod realtime;
@@ -62,8 +63,9 @@ pub use cleanup::{
     CleanupReport, NodeInfo, Release, cleanup_dead_nodes, leftover_files, list_nodes,
     list_services, release_namespace,
 };
-pub use config::{Schedule, StageArgs, StageConfig};
+pub use config::{CHECK_PREFIX, Clock, Schedule, StageArgs, StageConfig};
 pub use error::Error;
+pub use log_hash::{LogHash, bytes_of, slice_bytes};
 pub use ports::{
     Input, Loan, PendingProbe, Publisher, Received, ReceivedSlice, SliceLoan, SliceLoanUninit,
     SlicePublisher, SliceSubscriber, Subscriber,

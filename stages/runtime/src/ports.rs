@@ -15,6 +15,7 @@ use crate::stats::Shared;
 use crate::wire::{Element, Message, UserHeader};
 use core::mem::MaybeUninit;
 use core::ops::{Deref, DerefMut};
+use iceoryx2::port::ReceiveError;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher as IoxPublisher;
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
@@ -23,6 +24,7 @@ use iceoryx2::sample::Sample as IoxSample;
 use iceoryx2::sample_mut::SampleMut;
 use iceoryx2::sample_mut_uninit::SampleMutUninit;
 use myoflow_schema::Service;
+use std::cell::RefCell;
 use std::rc::{Rc, Weak};
 
 type Ipc = ipc::Service;
@@ -49,6 +51,16 @@ impl PortCtx {
             .notify()
             .map(|_| ())
             .map_err(|e| self.err("notify listeners", e))
+    }
+
+    /// Lockstep: folds a message about to be sent into the stage's log hash.
+    fn hash(&self, mix: impl FnOnce(&mut crate::log_hash::LogHash)) {
+        if self.counted
+            && let Some(mut h) = self.shared.log.get()
+        {
+            mix(&mut h);
+            self.shared.log.set(Some(h));
+        }
     }
 
     fn received(&self, header: Option<&myoflow_schema::Header>) {
@@ -94,15 +106,104 @@ trait Queue {
     fn has_samples(&self) -> bool;
 }
 
-impl<T: Message> Queue for IoxSubscriber<Ipc, T, ()> {
-    fn has_samples(&self) -> bool {
+/// What the lockstep gate needs from an iceoryx2 subscriber port.
+pub(crate) trait RawPort {
+    type Sample;
+    fn recv(&self) -> Result<Option<Self::Sample>, ReceiveError>;
+    fn queued(&self) -> bool;
+    /// The tick stamped in the sample's header (None: a message without header).
+    fn tick_of(sample: &Self::Sample) -> Option<u64>;
+}
+
+impl<T: Message> RawPort for IoxSubscriber<Ipc, T, ()> {
+    type Sample = IoxSample<Ipc, T, ()>;
+    fn recv(&self) -> Result<Option<Self::Sample>, ReceiveError> {
+        self.receive()
+    }
+    fn queued(&self) -> bool {
         IoxSubscriber::has_samples(self).unwrap_or(true)
+    }
+    fn tick_of(sample: &Self::Sample) -> Option<u64> {
+        sample.payload().header().map(|h| h.tick)
     }
 }
 
-impl<E: Element, H: Message> Queue for IoxSubscriber<Ipc, [E], UserHeader<H>> {
-    fn has_samples(&self) -> bool {
+impl<E: Element, H: Message> RawPort for IoxSubscriber<Ipc, [E], UserHeader<H>> {
+    type Sample = IoxSample<Ipc, [E], UserHeader<H>>;
+    fn recv(&self) -> Result<Option<Self::Sample>, ReceiveError> {
+        self.receive()
+    }
+    fn queued(&self) -> bool {
         IoxSubscriber::has_samples(self).unwrap_or(true)
+    }
+    fn tick_of(sample: &Self::Sample) -> Option<u64> {
+        sample.user_header().0.header().map(|h| h.tick)
+    }
+}
+
+/// A subscriber port behind the lockstep rule "a stage at tick k sees only what was
+/// published at ticks before k". Stages of one tick run in parallel, so a fast producer's
+/// tick-k sample can already be queued while a consumer steps tick k: the gate holds such a
+/// sample back (one slot, so the queue's order is kept) until the consumer's next tick. In
+/// real time it passes everything through.
+pub(crate) struct Gate<P: RawPort> {
+    pub(crate) port: P,
+    deferred: RefCell<Option<P::Sample>>,
+    shared: Rc<Shared>,
+}
+
+impl<P: RawPort> Gate<P> {
+    pub(crate) fn new(port: P, shared: Rc<Shared>) -> Self {
+        Self {
+            port,
+            deferred: RefCell::new(None),
+            shared,
+        }
+    }
+
+    fn receive(&self) -> Result<Option<P::Sample>, ReceiveError> {
+        let Some(tick) = self.shared.step_tick.get() else {
+            return self.port.recv();
+        };
+        let mut deferred = self.deferred.borrow_mut();
+        if let Some(s) = deferred.take() {
+            if P::tick_of(&s).is_some_and(|t| t >= tick) {
+                *deferred = Some(s);
+                return Ok(None);
+            }
+            return Ok(Some(s));
+        }
+        match self.port.recv()? {
+            Some(s) if P::tick_of(&s).is_some_and(|t| t >= tick) => {
+                *deferred = Some(s);
+                Ok(None)
+            }
+            other => Ok(other),
+        }
+    }
+
+    /// Lockstep: samples from before the current tick are queued (pulls one into the slot
+    /// to look at its tick). Real time: anything is queued.
+    fn pending(&self) -> bool {
+        let Some(tick) = self.shared.step_tick.get() else {
+            return self.port.queued();
+        };
+        let mut deferred = self.deferred.borrow_mut();
+        if deferred.is_none() {
+            match self.port.recv() {
+                Ok(s) => *deferred = s,
+                Err(_) => return true, // the stage's next take reports it
+            }
+        }
+        deferred
+            .as_ref()
+            .is_some_and(|s| P::tick_of(s).is_none_or(|t| t < tick))
+    }
+}
+
+impl<P: RawPort> Queue for Gate<P> {
+    fn has_samples(&self) -> bool {
+        self.pending()
     }
 }
 
@@ -138,6 +239,7 @@ impl<T: Message> Publisher<T> {
 
     /// Copies `value` into a loaned sample and sends it (for small messages built on the stack).
     pub fn publish(&self, value: &T) -> Result<(), Error> {
+        self.ctx.hash(|h| h.mix_message(self.ctx.service, value));
         let uninit = self
             .port
             .loan_uninit()
@@ -165,6 +267,9 @@ impl<T: Message> Loan<'_, T> {
     /// Delivers the sample to every subscriber and wakes their stages.
     pub fn send(self) -> Result<(), Error> {
         let owner = self.owner;
+        owner
+            .ctx
+            .hash(|h| h.mix_message(owner.ctx.service, self.sample.payload()));
         self.sample
             .send()
             .map_err(|e| owner.ctx.err("send sample", e))?;
@@ -208,7 +313,7 @@ impl<T: Message> core::fmt::Debug for Received<T> {
 /// [`Subscriber::last`] (the subscriber holds the newest one), not both at once: a subscriber may
 /// hold only a few samples (the service's `max_borrowed`).
 pub struct Subscriber<T: Message> {
-    pub(crate) port: Rc<IoxSubscriber<Ipc, T, ()>>,
+    pub(crate) port: Rc<Gate<IoxSubscriber<Ipc, T, ()>>>,
     pub(crate) held: Option<IoxSample<Ipc, T, ()>>,
     pub(crate) ctx: PortCtx,
 }
@@ -256,11 +361,9 @@ impl<T: Message> Subscriber<T> {
         self.held.as_ref().map(|s| s.payload())
     }
 
-    /// True if samples are queued.
+    /// True if samples are queued (lockstep: samples from before the current tick).
     pub fn has_pending(&self) -> Result<bool, Error> {
-        self.port
-            .has_samples()
-            .map_err(|e| self.ctx.err("check queued samples", e))
+        Ok(self.port.pending())
     }
 }
 
@@ -396,6 +499,13 @@ impl<E: Element, H: Message> SliceLoan<'_, E, H> {
     /// Delivers the slice to every subscriber and wakes their stages.
     pub fn send(self) -> Result<(), Error> {
         let owner = self.owner;
+        owner.ctx.hash(|h| {
+            h.mix_slice(
+                owner.ctx.service,
+                &self.sample.user_header().0,
+                self.sample.payload(),
+            )
+        });
         self.sample
             .send()
             .map_err(|e| owner.ctx.err("send slice", e))?;
@@ -427,7 +537,7 @@ impl<E: Element, H: Message> core::fmt::Debug for ReceivedSlice<E, H> {
 
 /// Subscribes to `[E]` slices with user header `H`.
 pub struct SliceSubscriber<E: Element, H: Message> {
-    pub(crate) port: Rc<IoxSubscriber<Ipc, [E], UserHeader<H>>>,
+    pub(crate) port: Rc<Gate<IoxSubscriber<Ipc, [E], UserHeader<H>>>>,
     pub(crate) ctx: PortCtx,
 }
 
@@ -457,11 +567,9 @@ impl<E: Element, H: Message> SliceSubscriber<E, H> {
         Ok(newest)
     }
 
-    /// True if slices are queued.
+    /// True if slices are queued (lockstep: slices from before the current tick).
     pub fn has_pending(&self) -> Result<bool, Error> {
-        self.port
-            .has_samples()
-            .map_err(|e| self.ctx.err("check queued samples", e))
+        Ok(self.port.pending())
     }
 }
 

@@ -39,19 +39,21 @@ impl Qos {
     /// The limits of `service`.
     pub const fn of(service: Service) -> Qos {
         match service {
-            // 3 MB per sample: keep few. publisher memory = subscribers * (buffer + borrowed)
-            // + history + loans = 2 * (2 + 2) + 0 + 2 = 10 frames = 31 MB.
+            // 3 MB per sample: keep few. Subscribers: triangulation, the supervisor's monitor
+            // and its recorder. Publisher memory = subscribers * (buffer + borrowed) + history
+            // + loans = 3 * (2 + 3) + 0 + 2 = 17 frames = 53 MB. Borrowed 3: the newest, the
+            // one being replaced, and one a lockstep stage holds back for its next tick.
             Service::StereoFrame => Qos {
                 max_publishers: 1,
-                max_subscribers: 2,
+                max_subscribers: 3,
                 max_buffer: 2,
-                max_borrowed: 2,
+                max_borrowed: 3,
                 history: 0,
             },
             // Rare, large, must not be missed by a late converter: history 1.
             Service::Corrections => Qos {
                 max_publishers: 1,
-                max_subscribers: 2,
+                max_subscribers: 3,
                 max_buffer: 4,
                 max_borrowed: 2,
                 history: 1,
@@ -102,6 +104,19 @@ impl Qos {
                 history: 1,
             },
         }
+    }
+
+    /// The queue depth a lockstep subscriber with `keep` gets: at least two even for
+    /// latest-value inputs, so that a producer that already published this tick's sample
+    /// cannot push the previous tick's (the one the subscriber may read) out of the queue.
+    pub const fn lockstep_buffer_for(&self, keep: Keep) -> usize {
+        let depth = self.buffer_for(keep);
+        let floor = if self.max_buffer < 2 {
+            self.max_buffer
+        } else {
+            2
+        };
+        if depth < floor { floor } else { depth }
     }
 
     /// The queue depth a subscriber with `keep` gets on this service.

@@ -1,8 +1,9 @@
 //! The stage: one iceoryx2 node, its ports, and the loop that wakes it.
 
-use crate::config::{Schedule, StageConfig};
+use crate::config::{Clock, Schedule, StageConfig};
+use crate::log_hash::LogHash;
 use crate::ports::{
-    Input, PendingProbe, PortCtx, Publisher, SlicePublisher, SliceSubscriber, Subscriber,
+    Gate, Input, PendingProbe, PortCtx, Publisher, SlicePublisher, SliceSubscriber, Subscriber,
 };
 use crate::qos::{Keep, Qos};
 use crate::realtime::{self, RealtimeStatus};
@@ -134,6 +135,7 @@ struct Lockstep {
     ticks: Subscriber<LockstepTick>,
     done: Publisher<LockstepDone>,
     listener: Listener<Ipc>,
+    /// The tick being stepped (answered in `finish_step`).
     current: Option<LockstepTick>,
     out_at_tick: u64,
     sim_now_ns: u64,
@@ -173,7 +175,6 @@ pub struct Stage {
     next_heartbeat_ns: u64,
     heartbeat_seq: u64,
     health: StageHealth,
-    log_hash: u64,
 }
 
 impl Stage {
@@ -231,8 +232,9 @@ impl Stage {
                 counted: false,
             },
         )?;
-        let lockstep = match config.schedule {
-            Schedule::Lockstep { stage_index } => {
+        let lockstep = match config.clock {
+            Clock::Lockstep { stage_index } => {
+                shared.log.set(Some(LogHash::EMPTY));
                 let ctx = |service| PortCtx {
                     shared: shared.clone(),
                     stage: stage.clone(),
@@ -273,7 +275,7 @@ impl Stage {
                     sim_now_ns: 0,
                 })
             }
-            _ => None,
+            Clock::Realtime => None,
         };
         Ok(Stage {
             lockstep,
@@ -286,7 +288,10 @@ impl Stage {
             shared,
             node: ManuallyDrop::new(node),
             names,
-            template: Heartbeat::new(&config.name, std::process::id()),
+            template: Heartbeat {
+                restarts: config.restarts,
+                ..Heartbeat::new(&config.name, std::process::id())
+            },
             config,
             stage,
             realtime,
@@ -302,7 +307,6 @@ impl Stage {
             next_heartbeat_ns: 0,
             heartbeat_seq: 0,
             health: StageHealth::STARTING,
-            log_hash: 0,
         })
     }
 
@@ -393,11 +397,11 @@ impl Stage {
             .map_err(|e| ctx.err_pub("open or create service", e))?;
         let port = factory
             .subscriber_builder()
-            .buffer_size(qos.buffer_for(keep))
+            .buffer_size(buffer_size(&qos, keep, &ctx))
             .create()
             .map_err(|e| ctx.err_pub("create slice subscriber", e))?;
         Ok(SliceSubscriber {
-            port: Rc::new(port),
+            port: Rc::new(Gate::new(port, ctx.shared.clone())),
             ctx,
         })
     }
@@ -416,11 +420,19 @@ impl Stage {
                 &*self.stage
             )));
         }
-        if self.config.busy_poll
+        // Lockstep stages look at their queues once per tick, never wake on a notification:
+        // what a stage sees then cannot depend on when a notification arrived.
+        if (self.config.busy_poll || self.lockstep.is_some())
             && let Some(probe) = input.pending_probe()
         {
             self.sources.push(Source::Probe(probe));
             return Ok(InputId(index as u8));
+        }
+        if self.lockstep.is_some() {
+            return Err(Error::Config(format!(
+                "stage {:?}: input on {:?} cannot be polled per lockstep tick",
+                &*self.stage, service
+            )));
         }
         let listener = event_service(&self.node, &self.names, service, &self.stage)?
             .listener_builder()
@@ -456,8 +468,14 @@ impl Stage {
             if mono >= self.next_heartbeat_ns {
                 self.publish_heartbeat(mono)?;
             }
-            if let Some(wake) = self.poll_lockstep()? {
-                return Ok(Some(self.begin(wake)));
+            if self.lockstep.is_some() {
+                if let Some(wake) = self.poll_lockstep()? {
+                    return Ok(Some(self.begin(wake)));
+                }
+                let ns = self.next_heartbeat_ns.saturating_sub(mono);
+                let timeout_ms = ns.div_ceil(1_000_000).min(i32::MAX as u64) as i32;
+                self.service_epoll(timeout_ms)?;
+                continue;
             }
             if self.config.busy_poll {
                 if let Some(wake) = self.spin(mono)? {
@@ -575,6 +593,17 @@ impl Stage {
         self.started = true;
         self.health = StageHealth::RUNNING;
         let now = monotonic_ns();
+        if let Some(ls) = &self.lockstep {
+            // Tick 0 = ready: every port of this stage exists, so nothing published from
+            // tick 1 on can be missed by it.
+            ls.done.publish(&LockstepDone {
+                tick: 0,
+                stage_index: ls.stage_index,
+                published: 0,
+                log_hash: LogHash::EMPTY.value(),
+            })?;
+            return self.publish_heartbeat(now);
+        }
         if self.period_ns > 0 {
             self.t0_ns = now;
             self.next_deadline_ns = now + self.period_ns;
@@ -616,32 +645,71 @@ impl Stage {
                 tick: tick.tick,
                 stage_index: ls.stage_index,
                 published: (out - ls.out_at_tick).min(u32::MAX as u64) as u32,
-                log_hash: self.log_hash,
+                log_hash: self.shared.log.get().unwrap_or_default().value(),
             })?;
         }
         Ok(())
     }
 
+    /// Takes the supervisor's next tick, if one is queued, and decides whether this stage
+    /// steps at it: a periodic deadline reached in simulated time, or samples on an input it
+    /// wakes on. A tick it does not step at is answered at once.
     fn poll_lockstep(&mut self) -> Result<Option<Wake>, Error> {
-        let Some(ls) = &mut self.lockstep else {
-            return Ok(None);
-        };
-        let Some(tick) = ls.ticks.take()? else {
-            return Ok(None);
-        };
-        let tick = *tick;
-        ls.current = Some(tick);
-        ls.sim_now_ns = tick.sim_time_ns;
-        ls.out_at_tick = self.shared.messages_out.get();
-        Ok(Some(Wake {
-            now_ns: tick.sim_time_ns,
-            tick: Some(Tick {
-                index: tick.tick,
-                deadline_ns: tick.sim_time_ns,
-                missed: 0,
-            }),
-            inputs: Inputs(0),
-        }))
+        loop {
+            let Some(ls) = &mut self.lockstep else {
+                return Ok(None);
+            };
+            let Some(tick) = ls.ticks.take()? else {
+                return Ok(None);
+            };
+            let tick = *tick;
+            ls.sim_now_ns = tick.sim_time_ns;
+            self.shared.step_tick.set(Some(tick.tick));
+            let mut due = None;
+            if self.period_ns > 0 {
+                let reached = tick.sim_time_ns / self.period_ns;
+                if reached > self.tick_index {
+                    let missed = reached - self.tick_index - 1;
+                    self.tick_index = reached;
+                    self.deadline_misses += missed;
+                    due = Some(Tick {
+                        index: tick.tick,
+                        deadline_ns: reached * self.period_ns,
+                        missed,
+                    });
+                }
+            }
+            let mut inputs = 0u64;
+            for (i, source) in self.sources.iter().enumerate() {
+                if let Source::Probe(probe) = source
+                    && probe.pending()
+                {
+                    inputs |= 1 << i;
+                }
+            }
+            if due.is_some() || inputs != 0 {
+                ls.current = Some(tick);
+                ls.out_at_tick = self.shared.messages_out.get();
+                return Ok(Some(Wake {
+                    now_ns: tick.sim_time_ns,
+                    tick: due,
+                    inputs: Inputs(inputs),
+                }));
+            }
+            ls.done.publish(&LockstepDone {
+                tick: tick.tick,
+                stage_index: ls.stage_index,
+                published: 0,
+                log_hash: self.shared.log.get().unwrap_or_default().value(),
+            })?;
+        }
+    }
+
+    /// Lockstep: the supervisor's tick being stepped (None outside a step or in real time).
+    pub fn lockstep_tick(&self) -> Option<u64> {
+        self.lockstep
+            .as_ref()
+            .and_then(|ls| ls.current.map(|t| t.tick))
     }
 
     fn fill_heartbeat(&self, hb: &mut Heartbeat) {
@@ -699,20 +767,18 @@ impl Stage {
         self.health = health;
     }
 
-    /// Folds `value` into the running hash reported in `LockstepDone::log_hash` (lockstep
-    /// determinism checks: stages mix in what they publish).
+    /// Folds `value` into the running hash reported in `LockstepDone::log_hash` (state that
+    /// matters for determinism but is not published; every message sent is folded anyway).
     pub fn mix_log_hash(&mut self, value: u64) {
-        // FNV-1a over the 8 bytes.
-        let mut h = if self.log_hash == 0 {
-            0xcbf2_9ce4_8422_2325
-        } else {
-            self.log_hash
-        };
-        for b in value.to_le_bytes() {
-            h ^= b as u64;
-            h = h.wrapping_mul(0x0100_0000_01b3);
+        if let Some(mut h) = self.shared.log.get() {
+            h.mix_parts(Service::LockstepDone, &value.to_le_bytes(), &[]);
+            self.shared.log.set(Some(h));
         }
-        self.log_hash = h;
+    }
+
+    /// The lockstep log hash so far (None in real time).
+    pub fn log_hash(&self) -> Option<u64> {
+        self.shared.log.get().map(LogHash::value)
     }
 
     /// A handle that stops this stage's loop from any thread.
@@ -825,6 +891,15 @@ fn make_publisher<T: Message>(
     })
 }
 
+/// The subscriber's queue depth (deeper in lockstep, see [`Qos::lockstep_buffer_for`]).
+fn buffer_size(qos: &Qos, keep: Keep, ctx: &PortCtx) -> usize {
+    if ctx.shared.log.get().is_some() {
+        qos.lockstep_buffer_for(keep)
+    } else {
+        qos.buffer_for(keep)
+    }
+}
+
 fn make_subscriber<T: Message>(
     node: &Node<Ipc>,
     names: &ServiceName,
@@ -847,11 +922,11 @@ fn make_subscriber<T: Message>(
         .map_err(|e| ctx.err_pub("open or create service", e))?;
     let port = factory
         .subscriber_builder()
-        .buffer_size(qos.buffer_for(keep))
+        .buffer_size(buffer_size(&qos, keep, &ctx))
         .create()
         .map_err(|e| ctx.err_pub("create subscriber", e))?;
     Ok(Subscriber {
-        port: Rc::new(port),
+        port: Rc::new(Gate::new(port, ctx.shared.clone())),
         held: None,
         ctx,
     })

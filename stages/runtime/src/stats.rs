@@ -1,5 +1,6 @@
 //! Counters the ports bump and the histograms the heartbeat reports.
 
+use crate::log_hash::LogHash;
 use hdrhistogram::Histogram;
 use std::cell::Cell;
 
@@ -18,6 +19,11 @@ pub(crate) struct Shared {
     pub(crate) messages_out: Cell<u64>,
     /// Newest `trace.origin_capture_ns` among the inputs taken in the current step (0 = none).
     pub(crate) newest_origin_ns: Cell<u64>,
+    /// Lockstep only: the hash over every counted message sent (None: not hashing).
+    pub(crate) log: Cell<Option<LogHash>>,
+    /// Lockstep only: the tick being stepped or looked at; subscribers hold back samples
+    /// stamped with it or later (None in real time).
+    pub(crate) step_tick: Cell<Option<u64>>,
 }
 
 impl Shared {

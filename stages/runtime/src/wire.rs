@@ -12,7 +12,9 @@ use myoflow_schema::{
 /// # Safety
 ///
 /// The all-zero bit pattern must be a valid value (the runtime zeroes a loaned sample in place
-/// instead of copying a default value into it), and the type must hold no pointers.
+/// instead of copying a default value into it), the type must hold no pointers, and it must
+/// have no padding bytes (the lockstep log hash reads every byte; the schema pairs its u32
+/// fields and pads with explicit `reserved` fields, and its tests check the sizes).
 pub unsafe trait Message: Copy + Debug + ZeroCopySend + 'static {
     /// The common header, when the type has one; the runtime reads `trace` from it to measure
     /// input age.

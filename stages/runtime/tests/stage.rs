@@ -6,11 +6,12 @@
 
 use clap::Parser;
 use myoflow_runtime::{
-    Keep, Schedule, Stage, StageArgs, StageConfig, leftover_files, list_nodes, list_services,
+    Clock, Keep, LogHash, Schedule, Stage, StageArgs, StageConfig, leftover_files, list_nodes,
+    list_services,
 };
 use myoflow_schema::{
     CorrectionsHeader, FrameHeader, Header, Heartbeat, LockstepDone, LockstepTick, MAX_JOINTS,
-    MuscleRef, MuscleState, PixelFormat, Service, StageHealth, Trace,
+    MotorCommand, MuscleRef, MuscleState, PixelFormat, Service, StageHealth, Trace,
 };
 use std::io::{BufRead, BufReader};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -498,37 +499,14 @@ fn busy_poll_wakes_on_input_without_a_listener() {
     assert_clean(&ns);
 }
 
+/// A lockstep stage steps only where its schedule is due in simulated time (a 2 ms period on
+/// 1 ms ticks) or an input it wakes on holds samples, answers every tick (the ready report
+/// first), and its log hash follows exactly what it published.
 #[test]
-fn lockstep_ticks_and_done_reports() {
+fn lockstep_steps_on_simulated_deadlines_and_inputs() {
     let ns = unique_ns("lockstep");
-    let (ready_tx, ready_rx) = mpsc::channel();
-    let ns2 = ns.clone();
-    let stage_thread = std::thread::spawn(move || {
-        let mut stage = Stage::new(StageConfig::new(
-            &ns2,
-            "stepper",
-            Schedule::Lockstep { stage_index: 3 },
-        ))
-        .unwrap();
-        let out = stage.publisher::<MuscleRef>(Service::MuscleRef).unwrap();
-        ready_tx.send(stage.stop_handle()).unwrap();
-        let mut seen = Vec::new();
-        while let Some(wake) = stage.wait().unwrap() {
-            let Some(tick) = wake.tick else { continue };
-            assert_eq!(
-                stage.now_ns(),
-                wake.now_ns,
-                "pipeline clock = simulated time"
-            );
-            seen.push((tick.index, wake.now_ns));
-            for i in 0..tick.index {
-                out.publish(&muscle_ref(i)).unwrap();
-            }
-            stage.mix_log_hash(tick.index);
-        }
-        seen
-    });
-    let stop = ready_rx.recv().unwrap();
+    // The supervisor's ports first, as `myoflow run` does: the stage's ready report (tick 0)
+    // is not replayed to a late subscriber.
     let mut supervisor = event_stage(&ns, "supervisor");
     let done = supervisor
         .subscriber::<LockstepDone>(Service::LockstepDone, Keep::All(16))
@@ -537,37 +515,108 @@ fn lockstep_ticks_and_done_reports() {
     let ticks = supervisor
         .publisher::<LockstepTick>(Service::LockstepTick)
         .unwrap();
-    let mut reports = Vec::new();
-    for tick in 1..=3u64 {
+    let (ready_tx, ready_rx) = mpsc::channel();
+    let ns2 = ns.clone();
+    let stage_thread = std::thread::spawn(move || {
+        let mut config = StageConfig::new(
+            &ns2,
+            "stepper",
+            Schedule::Periodic {
+                period: Duration::from_millis(2),
+            },
+        );
+        config.clock = Clock::Lockstep { stage_index: 3 };
+        let mut stage = Stage::new(config).unwrap();
+        let out = stage.publisher::<MuscleRef>(Service::MuscleRef).unwrap();
+        let input = stage
+            .subscriber::<MotorCommand>(Service::MotorCommand, Keep::All(4))
+            .unwrap();
+        stage.wake_on(&input).unwrap();
+        ready_tx.send(stage.stop_handle()).unwrap();
+        let mut seen = Vec::new();
+        while let Some(wake) = stage.wait().unwrap() {
+            assert_eq!(
+                stage.now_ns(),
+                wake.now_ns,
+                "pipeline clock = simulated time"
+            );
+            let mut got = 0;
+            while input.take().unwrap().is_some() {
+                got += 1;
+            }
+            let tick = stage.lockstep_tick().unwrap();
+            seen.push((tick, wake.tick.map(|t| t.deadline_ns), got));
+            if wake.tick.is_some() {
+                out.publish(&muscle_ref(tick)).unwrap();
+            }
+        }
+        seen
+    });
+    let stop = ready_rx.recv().unwrap();
+    let commands = supervisor
+        .publisher::<MotorCommand>(Service::MotorCommand)
+        .unwrap();
+    let mut next_done = || loop {
+        let wake = supervisor.wait().unwrap().unwrap();
+        if !wake.inputs.contains(done_input) {
+            continue;
+        }
+        if let Some(d) = done.take().unwrap() {
+            return *d;
+        }
+    };
+    let mut reports = vec![next_done()];
+    for tick in 1..=5u64 {
+        if tick == 3 {
+            commands.publish(&MotorCommand::zeroed()).unwrap();
+        }
+        if tick == 4 {
+            // As if a faster stage had already published at tick 4: held back until 5.
+            let mut early = MotorCommand::zeroed();
+            early.header.tick = 4;
+            commands.publish(&early).unwrap();
+        }
         ticks
             .publish(&LockstepTick {
                 tick,
                 sim_time_ns: tick * 1_000_000,
             })
             .unwrap();
-        loop {
-            let wake = supervisor.wait().unwrap().unwrap();
-            if !wake.inputs.contains(done_input) {
-                continue;
-            }
-            if let Some(d) = done.take().unwrap() {
-                reports.push(*d);
-                break;
-            }
-        }
+        reports.push(next_done());
     }
     stop.stop();
     let seen = stage_thread.join().unwrap();
-    assert_eq!(seen, vec![(1, 1_000_000), (2, 2_000_000), (3, 3_000_000)]);
+    assert_eq!(
+        seen,
+        vec![
+            (2, Some(2_000_000), 0),
+            (3, None, 1),
+            (4, Some(4_000_000), 0),
+            (5, None, 1)
+        ]
+    );
     assert_eq!(
         reports
             .iter()
             .map(|d| (d.tick, d.stage_index, d.published))
             .collect::<Vec<_>>(),
-        vec![(1, 3, 1), (2, 3, 2), (3, 3, 3)]
+        vec![
+            (0, 3, 0),
+            (1, 3, 0),
+            (2, 3, 1),
+            (3, 3, 0),
+            (4, 3, 1),
+            (5, 3, 0)
+        ]
     );
-    assert!(reports.iter().all(|d| d.log_hash != 0));
-    assert_ne!(reports[0].log_hash, reports[1].log_hash);
+    let h: Vec<u64> = reports.iter().map(|d| d.log_hash).collect();
+    assert_eq!(h[0], h[1], "nothing published, nothing changed");
+    assert_ne!(h[1], h[2]);
+    assert_eq!(h[2], h[3]);
+    assert_ne!(h[3], h[4]);
+    let mut expect = LogHash::EMPTY;
+    expect.mix_message(Service::MuscleRef, &muscle_ref(2));
+    assert_eq!(h[2], expect.value(), "the hash is over the published bytes");
 }
 
 #[derive(Parser)]
@@ -631,14 +680,26 @@ fn command_line_arguments() {
             .schedule,
         Schedule::Event
     );
+    let c = parse(&[
+        "--lockstep-index",
+        "2",
+        "--period-us",
+        "500",
+        "--restarts",
+        "4",
+    ])
+    .unwrap()
+    .config("x", periodic)
+    .unwrap();
+    assert_eq!(c.clock, Clock::Lockstep { stage_index: 2 });
     assert_eq!(
-        parse(&["--lockstep-index", "2"])
-            .unwrap()
-            .config("x", periodic)
-            .unwrap()
-            .schedule,
-        Schedule::Lockstep { stage_index: 2 }
+        c.schedule,
+        Schedule::Periodic {
+            period: Duration::from_micros(500)
+        },
+        "the schedule runs on simulated time"
     );
+    assert_eq!(c.restarts, 4);
     assert!(parse(&["--period-us", "5", "--rate-hz", "5"]).is_err());
     assert!(
         parse(&["--priority", "0"])

@@ -20,6 +20,7 @@
 //! shifts corners), the pose is unambiguous and its expected error at the face centre is
 //! small. Otherwise it is "not seen" rather than a confident wrong position.
 
+mod args;
 mod calibration;
 pub mod geometry;
 mod marker;
@@ -28,6 +29,7 @@ mod search;
 mod shuttle;
 mod triangulator;
 
+pub use args::*;
 pub use calibration::{CalibrationError, Camera, StereoRig};
 pub use racket::{RacketError, RacketGeometry};
 pub use search::Search;

@@ -3,23 +3,10 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use myoflow_runtime::{Keep, Schedule, Stage, StageArgs, print_summary};
+use myoflow_runtime::{Keep, Schedule, Stage, print_summary};
 use myoflow_schema::{FrameHeader, Service, Targets};
+use myoflow_triangulation::Args;
 use myoflow_triangulation::{Triangulator, TriangulatorParams};
-use std::path::PathBuf;
-
-#[derive(Parser)]
-#[command(about = "Triangulation: ArUco racket and shuttle in 3D from the stereo frames")]
-struct Args {
-    #[command(flatten)]
-    stage: StageArgs,
-    /// Robot description (racket and marker geometry).
-    #[arg(long)]
-    robot: PathBuf,
-    /// Stereo calibration (OpenCV FileStorage YAML).
-    #[arg(long)]
-    calibration: PathBuf,
-}
 
 fn main() -> Result<()> {
     let args = Args::parse();
@@ -49,7 +36,8 @@ fn main() -> Result<()> {
         racket_seen += u64::from(out.racket.valid != 0);
         shuttle_seen += u64::from(out.shuttle.valid != 0);
         seq += 1;
-        out.header.tick = frame.header().header.tick;
+        // Lockstep: stamped with the tick it ran at; real time: the frame's own tick.
+        out.header.tick = stage.lockstep_tick().unwrap_or(frame.header().header.tick);
         out.header.seq = seq;
         out.header.publish_ns = wake.now_ns.max(stage.now_ns());
         out.send()?;

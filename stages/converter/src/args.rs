@@ -1,0 +1,26 @@
+//! The stage binary's command line, in the library so that the supervisor's in-process
+//! mode parses a pipeline file's arguments exactly as the process would.
+
+use clap::Parser;
+use myoflow_runtime::StageArgs;
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(about = "Joint-muscle converter: motion -> reference muscle lengths")]
+pub struct Args {
+    #[command(flatten)]
+    pub stage: StageArgs,
+    #[arg(long)]
+    pub robot: PathBuf,
+    #[arg(long)]
+    pub motion: PathBuf,
+    /// Trials to play (0: repeat forever).
+    #[arg(long, default_value_t = 1)]
+    pub trials: u32,
+    /// Hold the first pose this long before the first trial, ms.
+    #[arg(long, default_value_t = 500)]
+    pub lead_in_ms: u64,
+    /// Pause between trials, ms.
+    #[arg(long, default_value_t = 1000)]
+    pub pause_ms: u64,
+}

@@ -1,0 +1,23 @@
+//! The stage binary's command line, in the library so that the supervisor's in-process
+//! mode parses a pipeline file's arguments exactly as the process would.
+
+use clap::Parser;
+use myoflow_runtime::StageArgs;
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(about = "Fake hardware: simulated arm and badminton world over iceoryx2")]
+pub struct Args {
+    #[command(flatten)]
+    pub stage: StageArgs,
+    #[arg(long)]
+    pub robot: PathBuf,
+    #[arg(long)]
+    pub scene: PathBuf,
+    /// The motion whose first pose the arm starts settled at.
+    #[arg(long)]
+    pub motion: PathBuf,
+    /// Sensor-noise seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}

@@ -1,0 +1,26 @@
+//! The stage binary's command line, in the library so that the supervisor's in-process
+//! mode parses a pipeline file's arguments exactly as the process would.
+
+use clap::{Parser, ValueEnum};
+use myoflow_runtime::StageArgs;
+use std::path::PathBuf;
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum Backend {
+    /// The fake-hardware process, over iceoryx2.
+    Fake,
+}
+
+#[derive(Parser)]
+#[command(about = "Motor driver: muscle-length control (Eq. 2) with limits and watchdog")]
+pub struct Args {
+    #[command(flatten)]
+    pub stage: StageArgs,
+    #[arg(long)]
+    pub robot: PathBuf,
+    #[arg(long, value_enum, default_value = "fake")]
+    pub backend: Backend,
+    /// A reference older than this holds, then ramps to offset tension, ms.
+    #[arg(long, default_value_t = 20)]
+    pub watchdog_ms: u64,
+}
