@@ -1,11 +1,13 @@
 //! `myoflow`: the command line of the pipeline (and, in later issues, its supervisor).
 
+mod experiment;
 mod inprocess;
 mod lockstep;
 mod model_cmd;
 mod pipeline;
 mod preflight;
 mod record;
+mod replay_cmd;
 mod run_cmd;
 mod sim_cmd;
 mod status_cmd;
@@ -30,11 +32,16 @@ enum Command {
     /// Inspect and export a robot description.
     #[command(subcommand)]
     Model(model_cmd::ModelCommand),
+    /// The paper's experiments on the fake-hardware pipeline: numbers, figures, report.
+    #[command(subcommand)]
+    Experiment(experiment::ExperimentCommand),
     /// Start every stage of a pipeline as its own process, stop them, summarise.
     Run(run_cmd::RunArgs),
     /// The fake hardware on its own: camera snapshots, motion tracking.
     #[command(subcommand)]
     Sim(sim_cmd::SimCommand),
+    /// Feed a lockstep recording into the stages from one on; check they reproduce it.
+    Replay(replay_cmd::ReplayArgs),
     /// The running pipeline's stages: pids, health, rates, latencies, restarts (live).
     Status(status_cmd::StatusArgs),
 }
@@ -57,6 +64,8 @@ fn main() -> ExitCode {
         Command::Model(cmd) => model_cmd::run(cmd),
         Command::Sim(cmd) => sim_cmd::run(cmd),
         Command::Run(args) => run_cmd::run(args),
+        Command::Experiment(cmd) => experiment::run(cmd),
+        Command::Replay(args) => replay_cmd::run(args),
         Command::Status(args) => status_cmd::run(args),
     };
     match result {

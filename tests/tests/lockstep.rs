@@ -23,13 +23,36 @@ fn myoflow() -> PathBuf {
     bin
 }
 
+/// The shipped fake pipeline with every stage pinned to CPU 1 and the motor driver at
+/// SCHED_FIFO priority 20, in a scratch file.
+fn pinned_pipeline() -> PathBuf {
+    let text = std::fs::read_to_string(root().join("config/pipelines/fake.toml")).unwrap();
+    let mut pinned = String::new();
+    for (i, part) in text.split("[[stage]]").enumerate() {
+        if i > 0 {
+            pinned.push_str("[[stage]]\ncpu = 1\n");
+            if part.contains("myoflow-motor-driver") {
+                pinned.push_str("priority = 20\n");
+            }
+        }
+        pinned.push_str(part);
+    }
+    let path = std::env::temp_dir().join(format!("myoflow-pinned-{}.toml", std::process::id()));
+    std::fs::write(&path, pinned).unwrap();
+    path
+}
+
 /// One lockstep run of the fake pipeline; returns its report.
 fn run(tag: &str, seed: u64, extra: &[&str]) -> Value {
+    run_file("config/pipelines/fake.toml", tag, seed, extra)
+}
+
+fn run_file(pipeline: &str, tag: &str, seed: u64, extra: &[&str]) -> Value {
     let ns = format!("ls-{}-{tag}", std::process::id());
     let seed = seed.to_string();
     let out = Command::new(myoflow())
         .current_dir(root())
-        .args(["run", "config/pipelines/fake.toml", "--duration", "1.5"])
+        .args(["run", pipeline, "--duration", "1.5"])
         .args(["--seed", &seed, "--json", "--namespace", &ns])
         .args(extra)
         .output()
@@ -58,11 +81,18 @@ fn log_hash(r: &Value) -> &str {
 #[test]
 fn same_seed_same_log_hash_in_processes_and_in_one_thread() {
     let a = run("a", 7, &[]);
-    let b = run("b", 7, &[]);
+    // The second run pinned to another core, one stage at a real-time priority.
+    let pinned = pinned_pipeline();
+    let b = run_file(pinned.to_str().unwrap(), "b", 7, &[]);
+    std::fs::remove_file(&pinned).ok();
     let inproc = run("in", 7, &["--in-process"]);
     let other = run("other", 8, &["--in-process"]);
     assert_eq!(a["ticks"], 1500, "{a}");
-    assert_eq!(log_hash(&a), log_hash(&b), "two multi-process runs");
+    assert_eq!(
+        log_hash(&a),
+        log_hash(&b),
+        "two multi-process runs, one pinned"
+    );
     assert_eq!(
         log_hash(&a),
         log_hash(&inproc),
@@ -91,4 +121,47 @@ fn same_seed_same_log_hash_in_processes_and_in_one_thread() {
             "stage {name} published nothing"
         );
     }
+}
+
+fn replay(recording: &std::path::Path, from: &str, seed: u64) -> (bool, Value) {
+    let out = Command::new(myoflow())
+        .current_dir(root())
+        .arg("replay")
+        .arg(recording)
+        .args(["--from", from, "--seed", &seed.to_string(), "--json"])
+        .output()
+        .unwrap();
+    let r: Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|_| {
+        panic!(
+            "replay printed no report: {}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    (out.status.success(), r)
+}
+
+/// A recording replayed through the stages from triangulation on reproduces their outputs
+/// bit for bit; replayed from the camera with another seed (other pixel noise) it does not.
+#[test]
+fn record_then_replay_reproduces_the_recorded_outputs() {
+    let dir = std::env::temp_dir().join(format!("myoflow-replay-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("run.mcap");
+    let file_arg = file.to_str().unwrap();
+    let r = run("rec", 5, &["--record", file_arg, "--record-frames", "raw"]);
+    assert!(r["recording"]["frames"].as_u64().unwrap() > 0, "{r}");
+    let (ok, same) = replay(&file, "triangulation", 5);
+    assert!(ok, "{same}");
+    assert_eq!(same["identical"], true, "{same}");
+    for service in ["targets", "muscle_ref", "motor_command", "muscle_state"] {
+        let s = &same["services"][service];
+        assert!(s["equal"].as_u64().unwrap() > 10, "{service}: {s}");
+    }
+    let (ok, other) = replay(&file, "camera", 6);
+    assert!(!ok, "another seed must not reproduce the frames: {other}");
+    assert_eq!(
+        other["services"]["stereo_frame"]["identical"], false,
+        "{other}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
 }

@@ -8,8 +8,9 @@ mod inbox;
 mod stages;
 
 use crate::lockstep::{StopRule, TICK_NS};
+use crate::record::RecordedMessage;
 use anyhow::{Context, Result};
-use myoflow_runtime::{LogHash, Schedule as RtSchedule};
+use myoflow_runtime::{LogHash, Schedule as RtSchedule, bytes_of, slice_bytes};
 use myoflow_schema::{
     CorrectionsHeader, FrameHeader, MotionEvent, MotorCommand, MuscleRef, MuscleState,
     SensorReading, Service, Targets, WorldState,
@@ -18,8 +19,12 @@ use serde_json::Value;
 use std::time::Instant;
 
 pub use inbox::Slice;
+pub use stages::outputs_of;
 
 /// A message on the in-process bus.
+// By value: each lives for a tick or two in an inbox, and boxing would only add an
+// allocation per message to a mode that exists to be simple.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum Msg {
     MuscleRef(MuscleRef),
@@ -34,6 +39,89 @@ pub enum Msg {
 }
 
 impl Msg {
+    /// The service the message goes out on.
+    pub fn service(&self) -> Service {
+        match self {
+            Msg::MuscleRef(_) => Service::MuscleRef,
+            Msg::MotorCommand(_) => Service::MotorCommand,
+            Msg::SensorReading(_) => Service::SensorReading,
+            Msg::MuscleState(_) => Service::MuscleState,
+            Msg::WorldState(_) => Service::WorldState,
+            Msg::Targets(_) => Service::Targets,
+            Msg::MotionEvent(_) => Service::MotionEvent,
+            Msg::Frame(_) => Service::StereoFrame,
+            Msg::Corrections(_) => Service::Corrections,
+        }
+    }
+
+    /// The wire bytes: header, then a slice's payload (what a recording holds).
+    pub fn bytes(&self) -> Vec<u8> {
+        fn cat(h: &[u8], p: &[u8]) -> Vec<u8> {
+            [h, p].concat()
+        }
+        match self {
+            Msg::MuscleRef(m) => bytes_of(m).to_vec(),
+            Msg::MotorCommand(m) => bytes_of(m).to_vec(),
+            Msg::SensorReading(m) => bytes_of(m).to_vec(),
+            Msg::MuscleState(m) => bytes_of(m).to_vec(),
+            Msg::WorldState(m) => bytes_of(m).to_vec(),
+            Msg::Targets(m) => bytes_of(m).to_vec(),
+            Msg::MotionEvent(m) => bytes_of(m).to_vec(),
+            Msg::Frame(f) => cat(bytes_of(&f.header), slice_bytes(&f.payload)),
+            Msg::Corrections(c) => cat(bytes_of(&c.header), slice_bytes(&c.payload)),
+        }
+    }
+
+    /// A recorded message back as a bus message (None: not a data service or malformed).
+    pub fn from_recorded(m: &RecordedMessage) -> Option<Msg> {
+        Some(match m.service {
+            Service::MuscleRef => Msg::MuscleRef(m.decode()?),
+            Service::MotorCommand => Msg::MotorCommand(m.decode()?),
+            Service::SensorReading => Msg::SensorReading(m.decode()?),
+            Service::MuscleState => Msg::MuscleState(m.decode()?),
+            Service::WorldState => Msg::WorldState(m.decode()?),
+            Service::Targets => Msg::Targets(m.decode()?),
+            Service::MotionEvent => Msg::MotionEvent(m.decode()?),
+            Service::StereoFrame => {
+                let (header, payload) = m.split::<FrameHeader>()?;
+                Msg::Frame(Slice {
+                    header,
+                    payload: payload.to_vec(),
+                })
+            }
+            Service::Corrections => {
+                let (header, payload) = m.split::<CorrectionsHeader>()?;
+                if payload.len() % 8 != 0 {
+                    return None;
+                }
+                Msg::Corrections(Slice {
+                    header,
+                    payload: payload
+                        .chunks_exact(8)
+                        .map(|b| f64::from_le_bytes(b.try_into().unwrap_or([0; 8])))
+                        .collect(),
+                })
+            }
+            _ => return None,
+        })
+    }
+
+    /// The tick stamped in the message's header.
+    pub fn tick(&self) -> u64 {
+        use inbox::Stamped;
+        match self {
+            Msg::MuscleRef(m) => m.tick(),
+            Msg::MotorCommand(m) => m.tick(),
+            Msg::SensorReading(m) => m.tick(),
+            Msg::MuscleState(m) => m.tick(),
+            Msg::WorldState(m) => m.tick(),
+            Msg::Targets(m) => m.tick(),
+            Msg::MotionEvent(m) => m.tick(),
+            Msg::Frame(f) => f.tick(),
+            Msg::Corrections(c) => c.tick(),
+        }
+    }
+
     /// Folds the message into a stage's log hash exactly as the runtime's publishers do.
     fn mix_into(&self, h: &mut LogHash) {
         match self {
@@ -101,63 +189,111 @@ pub struct Report {
     pub trials: Value,
 }
 
-/// Runs the pipeline's stages in one thread until `stop` says so.
-pub fn run(plan: &[StagePlan], mut stop: StopRule) -> Result<Report> {
-    let mut nodes = Vec::with_capacity(plan.len());
-    for p in plan {
-        nodes.push(
-            stages::build(&p.name, &p.binary, &p.args)
-                .with_context(|| format!("stage '{}'", p.name))?,
-        );
+/// The stages of a pipeline in one thread, stepped tick by tick.
+pub struct Runner {
+    names: Vec<String>,
+    /// None: a stage that does not run (replay feeds its outputs from a recording).
+    nodes: Vec<Option<Box<dyn stages::Node>>>,
+    hashes: Vec<LogHash>,
+    published: Vec<u64>,
+    tick: u64,
+    out: Vec<Msg>,
+}
+
+impl Runner {
+    /// Builds the stages `active` selects (by position in `plan`).
+    pub fn new(plan: &[StagePlan], active: impl Fn(usize) -> bool) -> Result<Self> {
+        let mut nodes = Vec::with_capacity(plan.len());
+        for (i, p) in plan.iter().enumerate() {
+            nodes.push(if active(i) {
+                Some(
+                    stages::build(&p.name, &p.binary, &p.args)
+                        .with_context(|| format!("stage '{}'", p.name))?,
+                )
+            } else {
+                None
+            });
+        }
+        Ok(Self {
+            names: plan.iter().map(|p| p.name.clone()).collect(),
+            hashes: vec![LogHash::EMPTY; nodes.len()],
+            published: vec![0; nodes.len()],
+            nodes,
+            tick: 0,
+            out: Vec::new(),
+        })
     }
-    let mut hashes = vec![LogHash::EMPTY; nodes.len()];
-    let mut published = vec![0u64; nodes.len()];
-    let mut out = Vec::new();
-    let mut events = Vec::new();
-    let started = Instant::now();
-    let mut tick = 0u64;
-    loop {
-        tick += 1;
-        let now_ns = tick * TICK_NS;
-        events.clear();
-        for i in 0..nodes.len() {
-            if !nodes[i].due(tick, now_ns) {
+
+    /// One tick: `feed` (messages of stages that do not run, stamped with this tick) is
+    /// delivered first, then every running stage that is due steps in file order;
+    /// `published` sees each output with its stage's index.
+    pub fn tick(&mut self, feed: &[Msg], mut published: impl FnMut(usize, &Msg)) -> Result<u64> {
+        self.tick += 1;
+        let (tick, now_ns) = (self.tick, self.tick * TICK_NS);
+        for msg in feed {
+            for node in self.nodes.iter_mut().flatten() {
+                node.deliver(msg);
+            }
+        }
+        for i in 0..self.nodes.len() {
+            let Some(node) = self.nodes[i].as_mut() else {
+                continue;
+            };
+            if !node.due(tick, now_ns) {
                 continue;
             }
-            out.clear();
-            nodes[i]
-                .step(tick, now_ns, &mut out)
-                .with_context(|| format!("stage '{}' at tick {tick}", plan[i].name))?;
-            for msg in &out {
-                msg.mix_into(&mut hashes[i]);
-                published[i] += 1;
-                if let Msg::MotionEvent(e) = msg {
-                    events.push(*e);
-                }
-                for node in nodes.iter_mut() {
+            self.out.clear();
+            node.step(tick, now_ns, &mut self.out)
+                .with_context(|| format!("stage '{}' at tick {tick}", self.names[i]))?;
+            for msg in &self.out {
+                msg.mix_into(&mut self.hashes[i]);
+                self.published[i] += 1;
+                published(i, msg);
+                for node in self.nodes.iter_mut().flatten() {
                     node.deliver(msg);
                 }
             }
         }
+        Ok(tick)
+    }
+
+    /// The fake hardware's trial outcomes (null without one).
+    pub fn trials(&self) -> Value {
+        self.nodes
+            .iter()
+            .flatten()
+            .map(|n| n.summary())
+            .find_map(|s| s.get("trials").cloned())
+            .unwrap_or(Value::Null)
+    }
+}
+
+/// Runs the pipeline's stages in one thread until `stop` says so.
+pub fn run(plan: &[StagePlan], mut stop: StopRule) -> Result<Report> {
+    let mut runner = Runner::new(plan, |_| true)?;
+    let started = Instant::now();
+    let mut events = Vec::new();
+    loop {
+        events.clear();
+        let tick = runner.tick(&[], |_, msg| {
+            if let Msg::MotionEvent(e) = msg {
+                events.push(*e);
+            }
+        })?;
         if stop.after_tick(tick, events.iter()) {
             break;
         }
     }
-    let trials = nodes
-        .iter()
-        .map(|n| n.summary())
-        .find_map(|s| s.get("trials").cloned())
-        .unwrap_or(Value::Null);
     Ok(Report {
-        log_hash: LogHash::combine(hashes.iter().map(|h| h.value())),
-        ticks: tick,
+        log_hash: LogHash::combine(runner.hashes.iter().map(|h| h.value())),
+        ticks: runner.tick,
         wall_s: started.elapsed().as_secs_f64(),
         stages: plan
             .iter()
-            .zip(&published)
-            .zip(&hashes)
+            .zip(&runner.published)
+            .zip(&runner.hashes)
             .map(|((p, n), h)| (p.name.clone(), *n, h.value()))
             .collect(),
-        trials,
+        trials: runner.trials(),
     })
 }

@@ -53,6 +53,23 @@ fn schedule(
     Ok(Schedule::new(config.schedule))
 }
 
+/// The services a stage binary publishes (each service has one producer in a pipeline).
+pub fn outputs_of(binary: &str) -> &'static [Service] {
+    let base = std::path::Path::new(binary)
+        .file_name()
+        .and_then(|f| f.to_str())
+        .unwrap_or(binary);
+    match base {
+        "myoflow-fake-hardware" => &[Service::SensorReading, Service::WorldState],
+        "myoflow-camera" => &[Service::StereoFrame],
+        "myoflow-triangulation" => &[Service::Targets],
+        "myoflow-modifier" => &[Service::Corrections],
+        "myoflow-converter" => &[Service::MuscleRef, Service::MotionEvent],
+        "myoflow-motor-driver" => &[Service::MotorCommand, Service::MuscleState],
+        _ => &[],
+    }
+}
+
 /// Builds the node for a stage binary, from the arguments the pipeline file gives it.
 pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>> {
     let base = std::path::Path::new(binary)

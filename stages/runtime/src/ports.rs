@@ -535,9 +535,12 @@ impl<E: Element, H: Message> core::fmt::Debug for ReceivedSlice<E, H> {
     }
 }
 
+/// The iceoryx2 port of a slice subscriber.
+pub(crate) type SlicePort<E, H> = IoxSubscriber<Ipc, [E], UserHeader<H>>;
+
 /// Subscribes to `[E]` slices with user header `H`.
 pub struct SliceSubscriber<E: Element, H: Message> {
-    pub(crate) port: Rc<Gate<IoxSubscriber<Ipc, [E], UserHeader<H>>>>,
+    pub(crate) port: Rc<Gate<SlicePort<E, H>>>,
     pub(crate) ctx: PortCtx,
 }
 

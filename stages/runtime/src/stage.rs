@@ -666,18 +666,17 @@ impl Stage {
             ls.sim_now_ns = tick.sim_time_ns;
             self.shared.step_tick.set(Some(tick.tick));
             let mut due = None;
-            if self.period_ns > 0 {
-                let reached = tick.sim_time_ns / self.period_ns;
-                if reached > self.tick_index {
-                    let missed = reached - self.tick_index - 1;
-                    self.tick_index = reached;
-                    self.deadline_misses += missed;
-                    due = Some(Tick {
-                        index: tick.tick,
-                        deadline_ns: reached * self.period_ns,
-                        missed,
-                    });
-                }
+            if let Some(reached) = tick.sim_time_ns.checked_div(self.period_ns)
+                && reached > self.tick_index
+            {
+                let missed = reached - self.tick_index - 1;
+                self.tick_index = reached;
+                self.deadline_misses += missed;
+                due = Some(Tick {
+                    index: tick.tick,
+                    deadline_ns: reached * self.period_ns,
+                    missed,
+                });
             }
             let mut inputs = 0u64;
             for (i, source) in self.sources.iter().enumerate() {
