@@ -6,22 +6,8 @@ use serde_json::Value;
 use std::path::PathBuf;
 use std::process::Command;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-/// The `myoflow` binary of this build: next to the test's own directory (target/<profile>).
-fn myoflow() -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    let dir = exe.parent().and_then(|d| d.parent()).unwrap();
-    let bin = dir.join("myoflow");
-    assert!(
-        bin.is_file(),
-        "{} not built: run `cargo build --workspace --bins`",
-        bin.display()
-    );
-    bin
-}
+mod support;
+use support::{myoflow, root};
 
 /// The shipped fake pipeline with every stage pinned to CPU 1 and the motor driver at
 /// SCHED_FIFO priority 20, in a scratch file.

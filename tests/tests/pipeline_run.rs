@@ -1,25 +1,10 @@
 //! `myoflow run`: every stage in its own process over iceoryx2, on fake hardware.
 
 use serde_json::Value;
-use std::path::PathBuf;
 use std::process::{Command, Output};
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-/// The `myoflow` binary of this build: next to the test's own directory (target/<profile>).
-fn myoflow() -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    let dir = exe.parent().and_then(|d| d.parent()).unwrap();
-    let bin = dir.join("myoflow");
-    assert!(
-        bin.is_file(),
-        "{} not built: run `cargo build --workspace --bins`",
-        bin.display()
-    );
-    bin
-}
+mod support;
+use support::{myoflow, root};
 
 fn namespace(tag: &str) -> String {
     format!("e2e-{}-{tag}", std::process::id())
