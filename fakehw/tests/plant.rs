@@ -146,11 +146,11 @@ fn default_errors_move_non_base_via_points_by_2_to_8_mm() {
         }
     }
     assert!(moved > 40, "only {moved} via points moved");
-    assert!(errors.wire_offsets_m.iter().all(|w| w.abs() <= 0.002));
-    assert!(errors.wire_offsets_m.iter().any(|w| w.abs() > 1e-4));
+    assert!(errors.wire_offsets_m.iter().all(|w| w.abs() <= 0.015));
+    assert!(errors.wire_offsets_m.iter().any(|w| w.abs() > 0.0075));
     // The same seed draws the same robot, another seed another one.
     assert_eq!(PathErrors::draw(&model, &cfg), errors);
-    let other = PathErrors::draw(&model, &PathErrorConfig { seed: 2, ..cfg });
+    let other = PathErrors::draw(&model, &PathErrorConfig { seed: 1, ..cfg });
     assert_ne!(other, errors);
     // Length errors at a pose are of the size DOMAIN.md asks for.
     let mut e = vec![0.0; model.muscle_count()];
@@ -238,7 +238,7 @@ fn bare_arm(damping: bool) -> Robot {
             j.lower = -10.0;
             j.upper = 10.0;
             if i < 6 {
-                j.stiffness = 300.0;
+                j.stiffness = j.stiffness.max(300.0);
             }
         }
     }
@@ -709,13 +709,20 @@ fn eq2_tracks_with_a_perfect_model_and_path_errors_make_internal_force() {
         model.muscles[worst].name, exact.peak[worst], wrong.peak[worst]
     );
     // With a perfect model the arm settles, follows the motion through most of its range,
-    // and stays within Eq. 2's gravity sag and lag of the reference.
+    // and stays within Eq. 2's gravity sag and lag of the reference (measured: rms 0.076
+    // rad over the two moving joints, at most 0.235 rad while they move fastest, 0.037
+    // rad over all joints; before the arm was stiffened 0.095, 0.237 and 0.129 rad).
     assert!(exact.hold_speed < 0.05, "hold speed {}", exact.hold_speed);
     for (k, e) in exact.excursion.iter().enumerate() {
-        assert!(*e > 0.45 && *e < 0.9, "joint {k} moved {e} rad of 0.6");
+        assert!(*e > 0.5 && *e < 0.8, "joint {k} moved {e} rad of 0.6");
     }
-    assert!(exact.rms_moving < 0.13, "rms {}", exact.rms_moving);
-    assert!(exact.max_moving < 0.3, "max {}", exact.max_moving);
+    assert!(exact.rms_moving < 0.09, "rms {}", exact.rms_moving);
+    assert!(exact.max_moving < 0.27, "max {}", exact.max_moving);
+    assert!(
+        exact.rms_all < 0.045,
+        "rms over all joints {}",
+        exact.rms_all
+    );
     // With the default path errors the joints are clearly further off, and some muscle
     // pulls more than 1 kgf harder than with the perfect model.
     assert!(

@@ -19,7 +19,7 @@ fn check_summarises_the_shipped_robot() {
     let out = myoflow(&["model", "check", robot().to_str().unwrap()]);
     assert!(out.status.success());
     let text = String::from_utf8(out.stdout).unwrap();
-    assert!(text.contains("13 joints, 29 muscles"), "{text}");
+    assert!(text.contains("13 joints, 32 muscles"), "{text}");
     assert!(
         text.contains("elbow_flexion") && text.contains("racket on 'hand'"),
         "{text}"
@@ -112,7 +112,7 @@ fn export_mjcf_writes_a_model_with_every_tendon() {
     ]);
     assert!(out.status.success());
     let xml = std::fs::read_to_string(&file).unwrap();
-    assert_eq!(xml.matches("<spatial ").count(), 29);
+    assert_eq!(xml.matches("<spatial ").count(), 32);
     assert!(xml.contains("site name=\"racket_face\""));
     std::fs::remove_dir_all(&dir).unwrap();
 }

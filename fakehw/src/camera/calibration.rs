@@ -37,7 +37,10 @@ pub const KENGORO_FOCAL_PX: f64 = 840.0;
 pub const KENGORO_BASELINE_M: f64 = 0.065;
 /// Midpoint between the two optical centres in the base frame (eye height 1.54 m), m.
 pub const KENGORO_EYE_MIDPOINT_M: DVec3 = DVec3::new(0.08, 0.0, 1.54);
-/// Where both optical axes point: the middle of the hitting area, base frame, m.
+/// Where both optical axes point: the middle of the hitting area, base frame, m. With it the
+/// racket's marker is in both images, facing them, from 0.1 s before to 0.1 s after the
+/// forehand's planned hit (face centre at (0.670, -0.450, 1.287) m), both with a perfect
+/// model and on the shipped robot's missing swing (`fakehw/tests/swing.rs`).
 pub const KENGORO_AIM_POINT_M: DVec3 = DVec3::new(0.62, -0.42, 1.22);
 
 /// Intrinsics and extrinsics of the stereo pair.

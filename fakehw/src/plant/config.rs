@@ -1,7 +1,7 @@
 //! The plant's tuning, read from the fake-hardware TOML (every field optional).
 //!
 //! Defaults are chosen so that the paper's Eq. 2 at 1 kHz, closed around this plant, is
-//! stable and tracks: the boards' tension loop settles in ~1.5 ms, the elastic element is
+//! stable and tracks: the boards' tension loop settles in ~0.5 ms, the elastic element is
 //! several times stiffer than Eq. 2's k so that k decides the joint stiffness, and the
 //! path errors are large enough that the antagonists' internal force clearly exceeds the
 //! paper's 1 kgf threshold (DOMAIN.md, "Why the errors exist").
@@ -59,11 +59,22 @@ pub struct PathErrorConfig {
 
 impl Default for PathErrorConfig {
     fn default() -> Self {
+        // The shipped robot must be one on which the forehand planned on the model misses
+        // (issue 3, the paper's swing 1), yet near enough to be corrected from the cameras.
+        // With the stiff arm of the shipped description a perfect model passes within
+        // ~0.07 m, and a miss needs the face ~0.25 m off in its own plane (the face is
+        // 0.28 x 0.22 m), so the errors must be large and point the right way: wire
+        // offsets of +-15 mm (each wire's zero — encoder, wire on the pulley, the elastic
+        // unit's rest length — is known to a centimetre or two) on top of DOMAIN.md's
+        // 2-8 mm via points, and seed 6, one of the few among seeds 1-30 whose robot misses
+        // (by 0.14 m; the face is 0.22 m from the shuttle at the planned hit and the marker
+        // in both cameras' view within +-0.1 s of it: fakehw/tests/swing.rs). In a scan
+        // with +-10 mm none of seeds 1-40 missed by more than 0.1 m.
         Self {
-            seed: 1,
+            seed: 6,
             via_point_min_m: 0.002,
             via_point_max_m: 0.008,
-            wire_offset_max_m: 0.002,
+            wire_offset_max_m: 0.015,
         }
     }
 }
@@ -101,10 +112,11 @@ pub struct ElasticConfig {
 impl Default for ElasticConfig {
     fn default() -> Self {
         Self {
-            // 100 N/mm at zero stretch, ~126 N/mm at T_max (2.65 mm): several times
-            // Eq. 2's k (18 N/mm), so the controller decides the joint stiffness
-            // (series stiffness ~15 N/mm).
-            k1_n_per_m: 100_000.0,
+            // 300 N/mm at zero stretch, ~310 N/mm at T_max (1 mm): many times Eq. 2's k
+            // (18 N/mm), so the controller decides the joint stiffness (series stiffness
+            // 17 N/mm; at 100 N/mm it was 15 N/mm and the arm sagged that much more under
+            // gravity, Eq. 2 being a pure spring).
+            k1_n_per_m: 300_000.0,
             k2_n_per_m2: 5.0e6,
             damping_n_s_per_m: 20.0,
             slack_m: 0.0,
@@ -129,7 +141,7 @@ impl Default for MotorConfig {
         Self {
             // The wire yields at 1/gain = 150 N per m/s of speed beyond its target: that
             // drag is most of the arm's damping and also what a stretched antagonist
-            // resists a fast motion with. Tension time constant 1 / (k1 gain) = 1.5 ms.
+            // resists a fast motion with. Tension time constant 1 / (k1 gain) = 0.5 ms.
             tension_gain_m_per_s_n: 1.0 / 150.0,
             max_speed_m_per_s: 0.4,
         }

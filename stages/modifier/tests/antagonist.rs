@@ -30,7 +30,7 @@ fn trial(m: usize, seed: usize) -> Trial {
             .collect(),
         // Roles change within the motion: a moving band of antagonists.
         masks: (0..cycles)
-            .map(|c| (0b1_0110_1101u32 << (c % 9)) & ((1u32 << m) - 1))
+            .map(|c| (0b1_0110_1101u32 << (c % 9)) & (u32::MAX >> (32 - m)))
             .collect(),
     }
 }
