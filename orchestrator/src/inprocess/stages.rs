@@ -10,7 +10,7 @@ use myoflow_camera::{CaptureStatus, FrameLayout, FrameSource, open};
 use myoflow_converter::{Converter, ConverterParams};
 use myoflow_fake_hardware::FakeHardware;
 use myoflow_model::{Motion, Robot};
-use myoflow_modifier::{Modifier, ModifierParams};
+use myoflow_modifier::Modifier;
 use myoflow_motor_driver::{MotorDriver, MotorDriverParams};
 use myoflow_runtime::{Keep, Qos, Schedule as RtSchedule};
 use myoflow_schema::{
@@ -135,7 +135,7 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
             let motion = Motion::load(&a.motion, &robot)?;
             Box::new(ModifierNode {
                 schedule: schedule(&a.stage, name, ms(10))?,
-                modifier: Modifier::new(&robot, &motion, ModifierParams::default())?,
+                modifier: Modifier::new(&robot, &motion, a.params(&robot)?)?,
                 states: inbox(Service::MuscleState, Keep::All(64)),
                 targets: inbox(Service::Targets, Keep::All(16)),
                 events: inbox(Service::MotionEvent, Keep::All(16)),

@@ -251,6 +251,7 @@ impl FakeHardware {
             hit: hit.is_some(),
             miss_distance_m: outcome.miss_distance_m(),
             hit_time_s: hit.map(|h| h.time_s),
+            hit_point_on_face_m: hit.map(|h| h.face_uv_m.to_array()),
             hit_normal_speed_m_s: hit.map(|h| h.normal_speed_m_s),
             peak_true_tension_n: run.peak_n,
             peak_tension_muscle: self

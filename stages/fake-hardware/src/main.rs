@@ -16,15 +16,16 @@ fn main() -> Result<()> {
     let robot = Robot::load(&args.robot)?;
     let motion = Motion::load(&args.motion, &robot)?;
     let scene = SceneFile::load(&args.scene)?;
+    // Builds (and so validates) the plant and the world before `--check` returns.
+    let mut hw = FakeHardware::new(robot.clone(), scene, args.seed)?;
     let config = args.stage.config(
         "fake-hardware",
         Schedule::Periodic {
             period: Duration::from_millis(1),
         },
     )?;
-    // The stage first: it installs the SIGTERM handling before the slow settling.
+    // The stage before the slow settling: it installs the SIGTERM handling.
     let mut stage = Stage::new(config).context("starting the stage")?;
-    let mut hw = FakeHardware::new(robot.clone(), scene, args.seed)?;
     let mut q0 = vec![0.0; robot.dof()];
     motion.sample(0.0, &mut q0);
     hw.settle_at(&q0)?;

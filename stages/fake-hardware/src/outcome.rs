@@ -14,6 +14,10 @@ pub struct TrialOutcome {
     pub miss_distance_m: Option<f64>,
     /// Time of the hit after the trial started, s.
     pub hit_time_s: Option<f64>,
+    /// Where the cork centre met the face, in the face frame [u along the head's long axis,
+    /// v across it], m from the face centre; `None` without a hit. Tells how far off centre
+    /// a hit was (the face's semi-axes are 0.14 m x 0.11 m).
+    pub hit_point_on_face_m: Option<[f64; 2]>,
     /// Speed of the face into the shuttle along its normal at the hit, m/s.
     pub hit_normal_speed_m_s: Option<f64>,
     /// Largest true (ground-truth, noise-free) tension of any muscle during the trial, N.

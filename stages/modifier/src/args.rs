@@ -14,4 +14,66 @@ pub struct Args {
     pub robot: PathBuf,
     #[arg(long)]
     pub motion: PathBuf,
+    /// Joints the agonist modifier corrects (Eq. 4's set S), by name, comma-separated
+    /// (default: the elbow, as in the paper).
+    #[arg(long, value_delimiter = ',')]
+    pub agonist_joints: Vec<String>,
+    /// Gain on theta_diff (default 1: the paper's full correction).
+    #[arg(long)]
+    pub agonist_gain: Option<f64>,
+    /// Eq. (1)'s C, m/N (default 5e-5).
+    #[arg(long)]
+    pub antagonist_gain: Option<f64>,
+    /// Moving-average window over Eq. (1)'s corrections, cycles (odd; default 51).
+    #[arg(long)]
+    pub antagonist_window: Option<usize>,
+    /// First trial whose vision the agonist modifier learns from (default 1).
+    #[arg(long, default_value_t = 1)]
+    pub agonist_from_trial: u32,
+    /// First trial whose tensions the antagonist modifier learns from (default 1; the
+    /// paper's experiment 2 starts it with swing 2).
+    #[arg(long, default_value_t = 1)]
+    pub antagonist_from_trial: u32,
+}
+
+/// The arguments name something the robot does not have.
+#[derive(Debug, thiserror::Error)]
+#[error("modifier arguments: {0}")]
+pub struct ArgsError(pub String);
+
+impl Args {
+    /// The modifier's parameters these arguments give, for `robot`.
+    pub fn params(&self, robot: &myoflow_model::Robot) -> Result<crate::ModifierParams, ArgsError> {
+        let mut p = crate::ModifierParams::default();
+        if !self.agonist_joints.is_empty() {
+            p.agonist.joints = self
+                .agonist_joints
+                .iter()
+                .map(|name| {
+                    robot
+                        .joints
+                        .iter()
+                        .position(|j| j.name == *name)
+                        .ok_or_else(|| {
+                            ArgsError(format!(
+                                "--agonist-joints: robot '{}' has no joint '{name}'",
+                                robot.name
+                            ))
+                        })
+                })
+                .collect::<Result<_, _>>()?;
+        }
+        if let Some(g) = self.agonist_gain {
+            p.agonist.gain = g;
+        }
+        if let Some(c) = self.antagonist_gain {
+            p.antagonist.gain_m_per_n = c;
+        }
+        if let Some(w) = self.antagonist_window {
+            p.antagonist.window_cycles = w;
+        }
+        p.agonist_from_trial = self.agonist_from_trial;
+        p.antagonist_from_trial = self.antagonist_from_trial;
+        Ok(p)
+    }
 }

@@ -5,7 +5,7 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use myoflow_model::{Motion, Robot};
 use myoflow_modifier::Args;
-use myoflow_modifier::{Modifier, ModifierParams, TrialReport};
+use myoflow_modifier::{Modifier, TrialReport};
 use myoflow_runtime::{Keep, Schedule, SlicePublisher, Stage, print_summary};
 use myoflow_schema::{CorrectionsHeader, MotionEvent, MuscleState, Service, Targets};
 use std::time::Duration;
@@ -40,7 +40,7 @@ fn main() -> Result<()> {
     let args = Args::parse();
     let robot = Robot::load(&args.robot)?;
     let motion = Motion::load(&args.motion, &robot)?;
-    let mut modifier = Modifier::new(&robot, &motion, ModifierParams::default())?;
+    let mut modifier = Modifier::new(&robot, &motion, args.params(&robot)?)?;
     let config = args.stage.config(
         "modifier",
         Schedule::Periodic {

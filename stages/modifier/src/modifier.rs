@@ -434,6 +434,11 @@ impl Modifier {
         if !self.params.antagonist_enabled {
             return AntagonistOutcome::Skipped(AntagonistSkip::Disabled);
         }
+        if self.rec.trial < self.params.antagonist_from_trial {
+            return AntagonistOutcome::Skipped(AntagonistSkip::BeforeFirstTrial {
+                from: self.params.antagonist_from_trial,
+            });
+        }
         let cycles = self.cycles as u64;
         let needed = ((self.params.min_recorded_fraction * cycles as f64).ceil() as u64).max(1);
         if self.rec.recorded < needed {
@@ -514,6 +519,11 @@ impl Modifier {
         let p = &self.params;
         if !p.agonist_enabled {
             return Err(AgonistSkip::Disabled);
+        }
+        if self.rec.trial < p.agonist_from_trial {
+            return Err(AgonistSkip::BeforeFirstTrial {
+                from: p.agonist_from_trial,
+            });
         }
         let offset = self.hit_offset_ns.ok_or(AgonistSkip::NoHitTime)?;
         let start = self.rec.start_ns.ok_or(AgonistSkip::NoStartTime)?;

@@ -16,6 +16,11 @@ pub struct ModifierParams {
     pub agonist: AgonistParams,
     /// Compute antagonist corrections. Default true.
     pub antagonist_enabled: bool,
+    /// First trial whose tensions Eq. (1) learns from, >= 1. Default 1; the paper's
+    /// experiment 2 learns from swing 2 on (swing 2 runs with the agonist correction only).
+    pub antagonist_from_trial: u32,
+    /// First trial whose vision Eqs. (3)-(4) learn from, >= 1. Default 1.
+    pub agonist_from_trial: u32,
     /// Compute agonist corrections. Default true.
     pub agonist_enabled: bool,
     /// Add each trial's antagonist corrections to the earlier ones (true, default: trial
@@ -53,6 +58,8 @@ impl Default for ModifierParams {
             antagonist: AntagonistParams::default(),
             agonist: AgonistParams::default(),
             antagonist_enabled: true,
+            antagonist_from_trial: 1,
+            agonist_from_trial: 1,
             agonist_enabled: true,
             accumulate_antagonist: true,
             accumulate_agonist: true,

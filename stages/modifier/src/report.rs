@@ -37,6 +37,8 @@ pub enum FinishCause {
 pub enum AntagonistSkip {
     #[error("antagonist modifier disabled")]
     Disabled,
+    #[error("the antagonist modifier learns from trial {from} on")]
+    BeforeFirstTrial { from: u32 },
     #[error("only {recorded} of {cycles} cycles have a muscle state, {needed} needed")]
     TooFewCycles {
         recorded: u64,
@@ -66,6 +68,8 @@ pub enum AntagonistOutcome {
 pub enum AgonistSkip {
     #[error("agonist modifier disabled")]
     Disabled,
+    #[error("the agonist modifier learns from trial {from} on")]
+    BeforeFirstTrial { from: u32 },
     #[error("the motion has no planned hit time (hit_time_s)")]
     NoHitTime,
     #[error("the motion's start time is unknown (no STARTED event, no muscle state)")]

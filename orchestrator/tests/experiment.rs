@@ -1,0 +1,150 @@
+//! `myoflow experiment antagonist|badminton` end to end: the real pipeline (lockstep, every
+//! stage its own process), its recording, the JSON, the figures and the report. Needs the
+//! stage binaries next to `myoflow` (`cargo build --workspace --bins`).
+//!
+//! These check what the commands produce and that it is self-consistent, not the paper's
+//! outcomes (those depend on the plant and the modifiers and are asserted separately).
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn stage_binaries_built() {
+    let dir = Path::new(env!("CARGO_BIN_EXE_myoflow")).parent().unwrap();
+    for name in [
+        "myoflow-fake-hardware",
+        "myoflow-camera",
+        "myoflow-triangulation",
+        "myoflow-modifier",
+        "myoflow-converter",
+        "myoflow-motor-driver",
+    ] {
+        assert!(
+            dir.join(name).is_file(),
+            "{name} not built: run `cargo build --workspace --bins`"
+        );
+    }
+}
+
+/// Runs `myoflow experiment <which> --json` from the repository root into a scratch folder.
+fn experiment(which: &str, tag: &str, extra: &[&str]) -> (Value, PathBuf) {
+    stage_binaries_built();
+    let out = std::env::temp_dir().join(format!("myoflow-experiment-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let ns = format!("exp-{}-{tag}", std::process::id());
+    let run = Command::new(env!("CARGO_BIN_EXE_myoflow"))
+        .current_dir(root())
+        .args(["experiment", which, "--json", "--namespace", &ns, "--out"])
+        .arg(&out)
+        .args(extra)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{which}: {stderr}");
+    let json: Value = serde_json::from_slice(&run.stdout)
+        .unwrap_or_else(|e| panic!("{which}: stdout is not JSON ({e}): {stderr}"));
+    (json, out)
+}
+
+fn assert_files(out: &Path, names: &[&str]) {
+    for name in names {
+        let path = out.join(name);
+        let len = std::fs::metadata(&path)
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+            .len();
+        assert!(len > 0, "{} is empty", path.display());
+    }
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for name in names
+        .iter()
+        .filter(|n| n.ends_with(".png") || n.ends_with(".svg"))
+    {
+        assert!(
+            md.contains(&format!("({name})")),
+            "report.md links no {name}:\n{md}"
+        );
+    }
+}
+
+fn finite(v: &Value, key: &str) -> f64 {
+    let x = v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{key} is not a number in {v}"));
+    assert!(x.is_finite() && x >= 0.0, "{key} = {x}");
+    x
+}
+
+#[test]
+fn antagonist_experiment_reports_every_motion_and_writes_its_figure() {
+    let (json, out) = experiment("antagonist", "ant", &["--seed", "2"]);
+    let motions = json["motions"].as_array().expect("motions");
+    assert_eq!(motions.len(), 2, "{json}");
+    for (k, m) in motions.iter().enumerate() {
+        assert_eq!(m["trial"], k as u64 + 1);
+        let peak = finite(m, "antagonist_peak_N");
+        let mean = finite(m, "antagonist_mean_N");
+        assert!(peak >= mean, "{m}");
+        finite(m, "agonist_mean_N");
+        // The hand moves: the error is some millimetres at least, and under a metre.
+        let e = finite(m, "hand_rms_error_m");
+        assert!(e > 1e-4 && e < 1.0, "{m}");
+    }
+    assert_eq!(json["seed"], 2);
+    assert!(json["log_hash"].is_string(), "{json}");
+    assert_files(
+        &out,
+        &[
+            "report.md",
+            "muscle_length_tension.svg",
+            "muscle_length_tension.png",
+            "per_motion.svg",
+            "per_motion.png",
+            "run.mcap",
+        ],
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn badminton_experiment_reports_every_swing_and_writes_its_figures() {
+    let (json, out) = experiment("badminton", "bad", &[]);
+    let swings = json["swings"].as_array().expect("swings");
+    assert_eq!(swings.len(), 3, "{json}");
+    for (k, s) in swings.iter().enumerate() {
+        assert_eq!(s["trial"], k as u64 + 1);
+        // Exactly one of a miss distance and a hit point, as hit says.
+        let hit = s["hit"].as_bool().expect("hit");
+        assert_eq!(s["miss_distance_m"].is_null(), hit, "{s}");
+        let uv = &s["hit_point_on_face_m"];
+        assert_eq!(uv.is_null(), !hit, "{s}");
+        if hit {
+            let uv = uv.as_array().unwrap();
+            assert_eq!(uv.len(), 2);
+            // Inside the face ellipse (0.14 x 0.11 m) enlarged by the cork radius.
+            let (u, v) = (uv[0].as_f64().unwrap(), uv[1].as_f64().unwrap());
+            assert!((u / 0.155).powi(2) + (v / 0.125).powi(2) <= 1.0, "{s}");
+        } else {
+            assert!(finite(s, "miss_distance_m") > 0.0, "{s}");
+        }
+        assert!(finite(s, "antagonist_peak_N") >= finite(s, "antagonist_mean_N"));
+        finite(s, "agonist_mean_N");
+    }
+    assert_files(
+        &out,
+        &[
+            "report.md",
+            "swing_trajectories.svg",
+            "swing_trajectories.png",
+            "swing_tensions.svg",
+            "swing_tensions.png",
+            "per_swing.svg",
+            "per_swing.png",
+            "run.mcap",
+        ],
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
