@@ -1,15 +1,11 @@
 #!/usr/bin/env bash
-# The main job: installs what is missing, builds myoflow and shows the shipped robot:
-# validation summary, an evaluation at a pose, and a MuJoCo export.
+# The main job: installs what is missing, builds myoflow and its stages, and runs the paper's
+# badminton experiment on the fake hardware end to end (every stage its own process, in
+# lockstep): swing 1 planned on the kinematic model alone, swing 2 corrected by the agonist
+# modifier from what the cameras saw, swing 3 with the antagonist modifier too. It prints the
+# table per swing and where the figures and report.md are.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
-cargo build --release --locked -p myoflow
-bin=target/release/myoflow
-robot=config/robots/kengoro-right-arm.toml
-mkdir -p out
-"$bin" model check "$robot"
-echo
-"$bin" model eval "$robot" --q 0,0,0,0,0,0,0.6,0.5,0.2,1.2,0,0,0
-echo
-"$bin" model export-mjcf "$robot" -o out/kengoro-right-arm.xml
+cargo build --release --locked --workspace --bins
+target/release/myoflow experiment badminton --seed "${SEED:-1}" --out out/experiment-badminton

@@ -52,6 +52,9 @@ pub enum Error {
     /// A histogram could not be created or written.
     #[error("histogram {what}: {detail}")]
     Histogram { what: String, detail: String },
+    /// A `myoflow run` report is missing something the pipeline benchmark needs.
+    #[error("pipeline report: {problem}")]
+    Report { problem: String },
     /// An SVG plot could not be drawn.
     #[error("plot {file}: {detail}")]
     Plot { file: PathBuf, detail: String },

@@ -6,11 +6,15 @@
 //! * [`report`]: what a person reads (a terminal table, the ratios the project's targets are
 //!   stated in) and what a machine reads (JSON), plus the `.hgrm` percentile files.
 //! * [`plot`]: SVG latency percentile curves.
+//! * [`pipeline`]: the real multi-process pipeline (`myoflow run`), per-hop and end-to-end
+//!   latency, processing, the 1 kHz loop's jitter and deadline misses, from the stages'
+//!   own summaries.
 //!
 //! The criterion micro benchmarks of the hot math live in `benches/hot_math.rs`.
 
 pub mod error;
 pub mod hgrm;
+pub mod pipeline;
 pub mod plot;
 pub mod report;
 pub mod transport;

@@ -2,14 +2,16 @@
 //!
 //! `myoflow-bench transport` measures one hop between two processes over every transport and
 //! payload size, prints a table (or `--json`) and writes `.hgrm` files, `transport.json` and
-//! SVG plots into `--out`.
+//! SVG plots into `--out`. `myoflow-bench pipeline PIPELINE` runs the pipeline with
+//! `myoflow run` and reports per-hop and end-to-end latency, processing, jitter and deadline
+//! misses (table or `--json`; `pipeline.json`, a CSV and an SVG in `--out`).
 
 use clap::{Args, Parser, Subcommand};
 use myoflow_bench::report::{self, Settings, Summary, TransportReport};
 use myoflow_bench::transport::{
     self, DEFAULT_SIZES, HopSpec, Kind, PeerMode, RunConfig, available_cpus, pin_current_thread,
 };
-use myoflow_bench::{Error, plot};
+use myoflow_bench::{Error, pipeline, plot};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -30,6 +32,9 @@ enum Command {
     /// One hop as a ping-pong between two processes, every transport and payload size side by
     /// side: raw iceoryx2, the stage runtime, a Unix socket copy, a crossbeam channel.
     Transport(TransportArgs),
+    /// The real multi-process pipeline in real time: each hop's latency, each stage's
+    /// processing, end-to-end sums, the 1 kHz loop's jitter and deadline misses.
+    Pipeline(PipelineArgs),
     /// The pong side of one measurement (started by `transport`).
     #[command(hide = true)]
     Pong(PongArgs),
@@ -68,6 +73,28 @@ struct TransportArgs {
 }
 
 #[derive(Args)]
+struct PipelineArgs {
+    /// The pipeline file (real-time clock), e.g. config/pipelines/fake-realtime.toml.
+    pipeline: PathBuf,
+    /// Seconds to run the pipeline.
+    #[arg(long, default_value_t = 10.0)]
+    duration: f64,
+    /// Output folder for pipeline.json, pipeline-hops.csv and pipeline-breakdown.svg.
+    #[arg(long, default_value = "out/bench/pipeline")]
+    out: PathBuf,
+    /// Print the report as JSON on stdout instead of the table.
+    #[arg(long)]
+    json: bool,
+    /// The myoflow binary (default: next to this one; build with `cargo build --release`).
+    #[arg(long)]
+    myoflow: Option<PathBuf>,
+    /// Also run a bare 1 kHz SCHED_FIFO loop on this CPU during the run: the deadline misses
+    /// the machine itself causes (a floor for the pipeline's 1 kHz stages).
+    #[arg(long)]
+    reference_cpu: Option<usize>,
+}
+
+#[derive(Args)]
 struct PongArgs {
     #[arg(long, value_enum)]
     kind: Kind,
@@ -85,6 +112,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Transport(args) => run_transport(args),
+        Command::Pipeline(args) => run_pipeline(args),
         Command::Pong(args) => transport::serve_process(
             &HopSpec {
                 kind: args.kind,
@@ -216,6 +244,45 @@ fn run_transport(args: &TransportArgs) -> Result<ExitCode, Error> {
         );
     }
     Ok(if report.failures.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+fn run_pipeline(args: &PipelineArgs) -> Result<ExitCode, Error> {
+    if !(args.duration.is_finite() && args.duration > 0.0) {
+        return Err(Error::Usage(format!(
+            "--duration {}: must be a positive number of seconds",
+            args.duration
+        )));
+    }
+    let settings = pipeline::RunSettings {
+        pipeline: args.pipeline.clone(),
+        duration_s: args.duration,
+        namespace: format!("bench-{}", std::process::id()),
+        myoflow: match &args.myoflow {
+            Some(p) => p.clone(),
+            None => pipeline::default_myoflow()?,
+        },
+        reference_cpu: args.reference_cpu,
+    };
+    let report = pipeline::measure(&settings)?;
+    let written = pipeline::write_outputs(&args.out, &report)?;
+    if args.json {
+        let text = serde_json::to_string_pretty(&report).map_err(|e| Error::Report {
+            problem: format!("serialising the report: {e}"),
+        })?;
+        println!("{text}");
+    } else {
+        print!("{}", report.table());
+        println!(
+            "\n{} files in {} (pipeline.json, pipeline-hops.csv, pipeline-breakdown.svg)",
+            written.len(),
+            args.out.display()
+        );
+    }
+    Ok(if report.failure.is_none() {
         ExitCode::SUCCESS
     } else {
         ExitCode::FAILURE

@@ -38,6 +38,26 @@ pub struct ReplayArgs {
     pub trials: Option<u32>,
     #[arg(long)]
     pub json: bool,
+    /// Shift every position in the recorded ground truth (`world_state`) fed to the stages
+    /// by this much along x, m: what the stages must not depend on (only the fake camera,
+    /// which does not run from triangulation on, may read the truth).
+    #[arg(long, default_value_t = 0.0)]
+    pub perturb_truth_m: f64,
+}
+
+/// Moves every position of a ground-truth message by `dx` along x, m.
+fn perturb(msg: &mut Msg, dx: f64) {
+    if let Msg::WorldState(w) = msg {
+        for p in [&mut w.racket_face_m, &mut w.racket_grip_m, &mut w.shuttle_m]
+            .into_iter()
+            .chain(w.marker_corners_m.iter_mut())
+        {
+            p[0] += dx;
+        }
+        for q in w.joint_angles_rad.iter_mut() {
+            *q += dx;
+        }
+    }
 }
 
 /// Per service: how the replayed messages compare with the recorded ones.
@@ -144,9 +164,12 @@ pub fn execute(args: &ReplayArgs) -> Result<Value> {
     let mut last_tick = 0;
     let mut after_stop = 0usize;
     for m in &recording.messages {
-        let Some(msg) = Msg::from_recorded(m) else {
+        let Some(mut msg) = Msg::from_recorded(m) else {
             continue;
         };
+        if args.perturb_truth_m != 0.0 {
+            perturb(&mut msg, args.perturb_truth_m);
+        }
         last_tick = last_tick.max(msg.tick());
         if replayed.contains(&m.service) {
             compare

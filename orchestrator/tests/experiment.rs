@@ -148,3 +148,20 @@ fn badminton_experiment_reports_every_swing_and_writes_its_figures() {
     );
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// Experiment 2's outcomes that the shipped robot reaches for every seed: the swing planned
+/// on the model alone misses, the agonist modifier's correction from what the cameras saw
+/// makes swing 2 hit, and swing 3 (both modifiers) still hits with less antagonist tension.
+/// (The 30 % cut of the antagonist mean is not reached yet: about 25 %.)
+#[test]
+fn badminton_swing_one_misses_and_the_corrected_swings_hit() {
+    for seed in ["3", "4"] {
+        let (json, out) = experiment("badminton", &format!("outcome{seed}"), &["--seed", seed]);
+        let swings = json["swings"].as_array().expect("swings");
+        let hits: Vec<bool> = swings.iter().map(|s| s["hit"] == true).collect();
+        assert_eq!(hits, [false, true, true], "seed {seed}: {json}");
+        let mean = |k: usize| swings[k]["antagonist_mean_N"].as_f64().unwrap();
+        assert!(mean(2) < 0.85 * mean(1), "seed {seed}: {json}");
+        let _ = std::fs::remove_dir_all(&out);
+    }
+}

@@ -28,9 +28,14 @@ fn pinned_pipeline() -> PathBuf {
     path
 }
 
-/// One lockstep run of the fake pipeline; returns its report.
+/// One lockstep run of the fake pipeline, 1.5 s of simulated time; returns its report.
 fn run(tag: &str, seed: u64, extra: &[&str]) -> Value {
-    run_file("config/pipelines/fake.toml", tag, seed, extra)
+    run_file(
+        "config/pipelines/fake.toml",
+        tag,
+        seed,
+        &[&["--duration", "1.5"], extra].concat(),
+    )
 }
 
 fn run_file(pipeline: &str, tag: &str, seed: u64, extra: &[&str]) -> Value {
@@ -38,7 +43,7 @@ fn run_file(pipeline: &str, tag: &str, seed: u64, extra: &[&str]) -> Value {
     let seed = seed.to_string();
     let out = Command::new(myoflow())
         .current_dir(root())
-        .args(["run", pipeline, "--duration", "1.5"])
+        .args(["run", pipeline])
         .args(["--seed", &seed, "--json", "--namespace", &ns])
         .args(extra)
         .output()
@@ -69,7 +74,7 @@ fn same_seed_same_log_hash_in_processes_and_in_one_thread() {
     let a = run("a", 7, &[]);
     // The second run pinned to another core, one stage at a real-time priority.
     let pinned = pinned_pipeline();
-    let b = run_file(pinned.to_str().unwrap(), "b", 7, &[]);
+    let b = run_file(pinned.to_str().unwrap(), "b", 7, &["--duration", "1.5"]);
     std::fs::remove_file(&pinned).ok();
     let inproc = run("in", 7, &["--in-process"]);
     let other = run("other", 8, &["--in-process"]);
@@ -109,12 +114,13 @@ fn same_seed_same_log_hash_in_processes_and_in_one_thread() {
     }
 }
 
-fn replay(recording: &std::path::Path, from: &str, seed: u64) -> (bool, Value) {
+fn replay(recording: &std::path::Path, from: &str, seed: u64, extra: &[&str]) -> (bool, Value) {
     let out = Command::new(myoflow())
         .current_dir(root())
         .arg("replay")
         .arg(recording)
         .args(["--from", from, "--seed", &seed.to_string(), "--json"])
+        .args(extra)
         .output()
         .unwrap();
     let r: Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|_| {
@@ -126,24 +132,42 @@ fn replay(recording: &std::path::Path, from: &str, seed: u64) -> (bool, Value) {
     (out.status.success(), r)
 }
 
-/// A recording replayed through the stages from triangulation on reproduces their outputs
-/// bit for bit; replayed from the camera with another seed (other pixel noise) it does not.
+/// A recording of a whole trial replayed through the stages from triangulation on
+/// reproduces their outputs bit for bit, the modifier's corrections included; so it does
+/// with the ground truth moved by 0.25 m (nothing but the fake camera and the plant may read
+/// the truth: the agonist correction comes from vision). Replayed from the camera with
+/// another seed (other pixel noise) it does not reproduce.
 #[test]
 fn record_then_replay_reproduces_the_recorded_outputs() {
     let dir = std::env::temp_dir().join(format!("myoflow-replay-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("run.mcap");
     let file_arg = file.to_str().unwrap();
-    let r = run("rec", 5, &["--record", file_arg, "--record-frames", "raw"]);
+    let r = run_file(
+        "config/pipelines/fake.toml",
+        "rec",
+        5,
+        &[
+            "--trials",
+            "1",
+            "--record",
+            file_arg,
+            "--record-frames",
+            "raw",
+        ],
+    );
     assert!(r["recording"]["frames"].as_u64().unwrap() > 0, "{r}");
-    let (ok, same) = replay(&file, "triangulation", 5);
-    assert!(ok, "{same}");
-    assert_eq!(same["identical"], true, "{same}");
-    for service in ["targets", "muscle_ref", "motor_command", "muscle_state"] {
-        let s = &same["services"][service];
-        assert!(s["equal"].as_u64().unwrap() > 10, "{service}: {s}");
+    for extra in [&[][..], &["--perturb-truth-m", "0.25"][..]] {
+        let (ok, same) = replay(&file, "triangulation", 5, extra);
+        assert!(ok, "{extra:?}: {same}");
+        assert_eq!(same["identical"], true, "{extra:?}: {same}");
+        for service in ["targets", "muscle_ref", "motor_command", "muscle_state"] {
+            let s = &same["services"][service];
+            assert!(s["equal"].as_u64().unwrap() > 10, "{service}: {s}");
+        }
+        assert_eq!(same["services"]["corrections"]["equal"], 1, "{same}");
     }
-    let (ok, other) = replay(&file, "camera", 6);
+    let (ok, other) = replay(&file, "camera", 6, &[]);
     assert!(!ok, "another seed must not reproduce the frames: {other}");
     assert_eq!(
         other["services"]["stereo_frame"]["identical"], false,

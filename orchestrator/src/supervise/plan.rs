@@ -83,7 +83,13 @@ impl Plan {
         Plan {
             namespace: ns.to_owned(),
             lockstep,
-            heartbeat_timeout: Duration::from_millis(pipeline.section.heartbeat_timeout_ms),
+            // Lockstep: the clock notices a stage that stops answering (and fails the run);
+            // heartbeats that a loaded machine delays must not kill a deterministic run.
+            heartbeat_timeout: if lockstep {
+                Duration::from_millis(pipeline.section.heartbeat_timeout_ms.max(10_000))
+            } else {
+                Duration::from_millis(pipeline.section.heartbeat_timeout_ms)
+            },
             stages,
         }
     }

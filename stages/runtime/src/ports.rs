@@ -65,6 +65,9 @@ impl PortCtx {
 
     fn received(&self, header: Option<&myoflow_schema::Header>) {
         if self.counted {
+            if let Some(h) = header {
+                self.shared.record_hop(self.service, h);
+            }
             self.shared.count_in(
                 header
                     .map(|h| h.trace.origin_capture_ns)

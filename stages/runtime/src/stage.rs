@@ -370,7 +370,17 @@ impl Stage {
         service: Service,
         keep: Keep,
     ) -> Result<Subscriber<T>, Error> {
+        self.prepare_hop(service)?;
         make_subscriber(&self.node, &self.names, service, keep, self.ctx(service))
+    }
+
+    fn prepare_hop(&self, service: Service) -> Result<(), Error> {
+        self.shared.prepare_hop(service).map_err(|e| {
+            Error::Config(format!(
+                "stage {:?}: hop histogram of {service:?}: {e}",
+                &*self.stage
+            ))
+        })
     }
 
     /// A subscriber of `[E]` slices with user header `H`.
@@ -379,6 +389,7 @@ impl Stage {
         service: Service,
         keep: Keep,
     ) -> Result<SliceSubscriber<E, H>, Error> {
+        self.prepare_hop(service)?;
         let ctx = self.ctx(service);
         let qos = Qos::of(service);
         let factory = self
@@ -617,6 +628,16 @@ impl Stage {
 
     fn begin(&mut self, wake: Wake) -> Wake {
         self.steps += 1;
+        // Against the oldest deadline this wake-up serves: a stall shows its whole length
+        // (a missed deadline as lateness past the period), not its remainder.
+        if self.lockstep.is_none()
+            && let Some(tick) = wake.tick
+        {
+            let first_due = tick.deadline_ns - tick.missed * self.period_ns;
+            self.hist
+                .wake_late
+                .saturating_record(wake.now_ns.saturating_sub(first_due));
+        }
         self.shared.newest_origin_ns.set(0);
         self.step = Some(StepStart {
             mono_ns: monotonic_ns(),
@@ -797,6 +818,12 @@ impl Stage {
     /// Which real-time settings were applied.
     pub fn realtime(&self) -> &RealtimeStatus {
         &self.realtime
+    }
+
+    /// What the summary line reports beyond the heartbeat: the histograms, the per-service
+    /// hop latencies, steps run and deadlines passed (periodic, real time).
+    pub(crate) fn summary_stats(&self) -> (&Histograms, &Shared, u64, u64) {
+        (&self.hist, &self.shared, self.steps, self.tick_index)
     }
 
     /// Deadlines missed since start (periodic mode).

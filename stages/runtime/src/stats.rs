@@ -1,8 +1,10 @@
 //! Counters the ports bump and the histograms the heartbeat reports.
 
 use crate::log_hash::LogHash;
+use crate::waker::monotonic_ns;
 use hdrhistogram::Histogram;
-use std::cell::Cell;
+use myoflow_schema::{Header, Service};
+use std::cell::{Cell, RefCell};
 
 /// Highest value the histograms resolve, ns (60 s); larger values are clamped to it.
 const HIGHEST_NS: u64 = 60_000_000_000;
@@ -24,6 +26,10 @@ pub(crate) struct Shared {
     /// Lockstep only: the tick being stepped or looked at; subscribers hold back samples
     /// stamped with it or later (None in real time).
     pub(crate) step_tick: Cell<Option<u64>>,
+    /// Real time only: per input service, CLOCK_MONOTONIC when the stage takes a sample minus
+    /// the sample's `header.publish_ns` (one clock across processes), ns. Allocated when the
+    /// subscriber is created (a linear search over a handful of services on the data path).
+    pub(crate) hops: RefCell<Vec<(Service, Histogram<u64>)>>,
 }
 
 impl Shared {
@@ -39,20 +45,51 @@ impl Shared {
     pub(crate) fn count_out(&self) {
         self.messages_out.set(self.messages_out.get() + 1);
     }
+
+    /// Creates the hop histogram of `service` (once per service, however many subscribers).
+    /// Lockstep (`log` set): none, since `publish_ns` is simulated time there.
+    pub(crate) fn prepare_hop(&self, service: Service) -> Result<(), hdrhistogram::CreationError> {
+        if self.log.get().is_some() {
+            return Ok(());
+        }
+        let mut hops = self.hops.borrow_mut();
+        if hops.iter().all(|(s, _)| *s != service) {
+            hops.push((service, latency_histogram()?));
+        }
+        Ok(())
+    }
+
+    /// Records the hop latency of a sample of `service` being taken now.
+    pub(crate) fn record_hop(&self, service: Service, header: &Header) {
+        if header.publish_ns == 0 {
+            return;
+        }
+        let mut hops = self.hops.borrow_mut();
+        if let Some((_, h)) = hops.iter_mut().find(|(s, _)| *s == service) {
+            h.saturating_record(monotonic_ns().saturating_sub(header.publish_ns));
+        }
+    }
 }
 
-/// Processing-time and input-age histograms, allocated once.
+fn latency_histogram() -> Result<Histogram<u64>, hdrhistogram::CreationError> {
+    Histogram::<u64>::new_with_bounds(1, HIGHEST_NS, SIGFIG)
+}
+
+/// Processing-time, input-age and wake-lateness histograms, allocated once.
 pub(crate) struct Histograms {
     pub(crate) processing: Histogram<u64>,
     pub(crate) input_age: Histogram<u64>,
+    /// Periodic stages in real time: CLOCK_MONOTONIC at the wake-up minus the oldest deadline
+    /// it serves, ns (the loop's jitter; a missed deadline shows as lateness past the period).
+    pub(crate) wake_late: Histogram<u64>,
 }
 
 impl Histograms {
     pub(crate) fn new() -> Result<Self, hdrhistogram::CreationError> {
-        let make = || Histogram::<u64>::new_with_bounds(1, HIGHEST_NS, SIGFIG);
         Ok(Histograms {
-            processing: make()?,
-            input_age: make()?,
+            processing: latency_histogram()?,
+            input_age: latency_histogram()?,
+            wake_late: latency_histogram()?,
         })
     }
 
@@ -62,5 +99,20 @@ impl Histograms {
             return [0; 3];
         }
         [h.value_at_quantile(0.5), h.value_at_quantile(0.99), h.max()]
+    }
+
+    /// p50, p99, p99.9, max (ns) and count of `h`, as the summary line's JSON array.
+    pub(crate) fn percentiles_json(h: &Histogram<u64>) -> String {
+        if h.is_empty() {
+            return "[0,0,0,0,0]".into();
+        }
+        format!(
+            "[{},{},{},{},{}]",
+            h.value_at_quantile(0.5),
+            h.value_at_quantile(0.99),
+            h.value_at_quantile(0.999),
+            h.max(),
+            h.len()
+        )
     }
 }

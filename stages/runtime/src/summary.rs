@@ -1,6 +1,8 @@
 //! The one line a stage prints on stdout when it stops, for the supervisor's summary.
 
 use crate::Stage;
+use crate::stats::Histograms;
+use std::fmt::Write;
 
 /// Prefix of the summary line; the supervisor reads the JSON object after it.
 pub const SUMMARY_PREFIX: &str = "MYOFLOW-SUMMARY ";
@@ -16,10 +18,18 @@ pub fn print_summary(stage: &Stage, extra_json: &str) {
 }
 
 /// The summary object itself (without the prefix).
+///
+/// Beyond the heartbeat's counters it carries `steps`, `deadlines` (periodic: deadlines
+/// passed, missed ones included), `wake_late_ns` (periodic, real time: wake-up minus deadline)
+/// and `hops` (real time: per input service suffix, take time minus the sample's
+/// `publish_ns`), the arrays being `[p50, p99, p99.9, max, count]` in ns. The supervisor
+/// keeps only `extra` of the stage's own fields, so the same object is also put first into
+/// `extra` as `"runtime"` (with `input_age_ns`): `myoflow run --json` then carries it.
 pub fn summary_json(stage: &Stage, extra_json: &str) -> String {
     let hb = stage.stats();
+    let runtime = runtime_json(stage);
     format!(
-        "{{\"stage\":\"{}\",\"pid\":{},\"messages_in\":{},\"messages_out\":{},\"deadline_misses\":{},\"processing_ns\":[{},{},{}],\"input_age_ns\":[{},{},{}],\"extra\":{}}}",
+        "{{\"stage\":\"{}\",\"pid\":{},\"messages_in\":{},\"messages_out\":{},\"deadline_misses\":{},\"processing_ns\":[{},{},{}],\"input_age_ns\":[{},{},{}],{},\"extra\":{}}}",
         hb.stage_name().replace('"', "'"),
         hb.pid,
         hb.messages_in,
@@ -31,10 +41,68 @@ pub fn summary_json(stage: &Stage, extra_json: &str) -> String {
         hb.input_age_ns[0],
         hb.input_age_ns[1],
         hb.input_age_ns[2],
-        if extra_json.is_empty() {
-            "null"
-        } else {
-            extra_json
-        },
+        &runtime[1..runtime.len() - 1],
+        with_runtime(extra_json, &runtime, hb.input_age_ns),
     )
+}
+
+/// `{"steps":…,"deadlines":…,"wake_late_ns":[…],"hops":{…}}`.
+fn runtime_json(stage: &Stage) -> String {
+    let (hist, shared, steps, deadlines) = stage.summary_stats();
+    let mut s = format!(
+        "{{\"steps\":{steps},\"deadlines\":{deadlines},\"wake_late_ns\":{},\"hops\":{{",
+        Histograms::percentiles_json(&hist.wake_late)
+    );
+    for (i, (service, h)) in shared.hops.borrow().iter().enumerate() {
+        let _ = write!(
+            s,
+            "{}\"{}\":{}",
+            if i == 0 { "" } else { "," },
+            service.suffix(),
+            Histograms::percentiles_json(h)
+        );
+    }
+    s.push_str("}}");
+    s
+}
+
+/// The stage's `extra` object with `"runtime"` as its first member (a non-object extra is
+/// left as it is).
+fn with_runtime(extra_json: &str, runtime: &str, input_age_ns: [u64; 3]) -> String {
+    let runtime = format!(
+        "\"runtime\":{},\"input_age_ns\":[{},{},{}]}}",
+        &runtime[..runtime.len() - 1],
+        input_age_ns[0],
+        input_age_ns[1],
+        input_age_ns[2]
+    );
+    let extra = extra_json.trim();
+    if extra.is_empty() || extra == "null" {
+        return format!("{{{runtime}}}");
+    }
+    match extra.strip_prefix('{') {
+        Some(rest) if rest.trim_start().starts_with('}') => format!("{{{runtime}}}"),
+        Some(rest) => format!("{{{runtime},{rest}"),
+        None => extra.to_owned(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn runtime_goes_first_into_any_extra_object() {
+        let rt = "{\"steps\":3,\"hops\":{}}";
+        let age = [1, 2, 3];
+        let want = "\"runtime\":{\"steps\":3,\"hops\":{},\"input_age_ns\":[1,2,3]}";
+        assert_eq!(with_runtime("", rt, age), format!("{{{want}}}"));
+        assert_eq!(with_runtime("null", rt, age), format!("{{{want}}}"));
+        assert_eq!(with_runtime("{ }", rt, age), format!("{{{want}}}"));
+        assert_eq!(
+            with_runtime("{\"echoed\":4}", rt, age),
+            format!("{{{want},\"echoed\":4}}")
+        );
+        assert_eq!(with_runtime("[1]", rt, age), "[1]");
+    }
 }
