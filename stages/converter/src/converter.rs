@@ -57,6 +57,10 @@ pub struct Converter {
     agonist_m: Vec<f64>,
     pending: CorrectionSet,
     active: CorrectionSet,
+    /// The reference sent last cycle, m.
+    last_out: Vec<f64>,
+    /// The reference a pause starts from (the last one of the trial before), m.
+    hold_from: Vec<f64>,
     phase: Phase,
     last_started: u32,
     agonist_failures: u64,
@@ -152,6 +156,8 @@ impl Converter {
             agonist_m: vec![0.0; m],
             pending: CorrectionSet::empty(cycles, m, n),
             active: CorrectionSet::empty(cycles, m, n),
+            last_out: vec![0.0; m],
+            hold_from: vec![0.0; m],
             phase: Phase::Waiting {
                 next_trial: 1,
                 elapsed: 0,
@@ -360,27 +366,45 @@ impl Converter {
         self.phase = Phase::Playing { trial, cycle: 0 };
     }
 
-    /// The first pose; after a trial, moving linearly from the motion's last pose to it
-    /// over the pause, so that a motion that does not end where it starts gives the motor
-    /// driver no step (for one that does, this is exactly the first pose).
-    fn write_hold(&self, next_trial: u32, elapsed: u64, out: &mut MuscleRef) {
+    /// The first pose before the first trial. Between trials, a smooth move from the last
+    /// reference sent to the next trial's first reference *with its corrections* (once they
+    /// have arrived), so that neither the end of the motion nor the start of a corrected one
+    /// steps the motor driver: a muscle the antagonist modifier loosens is loosened before
+    /// the motion starts, not at its first cycle.
+    fn write_hold(&mut self, next_trial: u32, elapsed: u64, out: &mut MuscleRef) {
         let m = self.muscles;
-        let first = &self.l_model[..m];
         let o = &mut out.length_ref_m[..m];
-        if next_trial == 1 {
-            o.copy_from_slice(first);
-        } else {
-            let last = &self.l_model[(self.cycles - 1) * m..];
-            let p = self.params.pause_cycles;
-            let f = if elapsed >= p {
-                1.0
-            } else {
-                (elapsed + 1) as f64 / p as f64
-            };
-            for ((o, &a), &b) in o.iter_mut().zip(last).zip(first) {
-                *o = a + f * (b - a);
+        o.copy_from_slice(&self.l_model[..m]);
+        if next_trial > 1 {
+            if elapsed == 0 {
+                self.hold_from.copy_from_slice(&self.last_out);
+            }
+            if self.pending.for_trial == next_trial {
+                let mask = self.masks[0];
+                add_corrections(
+                    &self.pending,
+                    0,
+                    mask,
+                    &self.robot,
+                    &self.theta_hat,
+                    Scratch {
+                        kin_hat: &mut self.kin_hat,
+                        g: &mut self.g,
+                        roles: &mut self.roles,
+                        agonist_m: &mut self.agonist_m,
+                        failures: &mut self.agonist_failures,
+                    },
+                    o,
+                );
+            }
+            let p = self.params.pause_cycles.max(1);
+            let x = ((elapsed + 1) as f64 / p as f64).min(1.0);
+            let f = x * x * (3.0 - 2.0 * x);
+            for (o, &a) in o.iter_mut().zip(&self.hold_from) {
+                *o = a + f * (*o - a);
             }
         }
+        self.last_out.copy_from_slice(o);
         (out.trial, out.cycle, out.antagonist_mask) = (0, 0, 0);
     }
 
@@ -390,37 +414,23 @@ impl Converter {
         let o = &mut out.length_ref_m[..m];
         o.copy_from_slice(&self.l_model[c * m..(c + 1) * m]);
         if self.active.for_trial == trial {
-            for (o, &a) in o
-                .iter_mut()
-                .zip(&self.active.antagonist_m[c * m..(c + 1) * m])
-            {
-                *o += a;
-            }
-            if self.active.agonist_valid {
-                for (i, r) in self.roles.iter_mut().enumerate() {
-                    *r = if mask & (1 << i) != 0 {
-                        Role::Antagonist
-                    } else {
-                        Role::Agonist
-                    };
-                }
-                self.kin_hat.update(&self.robot, &self.theta_hat);
-                self.kin_hat.muscle_jacobian(&self.robot, &mut self.g);
-                match agonist_length_corrections(
-                    &self.g,
-                    &self.active.theta_diff_rad,
-                    &self.roles,
-                    &mut self.agonist_m,
-                ) {
-                    Ok(()) => {
-                        for (o, &d) in o.iter_mut().zip(&self.agonist_m) {
-                            *o += d;
-                        }
-                    }
-                    Err(_) => self.agonist_failures += 1,
-                }
-            }
+            add_corrections(
+                &self.active,
+                c,
+                mask,
+                &self.robot,
+                &self.theta_hat,
+                Scratch {
+                    kin_hat: &mut self.kin_hat,
+                    g: &mut self.g,
+                    roles: &mut self.roles,
+                    agonist_m: &mut self.agonist_m,
+                    failures: &mut self.agonist_failures,
+                },
+                o,
+            );
         }
+        self.last_out.copy_from_slice(o);
         out.trial = trial;
         out.cycle = c as u64;
         out.antagonist_mask = mask;
@@ -437,6 +447,52 @@ impl Converter {
             cycles: self.cycles as u64,
             period_ns: self.params.period_ns,
         }
+    }
+}
+
+/// The buffers the agonist correction is computed in.
+struct Scratch<'a> {
+    kin_hat: &'a mut Kinematics,
+    g: &'a mut DMatrix<f64>,
+    roles: &'a mut [Role],
+    agonist_m: &'a mut [f64],
+    failures: &'a mut u64,
+}
+
+/// Adds `set`'s corrections for cycle `c` to `o`: the antagonist lengths, and the agonist
+/// ones G(theta_hat) theta_diff on the muscles that are agonists at that cycle (`mask`).
+fn add_corrections(
+    set: &CorrectionSet,
+    c: usize,
+    mask: u32,
+    robot: &Robot,
+    theta_hat: &[f64],
+    s: Scratch<'_>,
+    o: &mut [f64],
+) {
+    let m = o.len();
+    for (o, &a) in o.iter_mut().zip(&set.antagonist_m[c * m..(c + 1) * m]) {
+        *o += a;
+    }
+    if !set.agonist_valid {
+        return;
+    }
+    for (i, r) in s.roles.iter_mut().enumerate() {
+        *r = if mask & (1 << i) != 0 {
+            Role::Antagonist
+        } else {
+            Role::Agonist
+        };
+    }
+    s.kin_hat.update(robot, theta_hat);
+    s.kin_hat.muscle_jacobian(robot, s.g);
+    match agonist_length_corrections(s.g, &set.theta_diff_rad, s.roles, s.agonist_m) {
+        Ok(()) => {
+            for (o, &d) in o.iter_mut().zip(s.agonist_m.iter()) {
+                *o += d;
+            }
+        }
+        Err(_) => *s.failures += 1,
     }
 }
 

@@ -77,25 +77,45 @@ fn reference_is_model_lengths_plus_exactly_the_corrections() {
     // The converter copied them: changing the sender's buffer afterwards changes nothing.
     payload.fill(1.0);
 
-    for _ in 0..5 {
+    // The pause moves smoothly (smoothstep over its 5 cycles) from trial 1's last reference
+    // to trial 2's first one with its corrections (theta_hat still the start pose), so the
+    // corrected motion starts without a step.
+    let mut q0 = vec![0.0; n];
+    motion.sample(0.0, &mut q0);
+    let mut kin = Kinematics::new(&robot);
+    let mut g = DMatrix::zeros(m, n);
+    kin.update(&robot, &q0);
+    kin.muscle_jacobian(&robot, &mut g);
+    let start: Vec<f64> = (0..m)
+        .map(|i| {
+            let agonist = if roles[0][i] == Role::Agonist {
+                (0..n).map(|j| g[(i, j)] * theta[j]).sum::<f64>()
+            } else {
+                0.0
+            };
+            l[0][i] + antag[i] + agonist
+        })
+        .collect();
+    for k in 0..5 {
         conv.step(now, None, &mut out);
         now += PERIOD_NS;
         assert_eq!(out.trial, 0);
-        assert_eq!(
-            &out.length_ref_m[..m],
-            &l[0][..],
-            "pause holds the first pose"
-        );
+        let x = (k + 1) as f64 / 5.0;
+        let f = x * x * (3.0 - 2.0 * x);
+        for i in 0..m {
+            let want = l[cycles - 1][i] + f * (start[i] - l[cycles - 1][i]);
+            assert!(
+                (out.length_ref_m[i] - want).abs() <= 1e-12,
+                "pause cycle {k} muscle {i}: {} vs {want}",
+                out.length_ref_m[i]
+            );
+        }
     }
 
     // Trial 2 with a muscle state every cycle: the model lengths plus offsets (so theta_hat
     // leaves q_ref), 30 N everywhere (no muscle slack). The replica estimator sees the same.
-    let mut q0 = vec![0.0; n];
-    motion.sample(0.0, &mut q0);
     let mut est = JointEstimator::new(&robot, EstimatorParams::default());
     let mut theta_hat = q0.clone();
-    let mut kin = Kinematics::new(&robot);
-    let mut g = DMatrix::zeros(m, n);
     let mut agonist_nonzero = 0;
     let mut max_err = 0.0f64;
     for c in 0..cycles {

@@ -69,7 +69,7 @@ fn events_trials_and_pauses_at_the_right_cycles() {
 }
 
 #[test]
-fn pause_after_an_open_motion_moves_linearly_back_to_the_first_pose() {
+fn pause_after_an_open_motion_moves_smoothly_back_to_the_first_pose() {
     let robot = robot();
     let motion = short_motion(&robot, false);
     let l = model_lengths(&robot, &motion);
@@ -85,7 +85,9 @@ fn pause_after_an_open_motion_moves_linearly_back_to_the_first_pose() {
     let (first, last) = (&l[0], &l[cycles - 1]);
     for k in 0..4 {
         let r = &steps[cycles + k].0;
-        let f = (k + 1) as f64 / 4.0;
+        // Smoothstep: no velocity step at either end of the pause.
+        let x = (k + 1) as f64 / 4.0;
+        let f = x * x * (3.0 - 2.0 * x);
         for i in 0..m {
             let want = last[i] + f * (first[i] - last[i]);
             assert!((r.length_ref_m[i] - want).abs() < 1e-15, "pause step {k}");
