@@ -79,8 +79,16 @@ pub struct Ratio {
     pub value: f64,
     /// The target, e.g. "<= 1.3".
     pub target: Option<String>,
+    /// Whether the target is met; `None` without a target or when a side has too few hops
+    /// (or a zero median) to judge by (see `note`).
     pub met: Option<bool>,
+    /// Why a ratio with a target has no verdict.
+    pub note: Option<String>,
 }
+
+/// Fewer one-way hops than this on either side make a median too noisy to judge a target
+/// by (a loaded machine can leave a busy-poll row with a few dozen hops of 4 ms slices).
+pub const MIN_HOPS_FOR_VERDICT: u64 = 1000;
 
 enum Goal {
     AtMost(f64),
@@ -90,15 +98,29 @@ enum Goal {
 fn ratio(
     what: String,
     size: usize,
-    (num_name, num): (String, u64),
-    (den_name, den): (String, u64),
+    (num_name, (num, num_hops)): (String, (u64, u64)),
+    (den_name, (den, den_hops)): (String, (u64, u64)),
     goal: Option<Goal>,
 ) -> Ratio {
     let value = num as f64 / den.max(1) as f64;
-    let (target, met) = match goal {
+    let (target, mut met) = match goal {
         Some(Goal::AtMost(x)) => (Some(format!("<= {x}")), Some(value <= x)),
         Some(Goal::AtLeast(x)) => (Some(format!(">= {x}")), Some(value >= x)),
         None => (None, None),
+    };
+    let hops = num_hops.min(den_hops);
+    let note = if target.is_none() {
+        None
+    } else if num == 0 || den == 0 {
+        met = None;
+        Some("a zero median: no verdict".to_owned())
+    } else if hops < MIN_HOPS_FOR_VERDICT {
+        met = None;
+        Some(format!(
+            "only {hops} hops (< {MIN_HOPS_FOR_VERDICT}): no verdict"
+        ))
+    } else {
+        None
     };
     Ratio {
         what,
@@ -110,14 +132,16 @@ fn ratio(
         value,
         target,
         met,
+        note,
     }
 }
 
-fn p50(results: &[HopResult], kind: Kind, size: usize) -> Option<u64> {
+/// The median one-way latency, ns, and the number of hops it is over.
+fn p50(results: &[HopResult], kind: Kind, size: usize) -> Option<(u64, u64)> {
     results
         .iter()
         .find(|r| r.kind == kind && r.size == size)
-        .map(|r| r.hops.value_at_quantile(0.5))
+        .map(|r| (r.hops.value_at_quantile(0.5), r.hops.len()))
 }
 
 /// The ratios of the targets, on the medians: runtime / raw iceoryx2 in the same mode
@@ -260,10 +284,11 @@ impl TransportReport {
             "ratio", "size B", "value", "target"
         );
         for r in &self.ratios {
-            let verdict = match r.met {
-                Some(true) => " met",
-                Some(false) => " MISSED",
-                None => "",
+            let verdict = match (r.met, &r.note) {
+                (Some(true), _) => " met".to_owned(),
+                (Some(false), _) => " MISSED".to_owned(),
+                (None, Some(note)) => format!(" ({note})"),
+                (None, None) => String::new(),
             };
             let _ = writeln!(
                 t,
@@ -329,7 +354,7 @@ mod tests {
 
     fn result(kind: Kind, size: usize, p50_ns: u64) -> HopResult {
         let mut hops = latency_histogram().unwrap();
-        hops.record_n(p50_ns, 10).unwrap();
+        hops.record_n(p50_ns, 2 * MIN_HOPS_FOR_VERDICT).unwrap();
         HopResult {
             kind,
             size,
@@ -368,5 +393,19 @@ mod tests {
         assert_eq!(flat.met, Some(true));
         // No event-mode results: no event-mode ratios.
         assert!(r.iter().all(|x| !x.numerator.contains("event")));
+    }
+
+    #[test]
+    fn a_row_with_too_few_hops_gets_no_verdict() {
+        let mut few = result(Kind::RuntimePoll, 64, 5_000);
+        few.hops = latency_histogram().unwrap();
+        few.hops.record_n(5_000, 90).unwrap();
+        let r = ratios(&[result(Kind::RawPoll, 64, 1000), few]);
+        let rt = r.iter().find(|x| x.numerator == "rt-poll").unwrap();
+        assert_eq!(rt.met, None, "{rt:?}");
+        assert!(
+            rt.note.as_deref().unwrap().contains("only 90 hops"),
+            "{rt:?}"
+        );
     }
 }
