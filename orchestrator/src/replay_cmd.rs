@@ -131,15 +131,7 @@ pub fn execute(args: &ReplayArgs) -> Result<Value> {
         args.trials.unwrap_or(pipeline.section.trials),
         args.seed.unwrap_or(pipeline.section.seed),
     );
-    let stages: Vec<StagePlan> = plan
-        .stages
-        .iter()
-        .map(|s| StagePlan {
-            name: s.spec.name.clone(),
-            binary: s.spec.binary.clone(),
-            args: s.args.clone(),
-        })
-        .collect();
+    let stages = StagePlan::all_of(&plan);
     let replayed: Vec<Service> = stages[from..]
         .iter()
         .flat_map(|s| outputs_of(&s.binary).iter().copied())

@@ -15,7 +15,7 @@ use crate::supervise::{Plan, Status, Supervisor};
 use anyhow::{Result, anyhow, bail};
 use clap::Args;
 use myoflow_runtime::{
-    Keep, Schedule, Stage, StageConfig, last_signal, leftover_files, list_nodes,
+    Keep, Schedule, Stage, StageConfig, Subscriber, last_signal, leftover_files, list_nodes,
 };
 use myoflow_schema::{MotionEvent, MotionEventKind, Service};
 use serde_json::{Value, json};
@@ -177,20 +177,7 @@ pub fn execute(args: &RunArgs) -> Result<Value> {
                 Status::Failed(why) => bail!("{why}"),
                 Status::Running => Ok(()),
             },
-            |_tick| {
-                monitor.poll()?;
-                if let Some(r) = recorder.as_mut() {
-                    r.poll()?;
-                }
-                let mut seen = Vec::new();
-                while let Some(e) = events.take()? {
-                    if e.kind == MotionEventKind::ENDED {
-                        ended_trials = ended_trials.max(e.trial);
-                    }
-                    seen.push(*e);
-                }
-                Ok(seen)
-            },
+            |_tick| observe(&mut monitor, recorder.as_mut(), &events, &mut ended_trials),
         );
         if let Err(e) = result {
             let why = format!("{e:#}");
@@ -200,15 +187,7 @@ pub fn execute(args: &RunArgs) -> Result<Value> {
     } else {
         let mut all_ended_at = None;
         while let Some(_wake) = me.wait()? {
-            monitor.poll()?;
-            if let Some(r) = recorder.as_mut() {
-                r.poll()?;
-            }
-            while let Some(e) = events.take()? {
-                if e.kind == MotionEventKind::ENDED {
-                    ended_trials = ended_trials.max(e.trial);
-                }
-            }
+            observe(&mut monitor, recorder.as_mut(), &events, &mut ended_trials)?;
             if let Status::Failed(why) = sup.poll()? {
                 eprintln!("run: {why}; stopping the pipeline");
                 failure = Some(why);
@@ -324,15 +303,7 @@ fn in_process(args: &RunArgs) -> Result<Value> {
         trials,
         seed,
     } = prepare(args)?;
-    let stages: Vec<inprocess::StagePlan> = plan
-        .stages
-        .iter()
-        .map(|s| inprocess::StagePlan {
-            name: s.spec.name.clone(),
-            binary: s.spec.binary.clone(),
-            args: s.args.clone(),
-        })
-        .collect();
+    let stages = inprocess::StagePlan::all_of(&plan);
     let r = inprocess::run(&stages, StopRule::new(args.duration, trials))?;
     let sim_s = r.ticks as f64 * TICK_NS as f64 * 1e-9;
     Ok(json!({
@@ -354,6 +325,28 @@ fn in_process(args: &RunArgs) -> Result<Value> {
         "leftover_shm_files": [],
         "failure": Value::Null,
     }))
+}
+
+/// What the supervisor does with the pipeline's traffic between its checks: rates, the
+/// recording, and the motion events (returned; the highest ended trial is kept).
+fn observe(
+    monitor: &mut Monitor,
+    recorder: Option<&mut Recorder>,
+    events: &Subscriber<MotionEvent>,
+    ended_trials: &mut u32,
+) -> Result<Vec<MotionEvent>> {
+    monitor.poll()?;
+    if let Some(r) = recorder {
+        r.poll()?;
+    }
+    let mut seen = Vec::new();
+    while let Some(e) = events.take()? {
+        if e.kind == MotionEventKind::ENDED {
+            *ended_trials = (*ended_trials).max(e.trial);
+        }
+        seen.push(*e);
+    }
+    Ok(seen)
 }
 
 fn signal_name(s: i32) -> String {

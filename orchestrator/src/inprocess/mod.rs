@@ -10,7 +10,7 @@ mod stages;
 use crate::lockstep::{StopRule, TICK_NS};
 use crate::record::RecordedMessage;
 use anyhow::{Context, Result};
-use myoflow_runtime::{LogHash, Schedule as RtSchedule, bytes_of, slice_bytes};
+use myoflow_runtime::{LogHash, Schedule as RtSchedule, bytes_of, sim_deadline, slice_bytes};
 use myoflow_schema::{
     CorrectionsHeader, FrameHeader, MotionEvent, MotorCommand, MuscleRef, MuscleState,
     SensorReading, Service, Targets, WorldState,
@@ -54,22 +54,25 @@ impl Msg {
         }
     }
 
-    /// The wire bytes: header, then a slice's payload (what a recording holds).
-    pub fn bytes(&self) -> Vec<u8> {
-        fn cat(h: &[u8], p: &[u8]) -> Vec<u8> {
-            [h, p].concat()
-        }
+    /// The wire bytes: the message (a slice's user header), and a slice's payload.
+    fn parts(&self) -> (&[u8], &[u8]) {
         match self {
-            Msg::MuscleRef(m) => bytes_of(m).to_vec(),
-            Msg::MotorCommand(m) => bytes_of(m).to_vec(),
-            Msg::SensorReading(m) => bytes_of(m).to_vec(),
-            Msg::MuscleState(m) => bytes_of(m).to_vec(),
-            Msg::WorldState(m) => bytes_of(m).to_vec(),
-            Msg::Targets(m) => bytes_of(m).to_vec(),
-            Msg::MotionEvent(m) => bytes_of(m).to_vec(),
-            Msg::Frame(f) => cat(bytes_of(&f.header), slice_bytes(&f.payload)),
-            Msg::Corrections(c) => cat(bytes_of(&c.header), slice_bytes(&c.payload)),
+            Msg::MuscleRef(m) => (bytes_of(m), &[]),
+            Msg::MotorCommand(m) => (bytes_of(m), &[]),
+            Msg::SensorReading(m) => (bytes_of(m), &[]),
+            Msg::MuscleState(m) => (bytes_of(m), &[]),
+            Msg::WorldState(m) => (bytes_of(m), &[]),
+            Msg::Targets(m) => (bytes_of(m), &[]),
+            Msg::MotionEvent(m) => (bytes_of(m), &[]),
+            Msg::Frame(f) => (bytes_of(&f.header), slice_bytes(&f.payload)),
+            Msg::Corrections(c) => (bytes_of(&c.header), slice_bytes(&c.payload)),
         }
+    }
+
+    /// The wire bytes in one piece (what a recording holds).
+    pub fn bytes(&self) -> Vec<u8> {
+        let (h, p) = self.parts();
+        [h, p].concat()
     }
 
     /// A recorded message back as a bus message (None: not a data service or malformed).
@@ -106,35 +109,19 @@ impl Msg {
         })
     }
 
-    /// The tick stamped in the message's header.
+    /// The tick stamped in the message's header: every schema message starts with its
+    /// `Header`, whose first field is the tick (schema/src/header.rs).
     pub fn tick(&self) -> u64 {
-        use inbox::Stamped;
-        match self {
-            Msg::MuscleRef(m) => m.tick(),
-            Msg::MotorCommand(m) => m.tick(),
-            Msg::SensorReading(m) => m.tick(),
-            Msg::MuscleState(m) => m.tick(),
-            Msg::WorldState(m) => m.tick(),
-            Msg::Targets(m) => m.tick(),
-            Msg::MotionEvent(m) => m.tick(),
-            Msg::Frame(f) => f.tick(),
-            Msg::Corrections(c) => c.tick(),
-        }
+        let (h, _) = self.parts();
+        h.get(..8)
+            .and_then(|b| b.try_into().ok())
+            .map_or(0, u64::from_le_bytes)
     }
 
     /// Folds the message into a stage's log hash exactly as the runtime's publishers do.
     fn mix_into(&self, h: &mut LogHash) {
-        match self {
-            Msg::MuscleRef(m) => h.mix_message(Service::MuscleRef, m),
-            Msg::MotorCommand(m) => h.mix_message(Service::MotorCommand, m),
-            Msg::SensorReading(m) => h.mix_message(Service::SensorReading, m),
-            Msg::MuscleState(m) => h.mix_message(Service::MuscleState, m),
-            Msg::WorldState(m) => h.mix_message(Service::WorldState, m),
-            Msg::Targets(m) => h.mix_message(Service::Targets, m),
-            Msg::MotionEvent(m) => h.mix_message(Service::MotionEvent, m),
-            Msg::Frame(f) => h.mix_slice(Service::StereoFrame, &f.header, &f.payload),
-            Msg::Corrections(c) => h.mix_slice(Service::Corrections, &c.header, &c.payload),
-        }
+        let (header, payload) = self.parts();
+        h.mix_parts(self.service(), header, payload);
     }
 }
 
@@ -156,18 +143,9 @@ impl Schedule {
         }
     }
 
-    /// A deadline was reached at `sim_ns` (each deadline counts once).
+    /// A deadline was reached at `sim_ns` (each deadline counts once), as the runtime decides.
     fn periodic_due(&mut self, sim_ns: u64) -> bool {
-        if self.period_ns == 0 {
-            return false;
-        }
-        let reached = sim_ns / self.period_ns;
-        if reached > self.reached {
-            self.reached = reached;
-            true
-        } else {
-            false
-        }
+        sim_deadline(self.period_ns, &mut self.reached, sim_ns).is_some()
     }
 }
 
@@ -176,6 +154,20 @@ pub struct StagePlan {
     pub name: String,
     pub binary: String,
     pub args: Vec<String>,
+}
+
+impl StagePlan {
+    /// The stages of a supervisor's plan, with the arguments the processes would get.
+    pub fn all_of(plan: &crate::supervise::Plan) -> Vec<StagePlan> {
+        plan.stages
+            .iter()
+            .map(|s| StagePlan {
+                name: s.spec.name.clone(),
+                binary: s.spec.binary.clone(),
+                args: s.args.clone(),
+            })
+            .collect()
+    }
 }
 
 /// What an in-process run reports.

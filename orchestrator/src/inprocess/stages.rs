@@ -12,7 +12,7 @@ use myoflow_fake_hardware::FakeHardware;
 use myoflow_model::{Motion, Robot};
 use myoflow_modifier::Modifier;
 use myoflow_motor_driver::{MotorDriver, MotorDriverParams};
-use myoflow_runtime::{Keep, Qos, Schedule as RtSchedule};
+use myoflow_runtime::{Keep, Qos, Schedule as RtSchedule, zeroed};
 use myoflow_schema::{
     CorrectionsHeader, FrameHeader, Header, MotionEvent, MotorCommand, MuscleRef, MuscleState,
     SensorReading, Service, Targets, WorldState,
@@ -53,13 +53,17 @@ fn schedule(
     Ok(Schedule::new(config.schedule))
 }
 
-/// The services a stage binary publishes (each service has one producer in a pipeline).
-pub fn outputs_of(binary: &str) -> &'static [Service] {
-    let base = std::path::Path::new(binary)
+/// The binary's file name (pipeline files may give a path).
+fn base_name(binary: &str) -> &str {
+    std::path::Path::new(binary)
         .file_name()
         .and_then(|f| f.to_str())
-        .unwrap_or(binary);
-    match base {
+        .unwrap_or(binary)
+}
+
+/// The services a stage binary publishes (each service has one producer in a pipeline).
+pub fn outputs_of(binary: &str) -> &'static [Service] {
+    match base_name(binary) {
         "myoflow-fake-hardware" => &[Service::SensorReading, Service::WorldState],
         "myoflow-camera" => &[Service::StereoFrame],
         "myoflow-triangulation" => &[Service::Targets],
@@ -72,10 +76,7 @@ pub fn outputs_of(binary: &str) -> &'static [Service] {
 
 /// Builds the node for a stage binary, from the arguments the pipeline file gives it.
 pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>> {
-    let base = std::path::Path::new(binary)
-        .file_name()
-        .and_then(|f| f.to_str())
-        .unwrap_or(binary);
+    let base = base_name(binary);
     let ms = |n| RtSchedule::Periodic {
         period: Duration::from_millis(n),
     };
@@ -192,11 +193,6 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
              myoflow-motor-driver)"
         ),
     })
-}
-
-fn zeroed<T: myoflow_runtime::Message>() -> T {
-    // SAFETY: `Message` guarantees that all-zero bytes are a valid value.
-    unsafe { std::mem::MaybeUninit::<T>::zeroed().assume_init() }
 }
 
 struct Hardware {

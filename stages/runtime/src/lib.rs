@@ -73,7 +73,9 @@ pub use ports::{
 pub use qos::{Keep, Qos};
 pub use realtime::RealtimeStatus;
 pub use signals::{last_signal, termination_requested};
-pub use stage::{InputId, Inputs, MAX_INPUTS, Stage, Tick, Wake, file_prefix, iceoryx_config};
+pub use stage::{
+    InputId, Inputs, MAX_INPUTS, Stage, Tick, Wake, file_prefix, iceoryx_config, sim_deadline,
+};
 pub use summary::{SUMMARY_PREFIX, print_summary};
 pub use waker::{StopHandle, monotonic_ns};
-pub use wire::{Element, Message, UserHeader};
+pub use wire::{Element, Message, UserHeader, zeroed};

@@ -519,14 +519,7 @@ impl Stage {
     /// One busy-poll round: the inputs' queues and the deadline from shared memory and the
     /// (vDSO) clock, the epoll only every [`SPINS_PER_EPOLL`] rounds or at a deadline.
     fn spin(&mut self, mono: u64) -> Result<Option<Wake>, Error> {
-        let mut inputs = 0u64;
-        for (i, source) in self.sources.iter().enumerate() {
-            if let Source::Probe(probe) = source
-                && probe.pending()
-            {
-                inputs |= 1 << i;
-            }
-        }
+        let mut inputs = probed_inputs(&self.sources);
         let mut tick = None;
         if self.period_ns > 0 && mono >= self.next_deadline_ns {
             let due = (mono - self.t0_ns) / self.period_ns;
@@ -686,27 +679,17 @@ impl Stage {
             let tick = *tick;
             ls.sim_now_ns = tick.sim_time_ns;
             self.shared.step_tick.set(Some(tick.tick));
-            let mut due = None;
-            if let Some(reached) = tick.sim_time_ns.checked_div(self.period_ns)
-                && reached > self.tick_index
-            {
-                let missed = reached - self.tick_index - 1;
-                self.tick_index = reached;
-                self.deadline_misses += missed;
-                due = Some(Tick {
-                    index: tick.tick,
-                    deadline_ns: reached * self.period_ns,
-                    missed,
-                });
-            }
-            let mut inputs = 0u64;
-            for (i, source) in self.sources.iter().enumerate() {
-                if let Source::Probe(probe) = source
-                    && probe.pending()
-                {
-                    inputs |= 1 << i;
-                }
-            }
+            let due = sim_deadline(self.period_ns, &mut self.tick_index, tick.sim_time_ns).map(
+                |missed| {
+                    self.deadline_misses += missed;
+                    Tick {
+                        index: tick.tick,
+                        deadline_ns: self.tick_index * self.period_ns,
+                        missed,
+                    }
+                },
+            );
+            let inputs = probed_inputs(&self.sources);
             if due.is_some() || inputs != 0 {
                 ls.current = Some(tick);
                 ls.out_at_tick = self.shared.messages_out.get();
@@ -915,6 +898,33 @@ fn make_publisher<T: Message>(
         notifier,
         ctx,
     })
+}
+
+/// The inputs (busy-poll and lockstep probes) that hold samples, as bits.
+fn probed_inputs(sources: &[Source]) -> u64 {
+    let mut inputs = 0u64;
+    for (i, source) in sources.iter().enumerate() {
+        if let Source::Probe(probe) = source
+            && probe.pending()
+        {
+            inputs |= 1 << i;
+        }
+    }
+    inputs
+}
+
+/// Lockstep's periodic schedule on simulated time, the one rule the runtime and the
+/// in-process runner share: with `reached` deadlines (multiples of `period_ns`) counted so
+/// far, is one due at `sim_ns`? Returns how many were skipped (0 normally) and counts them
+/// all as reached; `None` when none is due or the stage is not periodic (`period_ns` 0).
+pub fn sim_deadline(period_ns: u64, reached: &mut u64, sim_ns: u64) -> Option<u64> {
+    let now = sim_ns.checked_div(period_ns)?;
+    if now <= *reached {
+        return None;
+    }
+    let missed = now - *reached - 1;
+    *reached = now;
+    Some(missed)
 }
 
 /// The subscriber's queue depth (deeper in lockstep, see [`Qos::lockstep_buffer_for`]).

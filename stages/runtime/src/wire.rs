@@ -75,8 +75,8 @@ unsafe impl Element for f32 {}
 // SAFETY: plain numbers.
 unsafe impl Element for f64 {}
 
-/// A zeroed value.
-pub(crate) fn zeroed<T: Message>() -> T {
+/// A zeroed message (what a loan starts as).
+pub fn zeroed<T: Message>() -> T {
     // SAFETY: `Message` guarantees that all-zero is a valid value.
     unsafe { core::mem::MaybeUninit::<T>::zeroed().assume_init() }
 }
