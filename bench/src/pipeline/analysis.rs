@@ -132,7 +132,16 @@ pub struct StageTiming {
     pub steps: u64,
     /// Deadlines passed (periodic stages; missed ones included).
     pub deadlines: u64,
+    /// Deadlines missed in the usual sense: the period's step was not complete when the next
+    /// period began (`skipped` + `overruns`).
     pub deadline_misses: u64,
+    /// Deadlines at which no step started before the next one passed (the runtime skips
+    /// them; the heartbeat's `deadline_misses`).
+    pub skipped: u64,
+    /// Steps that started in their period but completed after it ended.
+    pub overruns: u64,
+    /// Wake-ups more than half a period after their deadline (the early warning).
+    pub late_half_period: u64,
     /// Deadlines per second of the run's wall time, Hz (0: not periodic).
     pub rate_hz: f64,
     /// Wake-up minus deadline (periodic stages), ns.
@@ -145,6 +154,11 @@ impl StageTiming {
     /// Missed deadlines as a fraction of the deadlines passed.
     pub fn miss_fraction(&self) -> f64 {
         self.deadline_misses as f64 / self.deadlines.max(1) as f64
+    }
+
+    /// Wake-ups over half a period late as a fraction of the deadlines passed.
+    pub fn late_half_fraction(&self) -> f64 {
+        self.late_half_period as f64 / self.deadlines.max(1) as f64
     }
 }
 
@@ -183,7 +197,11 @@ pub struct Analysis {
 }
 
 /// How the figures are to be read (also in the JSON).
-pub const NOTES: [&str; 4] = [
+pub const NOTES: [&str; 5] = [
+    "missed deadline = the period's step was not complete when the next period began: \
+     skipped (no step started before the next deadline) + overran (started in time, completed \
+     after it); late>T/2 = wake-ups more than half a period after their deadline (an early \
+     warning, not counted as missed)",
     "hop = consumer's CLOCK_MONOTONIC when it takes the sample - the sample's header.publish_ns; \
      it includes waiting for the consumer's next step (periodic consumers: up to one period)",
     "converter, motor driver and fake hardware stamp publish_ns at their wake-up, so their \
@@ -231,6 +249,8 @@ pub fn analyse(report: &Value) -> Result<Analysis, Error> {
         let processing = &s["processing_ns_p50_p99_max"];
         let p = |i: usize| processing[i].as_u64().unwrap_or(0);
         let deadlines = rt["deadlines"].as_u64().unwrap_or(0);
+        let skipped = s["deadline_misses"].as_u64().unwrap_or(0);
+        let overruns = rt["overruns"].as_u64().unwrap_or(0);
         let wake_late = Percentiles::from_json(&rt["wake_late_ns"]).filter(|w| w.count > 0);
         let input_age_ns = rt["input_age_ns"].as_array().and_then(|a| {
             let v: Vec<u64> = a.iter().filter_map(Value::as_u64).collect();
@@ -241,7 +261,10 @@ pub fn analyse(report: &Value) -> Result<Analysis, Error> {
             processing_ns: [p(0), p(1), p(2)],
             steps: rt["steps"].as_u64().unwrap_or(0),
             deadlines,
-            deadline_misses: s["deadline_misses"].as_u64().unwrap_or(0),
+            deadline_misses: skipped + overruns,
+            skipped,
+            overruns,
+            late_half_period: rt["late_half_period"].as_u64().unwrap_or(0),
             rate_hz: if wall_s > 0.0 && wake_late.is_some() {
                 deadlines as f64 / wall_s
             } else {
@@ -370,7 +393,8 @@ mod tests {
                                       "muscle_state": [5_000, 9_000, 9_500, 9_900, 2000]}})),
                 // Converter took no corrections: that hop is missing from the sum.
                 stage("converter", [10_000, 20_000, 30_000], 4,
-                      json!({"steps": 1996, "deadlines": 2000, "wake_late_ns": [50_000, 90_000, 95_000, 99_000, 1996],
+                      json!({"steps": 1996, "deadlines": 2000, "overruns": 2, "late_half_period": 7,
+                             "wake_late_ns": [50_000, 90_000, 95_000, 99_000, 1996],
                              "hops": {"corrections": none, "muscle_state": [500_000, 900_000, 950_000, 990_000, 1996]}})),
                 stage("motor-driver", [30_000, 60_000, 70_000], 1,
                       json!({"steps": 1999, "deadlines": 2000, "wake_late_ns": [40_000, 80_000, 85_000, 89_000, 1999],
@@ -425,7 +449,13 @@ mod tests {
         // 2000 deadlines in 2 s: 1 kHz; the modifier's 100 Hz and the camera are not.
         assert_eq!(a.fast_loop, ["converter", "motor-driver", "fake-hardware"]);
         let conv = a.stages.iter().find(|s| s.stage == "converter").unwrap();
-        assert!((conv.miss_fraction() - 0.002).abs() < 1e-12);
+        // 4 skipped deadlines and 2 steps completed after their period: 6 misses.
+        assert_eq!((conv.skipped, conv.overruns), (4, 2));
+        assert!((conv.miss_fraction() - 0.003).abs() < 1e-12);
+        assert!((conv.late_half_fraction() - 0.0035).abs() < 1e-12);
+        // A summary without the overrun count (older stage binaries): the skipped ones only.
+        let md = a.stages.iter().find(|s| s.stage == "motor-driver").unwrap();
+        assert_eq!((md.deadline_misses, md.overruns), (1, 0));
         assert_eq!(conv.wake_late.unwrap().p99_ns, 90_000);
         let tri = a
             .stages

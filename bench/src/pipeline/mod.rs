@@ -43,6 +43,10 @@ pub struct PipelineReport {
     /// "steal"; empty where not reported): a stolen vCPU stalls whatever runs on it, real-time
     /// priority or not, so deadline misses cannot go below what it causes.
     pub steal_ms_per_cpu: Vec<f64>,
+    /// Device interrupts (the numbered lines of /proc/interrupts: disk, network, ...) each CPU
+    /// took during the run: their handlers and soft interrupts run before any task, real-time
+    /// or not, on that CPU.
+    pub device_irqs_per_cpu: Vec<u64>,
     /// The bare 1 kHz loop beside the pipeline, if asked for: the machine's own floor.
     pub reference_loop: Option<reference::ReferenceLoop>,
     /// `myoflow run`'s failure, if it reported one (the figures are still those it printed).
@@ -95,6 +99,7 @@ pub fn run_pipeline(settings: &RunSettings) -> Result<(Value, bool), Error> {
 pub fn measure(settings: &RunSettings) -> Result<PipelineReport, Error> {
     let load_before = report::load_average();
     let steal_before = steal_ticks();
+    let irqs_before = device_irqs();
     let reference = settings
         .reference_cpu
         .map(|cpu| reference::start(cpu, REFERENCE_PRIORITY))
@@ -103,6 +108,7 @@ pub fn measure(settings: &RunSettings) -> Result<PipelineReport, Error> {
     let reference_loop = reference.map(reference::Running::finish).transpose()?;
     let (run, ok) = run?;
     let steal_after = steal_ticks();
+    let irqs_after = device_irqs();
     if run["clock"].as_str() == Some("lockstep") {
         return Err(Error::Usage(format!(
             "{}: a lockstep pipeline: latencies need the real-time clock",
@@ -119,6 +125,15 @@ pub fn measure(settings: &RunSettings) -> Result<PipelineReport, Error> {
         load_after: report::load_average(),
         cpus_available: crate::transport::available_cpus(),
         steal_ms_per_cpu: steal_ms(&steal_before, &steal_after),
+        device_irqs_per_cpu: if irqs_before.len() == irqs_after.len() {
+            irqs_after
+                .iter()
+                .zip(&irqs_before)
+                .map(|(a, b)| a.saturating_sub(*b))
+                .collect()
+        } else {
+            Vec::new()
+        },
         reference_loop,
         failure,
         leftover_shm_files: run["leftover_shm_files"].as_array().map_or(0, Vec::len),
@@ -137,6 +152,34 @@ fn parse_steal(stat: &str) -> Vec<u64> {
         .filter(|l| l.starts_with("cpu") && !l.starts_with("cpu "))
         .filter_map(|l| l.split_whitespace().nth(8)?.parse().ok())
         .collect()
+}
+
+/// Per CPU, the device interrupts so far (empty where /proc/interrupts is not readable).
+fn device_irqs() -> Vec<u64> {
+    let text = std::fs::read_to_string("/proc/interrupts").unwrap_or_default();
+    parse_device_irqs(&text)
+}
+
+/// Sums the per-CPU columns of the lines whose label is an IRQ number (the named lines, LOC,
+/// RES, CAL, ..., are the kernel's own: timer ticks and inter-processor calls).
+fn parse_device_irqs(text: &str) -> Vec<u64> {
+    let mut lines = text.lines();
+    let cpus = lines.next().map_or(0, |h| h.split_whitespace().count());
+    let mut sums = vec![0u64; cpus];
+    for line in lines {
+        let mut fields = line.split_whitespace();
+        let Some(label) = fields.next() else { continue };
+        let Some(number) = label.strip_suffix(':') else {
+            continue;
+        };
+        if number.parse::<u32>().is_err() {
+            continue;
+        }
+        for (sum, count) in sums.iter_mut().zip(fields) {
+            *sum += count.parse::<u64>().unwrap_or(0);
+        }
+    }
+    sums
 }
 
 fn steal_ms(before: &[u64], after: &[u64]) -> Vec<f64> {
@@ -178,5 +221,17 @@ mod tests {
                     cpu1 5 0 3 50 0 0 1 5 0 0\nintr 12\n";
         assert_eq!(parse_steal(stat), [4, 5]);
         assert!(steal_ms(&[1], &[1, 2]).is_empty());
+    }
+
+    #[test]
+    fn device_irqs_sum_the_numbered_lines_per_cpu() {
+        let text = "           CPU0       CPU1
+                    24:          1          0  IO-APIC   5-edge      ACPI:Ged
+                    36:          0       1093  PCI-MSIX-0000:00:02.0   1-edge      virtio1-req.0
+                    42:          5         39  PCI-MSIX-0000:00:04.0   2-edge      virtio3-tx
+                    LOC:    4637912    6061777   Local timer interrupts
+                    ERR:          0
+";
+        assert_eq!(parse_device_irqs(text), [6, 1132]);
     }
 }

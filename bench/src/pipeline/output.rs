@@ -81,11 +81,12 @@ impl PipelineReport {
         }
         let _ = writeln!(
             t,
-            "\nstage step processing (us), wake-up lateness = jitter (us), deadline misses"
+            "\nstage step processing (us), wake-up lateness = jitter (us), deadline misses \
+             (missed = the step was not complete when the next period began: skipped + overran)"
         );
         let _ = writeln!(
             t,
-            "{:<14} {:>8} {:>8} {:>8} {:>8} {:>7} {:>8} {:>8} {:>9} {:>8} {:>6} {:>9}",
+            "{:<14} {:>8} {:>8} {:>8} {:>8} {:>7} {:>8} {:>8} {:>9} {:>8} {:>6} {:>9} {:>9} {:>9}",
             "stage",
             "p50",
             "p99",
@@ -97,7 +98,9 @@ impl PipelineReport {
             "late p99.9",
             "late max",
             "missed",
-            "missed %"
+            "skip+over",
+            "missed %",
+            "late>T/2"
         );
         for s in &a.stages {
             let late = |f: fn(&super::analysis::Percentiles) -> u64| {
@@ -106,7 +109,7 @@ impl PipelineReport {
             let periodic = s.wake_late.is_some();
             let _ = writeln!(
                 t,
-                "{:<14} {:>8} {:>8} {:>8} {:>8} {:>7} {:>8} {:>8} {:>9} {:>8} {:>6} {:>9}",
+                "{:<14} {:>8} {:>8} {:>8} {:>8} {:>7} {:>8} {:>8} {:>9} {:>8} {:>6} {:>9} {:>9} {:>9}",
                 s.stage,
                 us(s.processing_ns[0]),
                 us(s.processing_ns[1]),
@@ -122,8 +125,14 @@ impl PipelineReport {
                 late(|w| w.p999_ns),
                 late(|w| w.max_ns),
                 s.deadline_misses,
+                format!("{}+{}", s.skipped, s.overruns),
                 if periodic {
                     percent(s.miss_fraction())
+                } else {
+                    "-".into()
+                },
+                if periodic {
+                    percent(s.late_half_fraction())
                 } else {
                     "-".into()
                 }
@@ -171,14 +180,16 @@ impl PipelineReport {
         if let Some(r) = &self.reference_loop {
             let _ = writeln!(
                 t,
-                "reference: a bare 1 kHz loop on CPU {} ({}) beside it missed {} ({} of {}), \
-                 lateness p50 {} us, p99 {} us, p99.9 {} us, max {} us: the machine's floor",
+                "reference: a bare 1 kHz loop on CPU {} ({}) beside it missed {} ({} of {}; \
+                 late>T/2 {}), lateness p50 {} us, p99 {} us, p99.9 {} us, max {} us: the \
+                 machine's floor",
                 r.cpu,
                 r.fifo_priority
                     .map_or("normal scheduling".into(), |p| format!("SCHED_FIFO {p}")),
                 percent(r.miss_fraction()),
                 r.deadline_misses,
                 r.deadlines,
+                percent(r.late_half_fraction()),
                 us(r.wake_late.p50_ns),
                 us(r.wake_late.p99_ns),
                 us(r.wake_late.p999_ns),
@@ -207,6 +218,18 @@ impl PipelineReport {
             let _ = writeln!(
                 t,
                 "CPU time stolen by the hypervisor during the run, ms per CPU: {}",
+                per_cpu.join(", ")
+            );
+        }
+        if !self.device_irqs_per_cpu.is_empty() {
+            let per_cpu: Vec<String> = self
+                .device_irqs_per_cpu
+                .iter()
+                .map(u64::to_string)
+                .collect();
+            let _ = writeln!(
+                t,
+                "device interrupts during the run, per CPU: {}",
                 per_cpu.join(", ")
             );
         }

@@ -25,7 +25,12 @@ pub struct ReferenceLoop {
     /// scheduling).
     pub fifo_priority: Option<i32>,
     pub deadlines: u64,
+    /// Deadlines passed without a wake-up before the next one (the loop does no work, so a
+    /// wake-up in its period is a completed step: the stages' `deadline_misses` in the same
+    /// sense).
     pub deadline_misses: u64,
+    /// Wake-ups more than half a period after their deadline.
+    pub late_half_period: u64,
     /// Wake-up minus the oldest deadline due, ns.
     pub wake_late: Percentiles,
 }
@@ -33,6 +38,11 @@ pub struct ReferenceLoop {
 impl ReferenceLoop {
     pub fn miss_fraction(&self) -> f64 {
         self.deadline_misses as f64 / self.deadlines.max(1) as f64
+    }
+
+    /// Wake-ups over half a period late as a fraction of the deadlines.
+    pub fn late_half_fraction(&self) -> f64 {
+        self.late_half_period as f64 / self.deadlines.max(1) as f64
     }
 }
 
@@ -86,7 +96,7 @@ pub fn start(cpu: usize, priority: i32) -> Result<Running, Error> {
             };
             // SAFETY: pid 0 = this thread; valid param pointer.
             let fifo = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0;
-            let (mut deadlines, mut misses) = (0u64, 0u64);
+            let (mut deadlines, mut misses, mut late_half) = (0u64, 0u64, 0u64);
             let record_from = now_ns() + WARMUP_NS;
             let mut next = now_ns() + PERIOD_NS;
             while !flag.load(Ordering::Relaxed) {
@@ -101,6 +111,7 @@ pub fn start(cpu: usize, priority: i32) -> Result<Running, Error> {
                     late.saturating_record(lateness);
                     deadlines += expirations;
                     misses += expirations - 1;
+                    late_half += u64::from(2 * lateness > PERIOD_NS);
                 }
                 next += expirations * PERIOD_NS;
             }
@@ -110,6 +121,7 @@ pub fn start(cpu: usize, priority: i32) -> Result<Running, Error> {
                 fifo_priority: fifo.then_some(priority),
                 deadlines,
                 deadline_misses: misses,
+                late_half_period: late_half,
                 wake_late: Percentiles {
                     p50_ns: q(0.5),
                     p99_ns: q(0.99),

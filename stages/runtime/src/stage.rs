@@ -7,7 +7,7 @@ use crate::ports::{
 };
 use crate::qos::{Keep, Qos};
 use crate::realtime::{self, RealtimeStatus};
-use crate::stats::{Histograms, Shared};
+use crate::stats::{Histograms, Lateness, Shared};
 use crate::waker::{
     StopHandle, TOKEN_LOCKSTEP, TOKEN_SIGNAL, TOKEN_STOP, TOKEN_TIMER, Waker, monotonic_ns,
 };
@@ -128,6 +128,9 @@ enum Source {
 struct StepStart {
     mono_ns: u64,
     now_ns: u64,
+    /// Real-time periodic tick: when the step must be complete (its deadline + one period),
+    /// CLOCK_MONOTONIC ns; None for input wake-ups and in lockstep.
+    complete_by_ns: Option<u64>,
 }
 
 struct Lockstep {
@@ -167,6 +170,8 @@ pub struct Stage {
     steps: u64,
     tick_index: u64,
     deadline_misses: u64,
+    /// Overruns and late wake-ups (real-time periodic; see [`Lateness`]).
+    lateness: Lateness,
     t0_ns: u64,
     period_ns: u64,
     /// Busy-poll periodic mode: the next deadline, ns on CLOCK_MONOTONIC (compared with the
@@ -205,7 +210,11 @@ impl Stage {
         };
         let names = names_of(&config.namespace)?;
         let stage: Rc<str> = Rc::from(config.name.as_str());
-        let realtime = realtime::apply(&config.name, config.cpu, config.priority);
+        // Pinned now, SCHED_FIFO only when the loop starts (`start`): what a stage does before
+        // its loop (the fake hardware settles its plant for ~0.1 s) must not run at real-time
+        // priority, where it starved the other 1 kHz stages on the same CPU (a 120 ms stall,
+        // ~120 skipped deadlines each, measured on the development VM).
+        let realtime = realtime::apply(&config.name, config.cpu, None);
 
         let iox_config = iceoryx_config(&config.namespace)?;
         let node_name = NodeName::new(&format!("myoflow/{}/{}", config.namespace, config.name))
@@ -301,6 +310,7 @@ impl Stage {
             steps: 0,
             tick_index: 0,
             deadline_misses: 0,
+            lateness: Lateness::default(),
             t0_ns: 0,
             period_ns,
             next_deadline_ns: 0,
@@ -596,6 +606,11 @@ impl Stage {
     fn start(&mut self) -> Result<(), Error> {
         self.started = true;
         self.health = StageHealth::RUNNING;
+        if self.config.priority.is_some() {
+            let fifo = realtime::apply(&self.config.name, None, self.config.priority);
+            self.realtime.fifo_priority = fifo.fifo_priority;
+            self.realtime.problems.extend(fifo.problems);
+        }
         let now = monotonic_ns();
         if let Some(ls) = &self.lockstep {
             // Tick 0 = ready: every port of this stage exists, so nothing published from
@@ -621,20 +636,25 @@ impl Stage {
 
     fn begin(&mut self, wake: Wake) -> Wake {
         self.steps += 1;
+        let mut complete_by_ns = None;
         // Against the oldest deadline this wake-up serves: a stall shows its whole length
         // (a missed deadline as lateness past the period), not its remainder.
         if self.lockstep.is_none()
             && let Some(tick) = wake.tick
         {
             let first_due = tick.deadline_ns - tick.missed * self.period_ns;
-            self.hist
-                .wake_late
-                .saturating_record(wake.now_ns.saturating_sub(first_due));
+            let late = wake.now_ns.saturating_sub(first_due);
+            self.hist.wake_late.saturating_record(late);
+            if 2 * late > self.period_ns {
+                self.lateness.late_half += 1;
+            }
+            complete_by_ns = Some(tick.deadline_ns + self.period_ns);
         }
         self.shared.newest_origin_ns.set(0);
         self.step = Some(StepStart {
             mono_ns: monotonic_ns(),
             now_ns: wake.now_ns,
+            complete_by_ns,
         });
         wake
     }
@@ -643,8 +663,13 @@ impl Stage {
         let Some(step) = self.step.take() else {
             return Ok(());
         };
-        let elapsed = monotonic_ns().saturating_sub(step.mono_ns);
-        self.hist.processing.saturating_record(elapsed);
+        let end_ns = monotonic_ns();
+        self.hist
+            .processing
+            .saturating_record(end_ns.saturating_sub(step.mono_ns));
+        if step.complete_by_ns.is_some_and(|by| end_ns > by) {
+            self.lateness.overran += 1;
+        }
         let origin = self.shared.newest_origin_ns.get();
         if origin != 0 {
             self.hist
@@ -804,14 +829,28 @@ impl Stage {
     }
 
     /// What the summary line reports beyond the heartbeat: the histograms, the per-service
-    /// hop latencies, steps run and deadlines passed (periodic, real time).
-    pub(crate) fn summary_stats(&self) -> (&Histograms, &Shared, u64, u64) {
-        (&self.hist, &self.shared, self.steps, self.tick_index)
+    /// hop latencies, steps run, deadlines passed and the lateness counts (periodic, real
+    /// time).
+    pub(crate) fn summary_stats(&self) -> (&Histograms, &Shared, u64, u64, Lateness) {
+        (
+            &self.hist,
+            &self.shared,
+            self.steps,
+            self.tick_index,
+            self.lateness,
+        )
     }
 
-    /// Deadlines missed since start (periodic mode).
+    /// Deadlines skipped since start (periodic mode): no step started for them before the
+    /// next deadline passed. With [`Stage::overruns`], the deadlines missed.
     pub fn deadline_misses(&self) -> u64 {
         self.deadline_misses
+    }
+
+    /// Real-time periodic steps that started in their period but completed after it ended
+    /// (after the next deadline); lockstep: 0.
+    pub fn overruns(&self) -> u64 {
+        self.lateness.overran
     }
 }
 

@@ -75,6 +75,26 @@ fn latency_histogram() -> Result<Histogram<u64>, hdrhistogram::CreationError> {
     Histogram::<u64>::new_with_bounds(1, HIGHEST_NS, SIGFIG)
 }
 
+/// Real-time periodic stages: how late the steps were, beside `deadline_misses`.
+///
+/// What counts as a missed deadline. Each period's step is released at its deadline
+/// `t0 + k * period` and must be complete when the next period begins (`+ period`), the usual
+/// meaning for a control loop: a command computed later than that is a cycle late. A deadline
+/// is therefore missed when
+/// * no step started for it before the next deadline passed (the runtime skips it rather than
+///   run it late: `Stage::deadline_misses`, the heartbeat's `deadline_misses`), or
+/// * its step started in time but finished after the next deadline (`overran` here).
+///
+/// The two never count one deadline twice. `late_half` is the early warning: wake-ups more
+/// than half a period after the (oldest) deadline they serve, skipped ones included.
+#[derive(Debug, Default, Clone, Copy)]
+pub(crate) struct Lateness {
+    /// Steps that started within their period but completed after it ended.
+    pub(crate) overran: u64,
+    /// Wake-ups later than half a period after the oldest deadline they serve.
+    pub(crate) late_half: u64,
+}
+
 /// Processing-time, input-age and wake-lateness histograms, allocated once.
 pub(crate) struct Histograms {
     pub(crate) processing: Histogram<u64>,

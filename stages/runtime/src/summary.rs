@@ -20,7 +20,10 @@ pub fn print_summary(stage: &Stage, extra_json: &str) {
 /// The summary object itself (without the prefix).
 ///
 /// Beyond the heartbeat's counters it carries `steps`, `deadlines` (periodic: deadlines
-/// passed, missed ones included), `wake_late_ns` (periodic, real time: wake-up minus deadline)
+/// passed, missed ones included), `overruns` (periodic, real time: steps completed after
+/// their period ended; with `deadline_misses`, the skipped deadlines, the deadlines missed),
+/// `late_half_period` (wake-ups over half a period late), `wake_late_ns` (periodic, real
+/// time: wake-up minus deadline)
 /// and `hops` (real time: per input service suffix, take time minus the sample's
 /// `publish_ns`), the arrays being `[p50, p99, p99.9, max, count]` in ns. The supervisor
 /// keeps only `extra` of the stage's own fields, so the same object is also put first into
@@ -46,11 +49,14 @@ pub fn summary_json(stage: &Stage, extra_json: &str) -> String {
     )
 }
 
-/// `{"steps":…,"deadlines":…,"wake_late_ns":[…],"hops":{…}}`.
+/// `{"steps":…,"deadlines":…,"overruns":…,"late_half_period":…,"wake_late_ns":[…],"hops":{…}}`.
 fn runtime_json(stage: &Stage) -> String {
-    let (hist, shared, steps, deadlines) = stage.summary_stats();
+    let (hist, shared, steps, deadlines, late) = stage.summary_stats();
     let mut s = format!(
-        "{{\"steps\":{steps},\"deadlines\":{deadlines},\"wake_late_ns\":{},\"hops\":{{",
+        "{{\"steps\":{steps},\"deadlines\":{deadlines},\"overruns\":{},\
+         \"late_half_period\":{},\"wake_late_ns\":{},\"hops\":{{",
+        late.overran,
+        late.late_half,
         Histograms::percentiles_json(&hist.wake_late)
     );
     for (i, (service, h)) in shared.hops.borrow().iter().enumerate() {
@@ -90,6 +96,49 @@ fn with_runtime(extra_json: &str, runtime: &str, input_age_ns: [u64; 3]) -> Stri
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::{Schedule, StageConfig};
+    use std::time::Duration;
+
+    #[test]
+    fn a_step_past_the_next_deadline_is_an_overrun_and_its_successor_a_late_wake() {
+        let ns = format!("rt-overrun-{}", std::process::id());
+        let period = Duration::from_millis(1);
+        let mut stage = Stage::new(StageConfig::new(
+            &ns,
+            "clock",
+            Schedule::Periodic { period },
+        ))
+        .unwrap();
+        let tick = stage
+            .wait()
+            .unwrap()
+            .unwrap()
+            .tick
+            .expect("a periodic tick");
+        let before = stage.overruns();
+        // Three periods inside one step: it completes two deadlines after its period ended
+        // however late it started, so it overran, and the next wake-up is over half a period
+        // behind the oldest deadline it serves (the one it skipped).
+        std::thread::sleep(3 * period);
+        let next = stage
+            .wait()
+            .unwrap()
+            .unwrap()
+            .tick
+            .expect("a periodic tick");
+        assert!(
+            next.index > tick.index + 1,
+            "deadlines passed during the step"
+        );
+        assert_eq!(stage.overruns(), before + 1);
+        let json = runtime_json(&stage);
+        assert!(
+            json.contains(&format!("\"overruns\":{},", before + 1)),
+            "{json}"
+        );
+        assert!(!json.contains("\"late_half_period\":0,"), "{json}");
+        assert!(stage.deadline_misses() >= next.missed);
+    }
 
     #[test]
     fn runtime_goes_first_into_any_extra_object() {
