@@ -146,8 +146,6 @@ fn default_errors_move_non_base_via_points_by_2_to_8_mm() {
         }
     }
     assert!(moved > 40, "only {moved} via points moved");
-    assert!(errors.wire_offsets_m.iter().all(|w| w.abs() <= 0.015));
-    assert!(errors.wire_offsets_m.iter().any(|w| w.abs() > 0.0075));
     // The same seed draws the same robot, another seed another one.
     assert_eq!(PathErrors::draw(&model, &cfg), errors);
     let other = PathErrors::draw(&model, &PathErrorConfig { seed: 1, ..cfg });
@@ -157,6 +155,71 @@ fn default_errors_move_non_base_via_points_by_2_to_8_mm() {
     truth.length_errors(&model, &hold_pose(&model), &mut e);
     let max = e.iter().fold(0.0f64, |a, v| a.max(v.abs()));
     assert!(max > 0.003 && max < 0.025, "largest length error {max} m");
+}
+
+/// The wires are zeroed in the calibration pose (the model's q = 0) that the arm held only
+/// to within the pose error: there the true paths read the model's lengths exactly
+/// (residual zero errors aside), so the via-point errors cancel at that pose and show away
+/// from it.
+#[test]
+fn wires_are_zeroed_in_a_calibration_pose_held_within_its_error() {
+    let model = shipped();
+    let cfg = PathErrorConfig::default();
+    let errors = PathErrors::draw(&model, &cfg);
+    let d = &errors.calibration_pose_error_rad;
+    assert_eq!(d.len(), model.dof());
+    assert!(
+        d.iter()
+            .all(|x| x.abs() <= cfg.calibration_pose_error_max_rad)
+    );
+    assert!(
+        d.iter()
+            .any(|x| x.abs() > 0.5 * cfg.calibration_pose_error_max_rad)
+    );
+    let q_cal: Vec<f64> = model.joints.iter().map(|j| j.clamp(0.0)).collect();
+    let held: Vec<f64> = model
+        .joints
+        .iter()
+        .zip(q_cal.iter().zip(d))
+        .map(|(j, (q, e))| j.clamp(q + e))
+        .collect();
+    // Without the residual: true path + offset in the held pose = model length at q_cal.
+    let exact = PathErrorConfig {
+        wire_offset_max_m: 0.0,
+        ..cfg
+    };
+    let no_residual = PathErrors::draw(&model, &exact);
+    assert_eq!(no_residual.via_point_offsets_m, errors.via_point_offsets_m);
+    let truth = TrueRobot::new(&model, no_residual.clone()).unwrap();
+    let (mut kt, mut km) = (Kinematics::new(truth.robot()), Kinematics::new(&model));
+    kt.update(truth.robot(), &held);
+    km.update(&model, &q_cal);
+    for i in 0..model.muscle_count() {
+        let l_true = kt.muscle_length(truth.robot(), i) + no_residual.wire_offsets_m[i];
+        assert!(
+            (l_true - km.muscle_length(&model, i)).abs() < 1e-12,
+            "muscle {i}"
+        );
+    }
+    // The residual is each wire's own, within its bound.
+    for (a, b) in errors
+        .wire_offsets_m
+        .iter()
+        .zip(&no_residual.wire_offsets_m)
+    {
+        assert!((a - b).abs() <= cfg.wire_offset_max_m + 1e-15);
+    }
+    // A calibration held exactly: no length error at q_cal, via-point errors elsewhere.
+    let held_exactly = PathErrorConfig {
+        calibration_pose_error_max_rad: 0.0,
+        ..exact
+    };
+    let truth = TrueRobot::from_config(&model, &held_exactly).unwrap();
+    let mut e = vec![0.0; model.muscle_count()];
+    truth.length_errors(&model, &q_cal, &mut e);
+    assert!(e.iter().all(|x| x.abs() < 1e-12), "{e:?}");
+    truth.length_errors(&model, &hold_pose(&model), &mut e);
+    assert!(e.iter().any(|x| x.abs() > 1e-3), "{e:?}");
 }
 
 // ---------------------------------------------------------------- dynamics

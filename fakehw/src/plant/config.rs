@@ -42,7 +42,7 @@ impl Default for PlantConfig {
     }
 }
 
-/// How the true robot's tendon paths differ from the model's.
+/// How the true robot's tendon paths and wire zeros differ from the model's.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PathErrorConfig {
@@ -53,28 +53,39 @@ pub struct PathErrorConfig {
     pub via_point_min_m: f64,
     /// Largest displacement of a via point not on the base link, m.
     pub via_point_max_m: f64,
-    /// Each muscle's wire length offset (true minus model) is uniform in +-this, m.
+    /// Each joint's error in the pose the wire lengths were zeroed at, uniform in
+    /// +-this, rad (see [`super::PathErrors`]).
+    pub calibration_pose_error_max_rad: f64,
+    /// Each muscle's own zero error left after the calibration (encoder, wire seated on
+    /// the pulley), uniform in +-this, m.
     pub wire_offset_max_m: f64,
 }
 
 impl Default for PathErrorConfig {
     fn default() -> Self {
         // The shipped robot must be one on which the forehand planned on the model misses
-        // (issue 3, the paper's swing 1), yet near enough to be corrected from the cameras.
-        // With the stiff arm of the shipped description a perfect model passes within
-        // ~0.07 m, and a miss needs the face ~0.25 m off in its own plane (the face is
-        // 0.28 x 0.22 m), so the errors must be large and point the right way: wire
-        // offsets of +-15 mm (each wire's zero — encoder, wire on the pulley, the elastic
-        // unit's rest length — is known to a centimetre or two) on top of DOMAIN.md's
-        // 2-8 mm via points, and seed 6, one of the few among seeds 1-30 whose robot misses
-        // (by 0.14 m; the face is 0.22 m from the shuttle at the planned hit and the marker
-        // in both cameras' view within +-0.1 s of it: fakehw/tests/swing.rs). In a scan
-        // with +-10 mm none of seeds 1-40 missed by more than 0.1 m.
+        // (issue 3, the paper's swing 1), yet near enough to be corrected from the cameras,
+        // and whose antagonists pull hard in the dynamic motion (experiment 1).
+        // - Via points 2-8 mm off (DOMAIN.md): the moment arms are wrong, so antagonists
+        //   are stretched more or less than the model says as the joints move.
+        // - The wires were zeroed in a calibration pose that the arm held only to within
+        //   +-0.2 rad (11 deg) per joint, a tendon-driven arm having no joint sensors to
+        //   check it: every wire across a joint then carries the same joint-angle error,
+        //   which moves the arm without tensing it. Calibrating also cancels the via-point
+        //   errors at that pose, so the rest of the internal force grows with the motion.
+        // - A residual +-8 mm per wire: the encoder's and the elastic unit's zero, the wire
+        //   seated on its pulley, creep since the calibration.
+        // The seed is the robot's identity. With these sizes few robots miss: most passes
+        // still cross the 0.28 x 0.22 m face somewhere along the swing. Seed 14 is the
+        // first of seeds 1-40 whose forehand misses by more than the face's half width
+        // (0.12 m; `cargo run --release -p myoflow-fakehw --example identity_scan -- 1 40`);
+        // fakehw/tests/swing.rs checks what it must show.
         Self {
-            seed: 6,
+            seed: 14,
             via_point_min_m: 0.002,
             via_point_max_m: 0.008,
-            wire_offset_max_m: 0.015,
+            calibration_pose_error_max_rad: 0.2,
+            wire_offset_max_m: 0.008,
         }
     }
 }
@@ -86,6 +97,7 @@ impl PathErrorConfig {
             seed: 0,
             via_point_min_m: 0.0,
             via_point_max_m: 0.0,
+            calibration_pose_error_max_rad: 0.0,
             wire_offset_max_m: 0.0,
         }
     }
@@ -260,6 +272,11 @@ impl PlantConfig {
             ));
         }
         finite_at_least("plant.errors.wire_offset_max_m", e.wire_offset_max_m, 0.0)?;
+        finite_at_least(
+            "plant.errors.calibration_pose_error_max_rad",
+            e.calibration_pose_error_max_rad,
+            0.0,
+        )?;
         let el = &self.elastic;
         finite_positive("plant.elastic.k1_n_per_m", el.k1_n_per_m)?;
         finite_at_least("plant.elastic.k2_n_per_m2", el.k2_n_per_m2, 0.0)?;

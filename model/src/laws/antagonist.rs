@@ -8,12 +8,20 @@
 //! trial-to-trial learning once the antagonist tension is down.
 //!
 //! Convergence and the default C: raising an antagonist's reference by `dl` lowers its
-//! tension by about `k_eff dl`, with `k_eff` the Eq. (2) spring in series with the muscle's
-//! elastic unit. Repeating a motion then shrinks the excess tension by `1 - C k_eff` per
-//! trial; it converges without overshoot for `0 < C k_eff < 1`. The default
-//! C = 5e-5 m/N (0.05 mm/N) gives `C k_eff` = 0.25-0.5 for `k_eff` = 5-10 N/mm, so a
-//! 20 N excess is cut to 10-15 N in one trial and the update cannot ring even on the
-//! stiffest muscle. Raise C per robot when its `k_eff` is known to be lower.
+//! tension by about `k_eff dl`. `k_eff` is the Eq. (2) spring k in series with the
+//! muscle's elastic unit (17 N/mm on the shipped robot, k = 18 N/mm) when the joint is held
+//! (a braced joint), and about half of that when the loosened muscle's agonist moves the
+//! joint towards it as it gives (a free antagonistic pair: both springs share the
+//! change). Repeating a motion then shrinks the excess tension by `1 - C k_eff` per trial;
+//! it converges without overshoot for `0 < C k_eff < 1` and without ringing for
+//! `C k_eff < 2`, and since corrections only ever lengthen and Eq. (2) never goes below
+//! T_offset, an overshoot ends as a slack muscle, not an oscillation. The default
+//! C = 6e-5 m/N (0.06 mm/N) gives `C k_eff` = 0.5 on a free pair and 1.0 on a held joint:
+//! the most one trial can take off the pairs that move, while a held muscle lands at its
+//! offset tension. Measured on the shipped fake arm (experiment 1): 5e-5 cut the peak by
+//! 50 %, 6e-5 by 52 %, 7.5e-5 by 52 % and 1e-4 by 40 % (it overshoots), while the hand's
+//! tracking error grew +5 %, +8 %, +16 % and +29 %: loosened antagonists hold the arm less
+//! stiffly.
 //!
 //! Smoothing: a centred moving average over W cycles (W odd). At the ends of the motion the
 //! window is truncated to the samples that exist (cycle 0 averages cycles 0..=W/2): this
@@ -24,6 +32,15 @@
 //! the next motion as it is (it is zero where no muscle was an antagonist above
 //! threshold, apart from the W/2-cycle tails the filter spreads), not re-gated by role,
 //! which would reintroduce the steps.
+//!
+//! Held edges: a centred average of a correction that stops at a role change is half of it
+//! at the change, and it ramps the reference back in over the last W/2 cycles of the phase,
+//! while the muscle is still being stretched: on the fake arm that pulled the wire in by
+//! ~5 mm in 50 ms and made the antagonist's highest tension of the corrected motion right
+//! there. So, before averaging, each uncorrected cycle takes the largest correction within
+//! W/2 cycles of it ([`hold_edges`]); the average then reaches the full value at the
+//! phase's first cycle and leaves it only after its last, during the neighbouring agonist
+//! phase. Inside a phase nothing changes.
 
 use serde::{Deserialize, Serialize};
 
@@ -38,7 +55,7 @@ pub const KGF_N: f64 = 9.80665;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AntagonistParams {
-    /// Coefficient C, m/N (>= 0). Default 5e-5 (see the module doc for why).
+    /// Coefficient C, m/N (>= 0). Default 6e-5 (see the module doc for why).
     pub gain_m_per_n: f64,
     /// Tension threshold T_threshold, N (>= 0). Default 1 kgf = 9.80665 N, as in the paper.
     pub threshold_n: f64,
@@ -46,14 +63,19 @@ pub struct AntagonistParams {
     /// at 1 kHz: long against sensor noise and quantisation, short against the 0.3-0.5 s
     /// phases of a swing.
     pub window_cycles: usize,
+    /// Hold each run of corrections for W/2 cycles past both of its ends before averaging
+    /// ([`hold_edges`]), so that the average ramps outside the antagonist phase instead of
+    /// halving the correction at its first and last cycles. Default true.
+    pub hold_edges: bool,
 }
 
 impl Default for AntagonistParams {
     fn default() -> Self {
         Self {
-            gain_m_per_n: 5e-5,
+            gain_m_per_n: 6e-5,
             threshold_n: KGF_N,
             window_cycles: 51,
+            hold_edges: true,
         }
     }
 }
@@ -300,6 +322,28 @@ impl CorrectionTrajectory {
     }
 }
 
+/// Extends every run of non-zero corrections by `h` cycles at both ends, per muscle, of a
+/// cycle-major trajectory: `out[c] = src[c]` where it is non-zero, else the largest
+/// `src[k]` with `|k - c| <= h` (0 if none). Does not allocate.
+pub fn hold_edges(src: &[f64], muscles: usize, h: usize, out: &mut [f64]) -> Result<(), LawError> {
+    const ITEM: &str = "antagonist::hold_edges";
+    check_len(ITEM, "out", out.len(), src.len())?;
+    let cycles = cycles_of(ITEM, src.len(), muscles)?;
+    for c in 0..cycles {
+        let lo = c.saturating_sub(h);
+        let hi = (c + h).min(cycles.saturating_sub(1));
+        for i in 0..muscles {
+            let v = src[c * muscles + i];
+            out[c * muscles + i] = if v != 0.0 {
+                v
+            } else {
+                (lo..=hi).map(|k| src[k * muscles + i]).fold(0.0, f64::max)
+            };
+        }
+    }
+    Ok(())
+}
+
 /// Records Eq. (1) every cycle of a motion and smooths the record at its end.
 ///
 /// Built for a known number of muscles and a capacity of cycles; all storage is allocated
@@ -312,6 +356,8 @@ pub struct AntagonistRecorder {
     capacity_cycles: usize,
     cycles: usize,
     raw_m: Vec<f64>,
+    /// The record with its edges held, before averaging (scratch), m.
+    held_m: Vec<f64>,
 }
 
 impl AntagonistRecorder {
@@ -337,6 +383,7 @@ impl AntagonistRecorder {
             capacity_cycles,
             cycles: 0,
             raw_m: vec![0.0; len],
+            held_m: vec![0.0; len],
         })
     }
 
@@ -385,8 +432,14 @@ impl AntagonistRecorder {
 
     /// Writes the smoothed record into `out` (`cycles() * muscles()` entries), m, without
     /// allocating or clearing the record.
-    pub fn smoothed_into(&self, out: &mut [f64]) -> Result<(), LawError> {
-        moving_average(self.raw(), self.muscles, self.params.window_cycles, out)
+    pub fn smoothed_into(&mut self, out: &mut [f64]) -> Result<(), LawError> {
+        let n = self.cycles * self.muscles;
+        let w = self.params.window_cycles;
+        if !self.params.hold_edges {
+            return moving_average(&self.raw_m[..n], self.muscles, w, out);
+        }
+        hold_edges(&self.raw_m[..n], self.muscles, w / 2, &mut self.held_m[..n])?;
+        moving_average(&self.held_m[..n], self.muscles, w, out)
     }
 
     /// End of motion: the smoothed correction trajectory of the recorded cycles, and the
@@ -417,6 +470,7 @@ mod tests {
             gain_m_per_n: c,
             threshold_n: KGF_N,
             window_cycles: w,
+            hold_edges: false,
         }
     }
 
@@ -425,6 +479,47 @@ mod tests {
         for (x, y) in a.iter().zip(b) {
             assert!((x - y).abs() < 1e-12, "{a:?} != {b:?}");
         }
+    }
+
+    #[test]
+    fn held_edges_reach_the_full_correction_inside_the_phase() {
+        // One muscle: a correction of 1 on cycles 10..=19, 0 elsewhere.
+        let raw: Vec<f64> = (0..30)
+            .map(|c| if (10..20).contains(&c) { 1.0 } else { 0.0 })
+            .collect();
+        let mut held = vec![0.0; 30];
+        hold_edges(&raw, 1, 2, &mut held).unwrap();
+        for (c, h) in held.iter().enumerate() {
+            let want = if (8..22).contains(&c) { 1.0 } else { 0.0 };
+            assert_eq!(*h, want, "cycle {c}");
+        }
+        // Averaged over 5 cycles: plain smoothing halves the first and last cycle...
+        let mut plain = vec![0.0; 30];
+        moving_average(&raw, 1, 5, &mut plain).unwrap();
+        assert!((plain[10] - 0.6).abs() < 1e-12 && (plain[19] - 0.6).abs() < 1e-12);
+        // ...the recorder with held edges keeps the whole phase at 1 and ramps outside it.
+        let mut p = params(1.0, 5);
+        p.hold_edges = true;
+        let mut rec = AntagonistRecorder::new(1, 30, p).unwrap();
+        for &r in &raw {
+            let role = if r > 0.0 { Antagonist } else { Agonist };
+            rec.record(&[role], &[KGF_N + r]).unwrap();
+        }
+        let out = rec.finish();
+        let out = out.as_slice();
+        assert!(
+            out[10..20].iter().all(|&x| (x - 1.0).abs() < 1e-12),
+            "{out:?}"
+        );
+        assert!(out[8] > 0.0 && out[8] < 1.0 && out[21] > 0.0 && out[21] < 1.0);
+        assert_eq!(out[5], 0.0);
+        assert_eq!(out[24], 0.0);
+        // Inside a phase a varying correction is left as it was.
+        let ramp: Vec<f64> = (0..30).map(|c| c as f64).collect();
+        let mut held = vec![0.0; 30];
+        hold_edges(&ramp, 1, 3, &mut held).unwrap();
+        assert_eq!(held[1..], ramp[1..]);
+        assert_eq!(held[0], 3.0);
     }
 
     #[test]
@@ -574,7 +669,7 @@ mod tests {
         let p: AntagonistParams = toml::from_str("window_cycles = 21").unwrap();
         assert_eq!(p.window_cycles, 21);
         assert_eq!(p.threshold_n, 9.80665);
-        assert_eq!(p.gain_m_per_n, 5e-5);
+        assert_eq!(p.gain_m_per_n, 6e-5);
         assert!(toml::from_str::<AntagonistParams>("windw = 3").is_err());
         p.validate().unwrap();
     }

@@ -38,7 +38,7 @@ pub use agonist::{
 };
 pub use antagonist::{
     AntagonistParams, AntagonistRecorder, CorrectionTrajectory, KGF_N, antagonist_correction,
-    antagonist_corrections, moving_average,
+    antagonist_corrections, hold_edges, moving_average,
 };
 pub use error::LawError;
 pub use motor::{clamp_tension, clamp_tensions, target_tension, target_tensions};

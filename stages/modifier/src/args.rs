@@ -21,7 +21,7 @@ pub struct Args {
     /// Gain on theta_diff (default 1: the paper's full correction).
     #[arg(long)]
     pub agonist_gain: Option<f64>,
-    /// Eq. (1)'s C, m/N (default 5e-5).
+    /// Eq. (1)'s C, m/N (default 6e-5).
     #[arg(long)]
     pub antagonist_gain: Option<f64>,
     /// Moving-average window over Eq. (1)'s corrections, cycles (odd; default 51).

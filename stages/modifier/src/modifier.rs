@@ -528,15 +528,20 @@ impl Modifier {
         let offset = self.hit_offset_ns.ok_or(AgonistSkip::NoHitTime)?;
         let start = self.rec.start_ns.ok_or(AgonistSkip::NoStartTime)?;
         let hit_ns = start.saturating_add(offset);
-        let racket = self.vision.racket_at(hit_ns, p.max_bracket_gap_ns)?;
         let from_ns = hit_ns.saturating_sub(p.shuttle_window_ns);
-        let (shuttle_m, shuttle_samples) =
-            self.vision
-                .shuttle_mean(from_ns, hit_ns)
-                .ok_or(AgonistSkip::NoShuttle {
-                    from_ns,
-                    to_ns: hit_ns,
-                })?;
+        let (shuttle_m, shuttle_samples) = self
+            .vision
+            .shuttle_at_rest(from_ns, hit_ns, p.shuttle_moved_m)
+            .ok_or(AgonistSkip::NoShuttle {
+                from_ns,
+                to_ns: hit_ns,
+            })?;
+        let racket = self.vision.racket_closest(
+            shuttle_m,
+            hit_ns,
+            p.racket_search_ns,
+            p.max_bracket_gap_ns,
+        )?;
         let p_diff_m: DVec3 = position_error(shuttle_m, racket.position_m);
         let mut theta_diff_rad = [0.0; MAX_JOINTS];
         let info = theta_diff(
@@ -549,6 +554,7 @@ impl Modifier {
         Ok((
             AgonistEstimate {
                 hit_ns,
+                closest_ns: racket.time_ns,
                 racket_m: racket.position_m,
                 racket_bracket_ns: racket.bracket_ns,
                 shuttle_m,

@@ -38,6 +38,13 @@ pub struct ModifierParams {
     /// `[hit - shuttle_window_ns, hit]`, ns. Default 500 ms (~15 frames): the hanging
     /// shuttle is still before the hit, so averaging only removes vision noise.
     pub shuttle_window_ns: u64,
+    /// A shuttle observation this far from the mean of the earlier ones means the racket
+    /// struck it; it and later ones are left out, m. Default 0.03: ten times the vision
+    /// stage's cork error, far less than a struck shuttle's travel between frames.
+    pub shuttle_moved_m: f64,
+    /// The racket's closest approach to the shuttle is searched within this much of the
+    /// planned hit time, ns. Default 150 ms: a swing early or late by a few frames.
+    pub racket_search_ns: u64,
     /// Fraction of the motion's cycles that must have a muscle state for the antagonist
     /// corrections to be updated, 0..=1. Default 0.9: a few dropped samples are filled from
     /// their neighbour, a trial the driver mostly missed is not learned from.
@@ -65,6 +72,8 @@ impl Default for ModifierParams {
             accumulate_agonist: true,
             max_bracket_gap_ns: 100_000_000,
             shuttle_window_ns: 500_000_000,
+            shuttle_moved_m: 0.03,
+            racket_search_ns: 150_000_000,
             min_recorded_fraction: 0.9,
             end_timeout_ns: 100_000_000,
             vision_capacity: 1024,

@@ -98,10 +98,12 @@ pub enum AgonistSkip {
 pub struct AgonistEstimate {
     /// Planned hit time on the pipeline clock, ns.
     pub hit_ns: u64,
-    /// Racket face centre at the hit time, interpolated, m (robot base frame).
+    /// When the racket passed closest to the shuttle, ns (pipeline clock).
+    pub closest_ns: u64,
+    /// Racket face centre at its closest approach to the shuttle, interpolated, m (robot
+    /// base frame).
     pub racket_m: DVec3,
-    /// Capture times of the two racket observations interpolated between, ns (equal when
-    /// one was captured exactly at the hit time).
+    /// Capture times of the two racket observations interpolated between, ns.
     pub racket_bracket_ns: [u64; 2],
     /// Mean shuttle position, m.
     pub shuttle_m: DVec3,

@@ -1,5 +1,6 @@
-//! The agonist side: racket interpolated at the planned hit time from the timestamped
-//! targets, shuttle averaged before it, theta_diff = J# P_diff with the model's racket
+//! The agonist side: the racket's closest approach to the shuttle, interpolated between the
+//! timestamped targets near the planned hit time, the shuttle averaged before it (until it
+//! is struck), theta_diff = J# P_diff with the model's racket
 //! Jacobian at the planned hit pose, accumulation over trials.
 
 mod common;
@@ -85,30 +86,40 @@ fn shuttle_frames(hit: u64) -> Vec<Targets> {
 }
 
 #[test]
-fn racket_is_interpolated_in_time_and_theta_diff_follows_the_laws() {
+fn racket_closest_approach_is_interpolated_and_theta_diff_follows_the_laws() {
     let robot = robot();
     let motion = forehand(&robot);
     let mut md = Modifier::new(&robot, &motion, params()).unwrap();
     let mut seen = shuttle_frames(HIT);
-    // The racket 10 ms before and 30 ms after the hit (f = 10 / 40 = 0.25), arriving out
-    // of order; a closer frame that vision rejected; frames further out.
-    seen.push(targets(HIT + 30 * MS, Some([0.68, -0.44, 1.32]), None));
-    seen.push(targets(HIT - 10 * MS, Some([0.60, -0.40, 1.20]), None));
+    // The racket 10 ms before and 30 ms after the hit, arriving out of order; a closer
+    // frame that vision rejected; frames further out.
+    let (p0, p1) = (DVec3::new(0.60, -0.40, 1.20), DVec3::new(0.68, -0.44, 1.32));
+    seen.push(targets(HIT + 30 * MS, Some(p1.to_array()), None));
+    seen.push(targets(HIT - 10 * MS, Some(p0.to_array()), None));
     let mut rejected = targets(HIT + MS, Some([9.0, 9.0, 9.0]), None);
     rejected.racket.valid = 0;
     seen.push(rejected);
     seen.push(targets(HIT - 43 * MS, Some([0.1, 0.1, 0.1]), None));
-    seen.push(targets(HIT + 63 * MS, Some([0.2, 0.2, 0.2]), None));
+    seen.push(targets(HIT + 63 * MS, Some([0.68, -0.44, 2.0]), None));
+    // Beyond the 150 ms search: it would pass through the shuttle.
+    seen.push(targets(HIT + 200 * MS, Some([0.68, -0.4467, 1.29]), None));
     let r = trial(&mut md, 1, START, &seen);
     let e = computed(&r);
     assert_eq!(r.start_source, StartSource::Event);
     assert_eq!(e.hit_ns, HIT);
-    assert_eq!(e.racket_bracket_ns, [HIT - 10 * MS, HIT + 30 * MS]);
-    // 0.60 + 0.25 * 0.08, -0.40 + 0.25 * -0.04, 1.20 + 0.25 * 0.12.
-    let racket = DVec3::new(0.62, -0.41, 1.23);
-    assert!((e.racket_m - racket).length() < 1e-12, "{}", e.racket_m);
     // Mean of the three shuttle frames in the window.
     let shuttle = DVec3::new(0.68, (-0.45 - 0.45 - 0.44) / 3.0, 1.29);
+    // The closest point to it lies on the piece between the bracketing frames.
+    let d = p1 - p0;
+    let f = (shuttle - p0).dot(d) / d.length_squared();
+    assert!(f > 0.5 && f < 1.0, "{f}");
+    assert_eq!(e.racket_bracket_ns, [HIT - 10 * MS, HIT + 30 * MS]);
+    let racket = p0 + d * f;
+    assert!((e.racket_m - racket).length() < 1e-12, "{}", e.racket_m);
+    assert_eq!(
+        e.closest_ns,
+        HIT - 10 * MS + (40.0 * MS as f64 * f).round() as u64
+    );
     assert_eq!(e.shuttle_samples, 3);
     assert!((e.shuttle_m - shuttle).length() < 1e-12, "{}", e.shuttle_m);
     assert!((e.p_diff_m - (shuttle - racket)).length() < 1e-12);
@@ -297,4 +308,26 @@ fn start_time_falls_back_to_the_first_muscle_state() {
     assert_eq!(r.start_source, StartSource::FirstState);
     assert_eq!(r.start_ns, Some(START + MS));
     assert_eq!(computed(&r).hit_ns, HIT + MS);
+}
+
+/// A swing that arrives early strikes the shuttle before the planned hit time: the frames
+/// from the one where it has moved on are not averaged into where it hung.
+#[test]
+fn a_struck_shuttle_is_left_out_of_its_rest_position() {
+    let robot = robot();
+    let motion = forehand(&robot);
+    let mut md = Modifier::new(&robot, &motion, params()).unwrap();
+    let mut seen = shuttle_frames(HIT);
+    seen.push(targets(HIT - 30 * MS, None, Some([0.80, -0.40, 1.40])));
+    // Back within 3 cm of the rest position, but after the strike: still left out.
+    seen.push(targets(HIT - 20 * MS, None, Some([0.68, -0.45, 1.29])));
+    seen.extend(
+        racket_pair(HIT, DVec3::new(0.60, -0.40, 1.20))
+            .into_iter()
+            .skip(5),
+    );
+    let e = computed(&trial(&mut md, 1, START, &seen));
+    assert_eq!(e.shuttle_samples, 3);
+    let rest = DVec3::new(0.68, (-0.45 - 0.45 - 0.44) / 3.0, 1.29);
+    assert!((e.shuttle_m - rest).length() < 1e-12, "{}", e.shuttle_m);
 }

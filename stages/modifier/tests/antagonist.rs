@@ -41,6 +41,7 @@ fn params() -> ModifierParams {
             gain_m_per_n: 1e-4,
             threshold_n: KGF_N,
             window_cycles: 5,
+            hold_edges: true,
         },
         agonist_enabled: false,
         ..ModifierParams::default()
