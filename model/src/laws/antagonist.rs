@@ -18,10 +18,11 @@
 //! T_offset, an overshoot ends as a slack muscle, not an oscillation. The default
 //! C = 6e-5 m/N (0.06 mm/N) gives `C k_eff` = 0.5 on a free pair and 1.0 on a held joint:
 //! the most one trial can take off the pairs that move, while a held muscle lands at its
-//! offset tension. Measured on the shipped fake arm (experiment 1): 5e-5 cut the peak by
-//! 50 %, 6e-5 by 52 %, 7.5e-5 by 52 % and 1e-4 by 40 % (it overshoots), while the hand's
-//! tracking error grew +5 %, +8 %, +16 % and +29 %: loosened antagonists hold the arm less
-//! stiffly.
+//! offset tension. Measured on the shipped fake arm (experiment 1, one correction): C =
+//! 5e-5, 6e-5, 7.5e-5 and 1e-4 cut the antagonist mean by 39, 47, 55 and 66 % but the peak
+//! only to x0.60, x0.58, x0.60 and x0.68, while the hand's tracking error grew by 3, 5, 10
+//! and 22 %: loosened antagonists hold the arm less stiffly, and the arm they let move
+//! stretches other muscles.
 //!
 //! Smoothing: a centred moving average over W cycles (W odd). At the ends of the motion the
 //! window is truncated to the samples that exist (cycle 0 averages cycles 0..=W/2): this
@@ -35,9 +36,9 @@
 //!
 //! Held edges: a centred average of a correction that stops at a role change is half of it
 //! at the change, and it ramps the reference back in over the last W/2 cycles of the phase,
-//! while the muscle is still being stretched: on the fake arm that pulled the wire in by
-//! ~5 mm in 50 ms and made the antagonist's highest tension of the corrected motion right
-//! there. So, before averaging, each uncorrected cycle takes the largest correction within
+//! while the muscle is still being stretched: a few millimetres in 50 ms, which made the
+//! corrected motion's highest antagonist tension right there (experiment 1 on the shipped
+//! fake arm: peak x0.85 of the first motion's with plain averaging, x0.58 with held edges). So, before averaging, each uncorrected cycle takes the largest correction within
 //! W/2 cycles of it ([`hold_edges`]); the average then reaches the full value at the
 //! phase's first cycle and leaves it only after its last, during the neighbouring agonist
 //! phase. Inside a phase nothing changes.
