@@ -8,7 +8,7 @@
 
 use glam::{DVec2, DVec3};
 
-use super::projection::PinholeCamera;
+use myoflow_camera_model::PinholeCamera;
 
 /// BGR colour with components in 0..=255.
 type Bgr = DVec3;

@@ -1,32 +1,31 @@
-//! The fake stereo eye cameras: calibration, projection and a renderer of the racket and
-//! shuttle as the two head cameras see them.
+//! The fake stereo eye cameras: a renderer of the racket and shuttle as the two head cameras
+//! see them. The calibration and the camera model are `myoflow_camera_model`'s, re-exported
+//! here because the renderer's API takes them.
 //!
 //! Frames: everything is in the robot's base frame (x forward, y left, z up, origin on the
 //! floor under the robot), m. Camera frames follow OpenCV (x right, y down, z forward); the
 //! left camera is the robot's left eye.
 //!
 //! The renderer draws exactly what [`StereoCalibration`] projects, so vision run on its
-//! frames with the same calibration recovers the ground truth up to pixel noise; the
-//! triangulation stage can use [`PinholeCamera::projection_matrix`] for both cameras.
+//! frames with the same calibration (the triangulation stage uses the same crate) recovers
+//! the ground truth up to pixel noise.
 
 mod background;
 mod blur;
-mod calibration;
 mod noise;
 mod png;
-mod projection;
 mod render;
 mod scene;
 
 #[cfg(test)]
 mod tests;
 
-pub use calibration::{
+pub use myoflow_camera_model::{
     CalibrationError, KENGORO_AIM_POINT_M, KENGORO_BASELINE_M, KENGORO_EYE_MIDPOINT_M,
-    KENGORO_FOCAL_PX, KENGORO_IMAGE_HEIGHT, KENGORO_IMAGE_WIDTH, StereoCalibration,
+    KENGORO_FOCAL_PX, KENGORO_IMAGE_HEIGHT, KENGORO_IMAGE_WIDTH, MIN_DEPTH_M, PinholeCamera,
+    StereoCalibration,
 };
 pub use png::{ImageError, write_png};
-pub use projection::{MIN_DEPTH_M, PinholeCamera};
 pub use render::{CORK_BGR, RenderError, RenderOptions, StereoRenderer};
 pub use scene::{
     CORK_RADIUS_M, DEFAULT_MARKER_ID, GRIP_LENGTH_M, HEAD_SEMI_AXES_M, MARKER_BELOW_RIM_M,

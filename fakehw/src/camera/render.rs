@@ -14,11 +14,11 @@ use opencv::core::{self, Mat, Point, Point2f, Ptr, Rect, Scalar, Vec3b, Vector};
 use opencv::prelude::*;
 use opencv::{aruco, imgproc};
 
+use myoflow_camera_model::{PinholeCamera, StereoCalibration};
+
 use super::background::render_background;
 use super::blur::{BlurScratch, Roi};
-use super::calibration::StereoCalibration;
 use super::noise::NoiseTable;
-use super::projection::PinholeCamera;
 use super::scene::{CORK_RADIUS_M, GRIP_LENGTH_M, Marker, Racket, Scene, Shuttle};
 
 /// Fractional bits of the fixed-point coordinates handed to OpenCV's drawing functions, so

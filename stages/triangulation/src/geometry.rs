@@ -7,7 +7,7 @@
 use glam::{DMat3, DVec2, DVec3};
 use nalgebra::{Matrix3, Matrix3x4, Matrix4, Matrix6, RowVector4, Vector3, Vector6};
 
-use crate::calibration::Camera;
+use myoflow_camera_model::PinholeCamera;
 
 /// Linear (DLT) triangulation from two views, as DOMAIN.md describes it: rows `x P3 - P1`
 /// and `y P3 - P2` per view, the point is the right singular vector of the smallest singular
@@ -56,10 +56,10 @@ pub fn sampson_px(f: &Matrix3<f64>, left: DVec2, right: DVec2) -> f64 {
 }
 
 /// Mean distance of a point's projections from its pixels in both views, px.
-pub fn reprojection_px(cameras: &[Camera; 2], p: DVec3, px: [DVec2; 2]) -> f64 {
+pub fn reprojection_px(cameras: &[PinholeCamera; 2], p: DVec3, px: [DVec2; 2]) -> f64 {
     let mut sum = 0.0;
     for (cam, obs) in cameras.iter().zip(px) {
-        match cam.project(p) {
+        match cam.project_undistorted(p) {
             Some(q) => sum += (q - obs).length(),
             None => return f64::INFINITY,
         }
@@ -131,7 +131,7 @@ pub fn mirrored_tilt(pose: &Pose, eye: DVec3) -> Option<Pose> {
 /// `(omega, delta)`: `R <- exp([omega]) R`, `t <- t + delta`. `None` when a point is behind
 /// a camera.
 pub fn normal_equations(
-    cameras: &[Camera; 2],
+    cameras: &[PinholeCamera; 2],
     model: &[DVec3; 4],
     pixels: &[[DVec2; 4]; 2],
     pose: &Pose,
@@ -139,7 +139,7 @@ pub fn normal_equations(
     let mut jtj = Matrix6::<f64>::zeros();
     let mut jtr = Vector6::<f64>::zeros();
     for (cam, obs) in cameras.iter().zip(pixels) {
-        let p = &cam.projection;
+        let p = cam.projection_matrix();
         for (m, u) in model.iter().zip(obs) {
             let rm = pose.rotation * *m;
             let x = rm + pose.origin;
@@ -174,7 +174,7 @@ pub fn normal_equations(
 /// reprojection error weighs every pixel measurement alike instead, which is the maximum
 /// likelihood estimate under pixel noise.
 pub fn refine_pose(
-    cameras: &[Camera; 2],
+    cameras: &[PinholeCamera; 2],
     model: &[DVec3; 4],
     pixels: &[[DVec2; 4]; 2],
     start: Pose,
@@ -229,7 +229,7 @@ pub fn point_sigma_m(jtj: &Matrix6<f64>, pose: &Pose, local: DVec3, sigma_px: f6
 
 /// Mean reprojection error of the model points at a pose over both views, px.
 pub fn pose_reprojection_px(
-    cameras: &[Camera; 2],
+    cameras: &[PinholeCamera; 2],
     model: &[DVec3; 4],
     pixels: &[[DVec2; 4]; 2],
     pose: &Pose,
@@ -237,7 +237,7 @@ pub fn pose_reprojection_px(
     let mut sum = 0.0;
     for (cam, obs) in cameras.iter().zip(pixels) {
         for (m, u) in model.iter().zip(obs) {
-            match cam.project(pose.apply(*m)) {
+            match cam.project_undistorted(pose.apply(*m)) {
                 Some(q) => sum += (q - *u).length(),
                 None => return f64::INFINITY,
             }
@@ -250,13 +250,13 @@ pub fn pose_reprojection_px(
 mod tests {
     use super::*;
 
-    fn rig_cameras() -> [Camera; 2] {
+    fn rig_cameras() -> [PinholeCamera; 2] {
         let k = DMat3::from_cols(
             DVec3::new(840.0, 0.0, 0.0),
             DVec3::new(0.0, 840.0, 0.0),
             DVec3::new(480.0, 270.0, 1.0),
         );
-        let rig = crate::StereoRig {
+        let rig = myoflow_camera_model::StereoCalibration {
             image_width: 960,
             image_height: 540,
             k1: k,
@@ -275,8 +275,15 @@ mod tests {
     fn dlt_recovers_exact_points() {
         let cams = rig_cameras();
         let p = DVec3::new(0.3, -0.1, 2.3);
-        let px = [cams[0].project(p).unwrap(), cams[1].project(p).unwrap()];
-        let q = triangulate([&cams[0].projection, &cams[1].projection], px).unwrap();
+        let px = [
+            cams[0].project_undistorted(p).unwrap(),
+            cams[1].project_undistorted(p).unwrap(),
+        ];
+        let q = triangulate(
+            [&cams[0].projection_matrix(), &cams[1].projection_matrix()],
+            px,
+        )
+        .unwrap();
         assert!((p - q).length() < 1e-9, "{q:?}");
         assert!(reprojection_px(&cams, q, px) < 1e-6);
     }
@@ -288,7 +295,7 @@ mod tests {
             DVec3::new(0.0, 840.0, 0.0),
             DVec3::new(480.0, 270.0, 1.0),
         );
-        let rig = crate::StereoRig {
+        let rig = myoflow_camera_model::StereoCalibration {
             image_width: 960,
             image_height: 540,
             k1: k,
@@ -330,7 +337,7 @@ mod tests {
                 .iter()
                 .all(|v| *v < 1e-9)
         );
-        let pixels = [0, 1].map(|c| measured.map(|p| cams[c].project(p).unwrap()));
+        let pixels = [0, 1].map(|c| measured.map(|p| cams[c].project_undistorted(p).unwrap()));
         let start = Pose {
             rotation: DMat3::from_rotation_y(0.05) * truth.rotation,
             origin: truth.origin + DVec3::new(0.01, -0.005, 0.02),

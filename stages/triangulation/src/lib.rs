@@ -2,7 +2,8 @@
 //! images, triangulated into the robot's base frame.
 //!
 //! The pure core is [`Triangulator`]: built once from the stereo calibration file
-//! ([`StereoRig`]), the racket geometry of the robot description ([`RacketGeometry`]) and
+//! ([`StereoCalibration`], the camera model shared with the fake cameras' renderer), the
+//! racket geometry of the robot description ([`RacketGeometry`]) and
 //! [`TriangulatorParams`]; then [`Triangulator::step`] turns one stereo frame (the camera's
 //! loaned sample, read in place) into [`myoflow_schema::Targets`]. No clock, no I/O, no
 //! allocation per frame beyond what OpenCV's detector does internally.
@@ -21,7 +22,6 @@
 //! small. Otherwise it is "not seen" rather than a confident wrong position.
 
 mod args;
-mod calibration;
 pub mod geometry;
 mod marker;
 mod racket;
@@ -30,7 +30,7 @@ mod shuttle;
 mod triangulator;
 
 pub use args::*;
-pub use calibration::{CalibrationError, Camera, StereoRig};
+pub use myoflow_camera_model::{CalibrationError, PinholeCamera, StereoCalibration};
 pub use racket::{RacketError, RacketGeometry};
 pub use search::Search;
 pub use triangulator::{StepReport, TriangulationError, Triangulator, TriangulatorParams};

@@ -9,8 +9,8 @@ use opencv::core::{self, Mat, Point2f, Ptr, Rect, Scalar, Size, TermCriteria, Ve
 use opencv::prelude::*;
 use opencv::{aruco, imgproc};
 
-use crate::calibration::Camera;
 use crate::search::{Search, Track, epipolar_band, is_most_of, window};
+use myoflow_camera_model::PinholeCamera;
 
 /// Sub-pixel refinement stops when a corner moves less than this, px (OpenCV's default of
 /// 0.1 px would leave most of the accuracy the triangulation needs on the table).
@@ -105,7 +105,7 @@ impl MarkerDetector {
     pub fn detect_pair(
         &mut self,
         images: [&impl MatTraitConst; 2],
-        cameras: &[Camera; 2],
+        cameras: &[PinholeCamera; 2],
         depth_m: (f64, f64),
     ) -> opencv::Result<[(Option<Found>, Search); 2]> {
         let mut found: [Option<Found>; 2] = [None, None];

@@ -8,7 +8,7 @@
 use glam::DVec2;
 use opencv::core::Rect;
 
-use crate::calibration::Camera;
+use myoflow_camera_model::PinholeCamera;
 
 /// Depths sampled along each viewing ray when bounding an epipolar band; uniform in
 /// inverse depth (i.e. in disparity), enough to follow a distorted epipolar curve.
@@ -74,8 +74,8 @@ pub fn window(centre: DVec2, half: DVec2, width: i32, height: i32, min_side: i32
 /// camera `from` can appear when they lie between `depth_m.0` and `depth_m.1` from `from`,
 /// grown by `margin` px and clipped to the image.
 pub fn epipolar_band(
-    from: &Camera,
-    to: &Camera,
+    from: &PinholeCamera,
+    to: &PinholeCamera,
     pts: &[DVec2],
     depth_m: (f64, f64),
     margin: f64,
@@ -89,7 +89,7 @@ pub fn epipolar_band(
         for k in 0..BAND_SAMPLES {
             let a = k as f64 / (BAND_SAMPLES - 1) as f64;
             let z = 1.0 / (inv_near + a * (inv_far - inv_near));
-            if let Some(q) = to.project(from.point_at_depth(u, z)) {
+            if let Some(q) = to.project_undistorted(from.point_at_depth(u, z)) {
                 let q = to.distort_pixel(q);
                 lo = lo.min(q);
                 hi = hi.max(q);

@@ -5,16 +5,16 @@ use std::path::Path;
 use glam::{DVec2, DVec3};
 use myoflow_model::{DescriptionError, Robot};
 use myoflow_schema::{FrameHeader, Observation, PixelFormat, Targets};
-use nalgebra::Matrix3;
+use nalgebra::{Matrix3, Matrix3x4};
 use opencv::boxed_ref::BoxedRef;
 use opencv::core::{self, Mat};
 
-use crate::calibration::{CalibrationError, Camera, StereoRig};
 use crate::geometry::{self, Pose};
 use crate::marker::MarkerDetector;
 use crate::racket::{RacketError, RacketGeometry};
 use crate::search::Search;
 use crate::shuttle::{CorkThresholds, ShuttleDetector};
+use myoflow_camera_model::{CalibrationError, PinholeCamera, StereoCalibration};
 
 /// Tunable settings; the defaults suit the Kengoro head cameras at 960x540.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
@@ -152,7 +152,9 @@ struct MarkerPose {
 
 /// Racket face and shuttle from stereo frames.
 pub struct Triangulator {
-    cameras: [Camera; 2],
+    cameras: [PinholeCamera; 2],
+    /// P = K [R | t] of both cameras, computed once: what DLT triangulation takes.
+    projections: [Matrix3x4<f64>; 2],
     fundamental: Matrix3<f64>,
     width: u32,
     height: u32,
@@ -166,7 +168,7 @@ pub struct Triangulator {
 impl Triangulator {
     /// Builds the detectors and every buffer a frame needs.
     pub fn new(
-        rig: &StereoRig,
+        rig: &StereoCalibration,
         racket: &RacketGeometry,
         params: TriangulatorParams,
     ) -> Result<Self, TriangulationError> {
@@ -196,6 +198,7 @@ impl Triangulator {
         .map_err(cv("allocating the cork detector's images"))?;
         Ok(Self {
             cameras: rig.cameras(),
+            projections: rig.projection_matrices(),
             fundamental: rig.fundamental(),
             width: rig.image_width,
             height: rig.image_height,
@@ -213,7 +216,7 @@ impl Triangulator {
         robot: &Path,
         params: TriangulatorParams,
     ) -> Result<Self, TriangulationError> {
-        let rig = StereoRig::load(calibration)?;
+        let rig = StereoCalibration::load(calibration)?;
         let robot = Robot::load(robot)?;
         let racket = RacketGeometry::from_robot(&robot)?;
         Self::new(&rig, &racket, params)
@@ -225,7 +228,7 @@ impl Triangulator {
     }
 
     /// The cameras in the base frame (left, right).
-    pub fn cameras(&self) -> &[Camera; 2] {
+    pub fn cameras(&self) -> &[PinholeCamera; 2] {
         &self.cameras
     }
 
@@ -334,7 +337,7 @@ impl Triangulator {
         {
             return obs;
         }
-        let undistort = |cam: &Camera, c: [DVec2; 4]| c.map(|p| cam.undistort_pixel(p));
+        let undistort = |cam: &PinholeCamera, c: [DVec2; 4]| c.map(|p| cam.undistort_pixel(p));
         let pixels = [
             undistort(&self.cameras[0], l),
             undistort(&self.cameras[1], r),
@@ -349,7 +352,7 @@ impl Triangulator {
         if !within(worst, self.params.epipolar_max_px) {
             return obs;
         }
-        let p = [&self.cameras[0].projection, &self.cameras[1].projection];
+        let p = [&self.projections[0], &self.projections[1]];
         let mut corners = [DVec3::ZERO; 4];
         for (k, c) in corners.iter_mut().enumerate() {
             match geometry::triangulate(p, [pixels[0][k], pixels[1][k]]) {
@@ -445,7 +448,7 @@ impl Triangulator {
         if !within(d, self.params.epipolar_max_px) {
             return obs;
         }
-        let p = [&self.cameras[0].projection, &self.cameras[1].projection];
+        let p = [&self.projections[0], &self.projections[1]];
         let Some(x) = geometry::triangulate(p, px).filter(|x| self.in_front(*x)) else {
             return obs;
         };

@@ -6,12 +6,11 @@ use std::path::{Path, PathBuf};
 
 use common::*;
 use glam::DVec3;
-use myoflow_fakehw::camera::StereoCalibration;
 use myoflow_model::Kinematics;
 use myoflow_triangulation::geometry::fit_rigid;
 use myoflow_triangulation::{
-    CalibrationError, RacketError, RacketGeometry, StereoRig, TriangulationError, Triangulator,
-    TriangulatorParams,
+    CalibrationError, RacketError, RacketGeometry, StereoCalibration, TriangulationError,
+    Triangulator, TriangulatorParams,
 };
 
 fn scratch(name: &str) -> PathBuf {
@@ -23,21 +22,20 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-/// The shipped file read by this crate's reader projects exactly like the renderer's
-/// cameras, so triangulated points land in the renderer's base frame.
+/// The stage's epipolar check (Sampson distance) passes true correspondences of the shipped
+/// file's cameras. (That the file projects like the renderer's cameras needs no test any
+/// more: both read it with `myoflow_camera_model`.)
 #[test]
-fn shipped_calibration_matches_the_renderers_cameras() {
-    let rig = StereoRig::load(&calibration_file()).unwrap();
-    let truth = StereoCalibration::kengoro_head();
+fn shipped_calibration_satisfies_the_stages_epipolar_check() {
+    let rig = StereoCalibration::load(&calibration_file()).unwrap();
     let ours = rig.cameras();
-    for (cam, p) in ours.iter().zip(truth.projection_matrices()) {
-        assert!((cam.projection - p).abs().max() < 1e-9 * p.abs().max());
-    }
     assert_eq!((rig.image_width, rig.image_height), (960, 540));
-    // True correspondences satisfy the epipolar constraint.
     let f = rig.fundamental();
     for p in [DVec3::new(0.6, -0.4, 1.2), DVec3::new(1.5, 0.3, 0.9)] {
-        let (l, r) = (ours[0].project(p).unwrap(), ours[1].project(p).unwrap());
+        let (l, r) = (
+            ours[0].project_undistorted(p).unwrap(),
+            ours[1].project_undistorted(p).unwrap(),
+        );
         assert!(myoflow_triangulation::geometry::sampson_px(&f, l, r) < 1e-9);
     }
 }
@@ -52,13 +50,13 @@ fn write_edit(dir: &Path, name: &str, edit: impl Fn(String) -> String) -> PathBu
 #[test]
 fn bad_calibration_files_name_the_file_and_node() {
     let dir = scratch("bad");
-    let e = StereoRig::load(&dir.join("nope.yaml")).unwrap_err();
+    let e = StereoCalibration::load(&dir.join("nope.yaml")).unwrap_err();
     assert!(matches!(e, CalibrationError::Open { .. }) && e.to_string().contains("nope.yaml"));
 
     let missing = write_edit(&dir, "missing", |t| {
         t.replace("T_base_left:", "T_elsewhere:")
     });
-    let e = StereoRig::load(&missing).unwrap_err();
+    let e = StereoCalibration::load(&missing).unwrap_err();
     let msg = e.to_string();
     assert!(
         matches!(
@@ -78,7 +76,7 @@ fn bad_calibration_files_name_the_file_and_node() {
             1,
         )
     });
-    let e = StereoRig::load(&skewed).unwrap_err();
+    let e = StereoCalibration::load(&skewed).unwrap_err();
     assert!(
         matches!(e, CalibrationError::Invalid { node: "R", .. })
             && e.to_string().contains("rotation"),
@@ -92,7 +90,7 @@ fn bad_calibration_files_name_the_file_and_node() {
             1,
         )
     });
-    let e = StereoRig::load(&short).unwrap_err();
+    let e = StereoCalibration::load(&short).unwrap_err();
     assert!(
         matches!(e, CalibrationError::WrongShape { node: "D1", .. })
             && e.to_string().contains("1x4"),
@@ -155,7 +153,7 @@ fn bad_racket_descriptions_are_named() {
 
 #[test]
 fn bad_params_are_named() {
-    let rig = StereoRig::load(&calibration_file()).unwrap();
+    let rig = StereoCalibration::load(&calibration_file()).unwrap();
     let g = RacketGeometry::from_robot(&robot()).unwrap();
     let e = Triangulator::new(
         &rig,

@@ -12,7 +12,7 @@ use myoflow_fakehw::camera::{
 };
 use myoflow_model::{Kinematics, Robot};
 use myoflow_schema::{FrameHeader, Header, PixelFormat, Targets, Trace};
-use myoflow_triangulation::{RacketGeometry, StereoRig, Triangulator, TriangulatorParams};
+use myoflow_triangulation::{RacketGeometry, Triangulator, TriangulatorParams};
 
 /// The forehand hit pose (config/motions/forehand.toml at hit_time_s): the marker faces the
 /// eyes.
@@ -66,7 +66,8 @@ pub struct Fixture {
     pub calib: StereoCalibration,
     pub renderer: StereoRenderer,
     pub robot: Robot,
-    pub rig: StereoRig,
+    /// The same calibration as read back from its file, what the stage is built from.
+    pub rig: StereoCalibration,
     pub racket: RacketGeometry,
     pub left: Vec<u8>,
     pub right: Vec<u8>,
@@ -97,7 +98,7 @@ impl Fixture {
             renderer,
             racket,
             robot,
-            rig: StereoRig::load(&file).expect("calibration file"),
+            rig: StereoCalibration::load(&file).expect("calibration file"),
             left: vec![0; n],
             right: vec![0; n],
             sequence: 0,

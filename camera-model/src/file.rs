@@ -1,8 +1,7 @@
-//! Stereo calibration of the two eye cameras, stored the way OpenCV's stereo samples store it.
-//!
-//! The file is an OpenCV `cv::FileStorage` YAML (`%YAML:1.0`, `!!opencv-matrix` nodes), so
-//! that a calibration made on the real robot with `cv::stereoCalibrate` (and saved with
-//! `FileStorage`) drops in unchanged. Nodes:
+//! The calibration file: an OpenCV `cv::FileStorage` YAML (`%YAML:1.0`, `!!opencv-matrix`
+//! nodes), the way OpenCV's stereo samples store it, so that a calibration made on the real
+//! robot with `cv::stereoCalibrate` (and saved with `FileStorage`) drops in unchanged.
+//! `config/cameras/kengoro-head.yaml` is one. Nodes:
 //!
 //! | node | shape | meaning |
 //! |---|---|---|
@@ -18,175 +17,20 @@
 //! to each other, but triangulated points must land in the robot's base frame (x forward,
 //! y left, z up, origin on the floor under the robot), where the modifiers work.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use glam::{DMat3, DVec3};
 use opencv::core::{
     self, FileNodeTraitConst, FileStorageTrait, FileStorageTraitConst, Mat, MatTraitConst,
 };
 
-use super::projection::PinholeCamera;
-
-/// Image width of the eye cameras after thinning 1920x1080 to half, px.
-pub const KENGORO_IMAGE_WIDTH: u32 = 960;
-/// Image height of the eye cameras after thinning, px.
-pub const KENGORO_IMAGE_HEIGHT: u32 = 540;
-/// Focal length at 960x540: 5.4 mm lens on a 6.17 mm wide sensor, px.
-pub const KENGORO_FOCAL_PX: f64 = 840.0;
-/// Distance between the two optical centres, m.
-pub const KENGORO_BASELINE_M: f64 = 0.065;
-/// Midpoint between the two optical centres in the base frame (eye height 1.54 m), m.
-pub const KENGORO_EYE_MIDPOINT_M: DVec3 = DVec3::new(0.08, 0.0, 1.54);
-/// Where both optical axes point: the middle of the hitting area, base frame, m. With it the
-/// racket's marker is in both images, facing them, from 0.1 s before to 0.1 s after the
-/// forehand's planned hit (face centre at (0.670, -0.450, 1.287) m), both with a perfect
-/// model and on the shipped robot's missing swing (`fakehw/tests/swing.rs`).
-pub const KENGORO_AIM_POINT_M: DVec3 = DVec3::new(0.62, -0.42, 1.22);
-
-/// Intrinsics and extrinsics of the stereo pair.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StereoCalibration {
-    /// Image width of both cameras, px.
-    pub image_width: u32,
-    /// Image height of both cameras, px.
-    pub image_height: u32,
-    /// Left camera matrix [[fx, s, cx], [0, fy, cy], [0, 0, 1]], px.
-    pub k1: DMat3,
-    /// Left distortion (k1, k2, p1, p2, k3), dimensionless.
-    pub d1: [f64; 5],
-    /// Right camera matrix, px.
-    pub k2: DMat3,
-    /// Right distortion (k1, k2, p1, p2, k3), dimensionless.
-    pub d2: [f64; 5],
-    /// Rotation left camera frame -> right camera frame (`x_right = r x_left + t`).
-    pub r: DMat3,
-    /// Translation left camera frame -> right camera frame, in the right camera frame, m.
-    pub t: DVec3,
-    /// Rotation left camera frame -> base frame (`x_base = r_base_left x_left + t_base_left`).
-    pub r_base_left: DMat3,
-    /// Left optical centre in the base frame, m.
-    pub t_base_left: DVec3,
-}
-
-/// Why a calibration file could not be read or written. Every variant names the file.
-#[derive(Debug, thiserror::Error)]
-pub enum CalibrationError {
-    #[error("{}: cannot open the calibration file: {reason}", .path.display())]
-    Open { path: PathBuf, reason: String },
-    #[error("{}: not a readable OpenCV YAML calibration: {reason}", .path.display())]
-    Parse { path: PathBuf, reason: String },
-    #[error("{}: node `{node}` is missing", .path.display())]
-    MissingNode { path: PathBuf, node: &'static str },
-    #[error("{}: node `{node}` must be {expected}, found {found}", .path.display())]
-    WrongShape {
-        path: PathBuf,
-        node: &'static str,
-        expected: &'static str,
-        found: String,
-    },
-    #[error("{}: node `{node}` holds a non-finite number at row {row}, column {col}", .path.display())]
-    NonFinite {
-        path: PathBuf,
-        node: &'static str,
-        row: usize,
-        col: usize,
-    },
-    #[error("{}: node `{node}` is invalid: {reason}", .path.display())]
-    Invalid {
-        path: PathBuf,
-        node: &'static str,
-        reason: String,
-    },
-    #[error("{}: cannot write the calibration: {reason}", .path.display())]
-    Write { path: PathBuf, reason: String },
-}
-
-/// Tolerance of the rotation checks (orthonormality and determinant); a calibration printed
-/// with 16 significant digits is far inside it, a hand-edited typo is far outside.
-const ROTATION_TOLERANCE: f64 = 1e-6;
+use crate::calibration::StereoCalibration;
+use crate::error::CalibrationError;
 
 impl StereoCalibration {
-    /// The default rig: ideal pinholes (no distortion) with Kengoro's eye camera numbers.
-    ///
-    /// **[choice]** The head is turned towards the hitting area rather than the cameras toed in
-    /// their sockets: both optical axes are parallel, pointing from the eye midpoint at
-    /// [`KENGORO_AIM_POINT_M`], with no roll, and the 65 mm baseline is perpendicular to them.
-    /// That keeps the textbook stereo geometry (`R = I`, `T = (-0.065, 0, 0)`) the depth error
-    /// figures assume. The optical centres therefore sit at the brief's `y = ±0.0325` rotated by
-    /// the head's yaw about the midpoint.
-    pub fn kengoro_head() -> Self {
-        let axis_z = (KENGORO_AIM_POINT_M - KENGORO_EYE_MIDPOINT_M).normalize();
-        // Image x points right, image y down: x = z × up is horizontal, so the rig has no roll.
-        let axis_x = axis_z.cross(DVec3::Z).normalize();
-        let axis_y = axis_z.cross(axis_x);
-        let r_base_left = DMat3::from_cols(axis_x, axis_y, axis_z);
-        // The left eye is on the image-left side of the midpoint.
-        let t_base_left = KENGORO_EYE_MIDPOINT_M - axis_x * (KENGORO_BASELINE_M / 2.0);
-        let k = DMat3::from_cols(
-            DVec3::new(KENGORO_FOCAL_PX, 0.0, 0.0),
-            DVec3::new(0.0, KENGORO_FOCAL_PX, 0.0),
-            DVec3::new(
-                f64::from(KENGORO_IMAGE_WIDTH) / 2.0,
-                f64::from(KENGORO_IMAGE_HEIGHT) / 2.0,
-                1.0,
-            ),
-        );
-        Self {
-            image_width: KENGORO_IMAGE_WIDTH,
-            image_height: KENGORO_IMAGE_HEIGHT,
-            k1: k,
-            d1: [0.0; 5],
-            k2: k,
-            d2: [0.0; 5],
-            r: DMat3::IDENTITY,
-            t: DVec3::new(-KENGORO_BASELINE_M, 0.0, 0.0),
-            r_base_left,
-            t_base_left,
-        }
-    }
-
-    /// The left camera with its pose in the base frame.
-    pub fn left_camera(&self) -> PinholeCamera {
-        let rot_cam_base = self.r_base_left.transpose();
-        PinholeCamera {
-            width: self.image_width,
-            height: self.image_height,
-            k: self.k1,
-            dist: self.d1,
-            rot_cam_base,
-            t_cam_base: -(rot_cam_base * self.t_base_left),
-        }
-    }
-
-    /// The right camera with its pose in the base frame (left pose chained with R, T).
-    pub fn right_camera(&self) -> PinholeCamera {
-        let left = self.left_camera();
-        PinholeCamera {
-            width: self.image_width,
-            height: self.image_height,
-            k: self.k2,
-            dist: self.d2,
-            rot_cam_base: self.r * left.rot_cam_base,
-            t_cam_base: self.r * left.t_cam_base + self.t,
-        }
-    }
-
-    /// Both cameras, left first.
-    pub fn cameras(&self) -> [PinholeCamera; 2] {
-        [self.left_camera(), self.right_camera()]
-    }
-
-    /// P1, P2: base frame -> undistorted pixels of the left and right camera (3x4), what
-    /// DLT triangulation takes.
-    pub fn projection_matrices(&self) -> [nalgebra::Matrix3x4<f64>; 2] {
-        [
-            self.left_camera().projection_matrix(),
-            self.right_camera().projection_matrix(),
-        ]
-    }
-
     /// Reads a calibration written by [`StereoCalibration::save`] or by OpenCV's stereo samples
-    /// (plus the two base-frame nodes), and checks it for shapes, finiteness and consistency.
+    /// (plus the two base-frame nodes), and checks it for shapes, finiteness and consistency
+    /// ([`StereoCalibration::validate`]).
     pub fn load(path: &Path) -> Result<Self, CalibrationError> {
         let open_err = |reason: String| CalibrationError::Open {
             path: path.to_path_buf(),
@@ -268,52 +112,6 @@ impl StereoCalibration {
             core::write_mat(&mut fs, name, mat).map_err(write_err)?;
         }
         fs.release().map_err(write_err)?;
-        Ok(())
-    }
-
-    /// Checks what shapes cannot: positive focal lengths, a proper camera matrix, rotations.
-    fn validate(&self, path: &Path) -> Result<(), CalibrationError> {
-        let invalid = |node: &'static str, reason: String| CalibrationError::Invalid {
-            path: path.to_path_buf(),
-            node,
-            reason,
-        };
-        for (node, k) in [("K1", &self.k1), ("K2", &self.k2)] {
-            let rows = k.transpose();
-            let bottom = rows.z_axis;
-            if (bottom - DVec3::Z).abs().max_element() > 1e-9 || k.x_axis.y.abs() > 1e-9 {
-                return Err(invalid(
-                    node,
-                    format!(
-                        "not an upper-triangular camera matrix with last row (0, 0, 1): rows {rows:?}"
-                    ),
-                ));
-            }
-            if k.x_axis.x <= 0.0 || k.y_axis.y <= 0.0 {
-                return Err(invalid(
-                    node,
-                    format!(
-                        "focal lengths must be positive, got fx = {}, fy = {}",
-                        k.x_axis.x, k.y_axis.y
-                    ),
-                ));
-            }
-        }
-        for (node, r) in [("R", &self.r), ("R_base_left", &self.r_base_left)] {
-            let orth = (r.transpose() * *r - DMat3::IDENTITY).abs();
-            let worst = orth
-                .x_axis
-                .max_element()
-                .max(orth.y_axis.max_element())
-                .max(orth.z_axis.max_element());
-            let det = r.determinant();
-            if worst > ROTATION_TOLERANCE || (det - 1.0).abs() > ROTATION_TOLERANCE {
-                return Err(invalid(
-                    node,
-                    format!("not a rotation matrix (|R^T R - I| = {worst:.3e}, det = {det:.9})"),
-                ));
-            }
-        }
         Ok(())
     }
 }
@@ -399,7 +197,7 @@ impl Reader<'_> {
         let mut m64 = Mat::default();
         mat.convert_to(&mut m64, core::CV_64F, 1.0, 0.0)
             .map_err(|e| self.parse_err(e))?;
-        let (rows, cols) = (m64.rows() as usize, m64.cols() as usize);
+        let (rows, cols) = (m64.rows().max(0) as usize, m64.cols().max(0) as usize);
         let mut data = Vec::with_capacity(rows * cols);
         for r in 0..rows {
             for c in 0..cols {

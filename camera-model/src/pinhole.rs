@@ -1,9 +1,15 @@
-//! Pinhole projection with OpenCV's 5-coefficient distortion model, in plain f64 math.
+//! One calibrated camera placed in the robot's base frame: projection with OpenCV's
+//! 5-coefficient radial-tangential distortion, its inversion, back-projection and depth, in
+//! plain f64 math.
 //!
-//! The renderer projects a few hundred points per frame and the triangulation stage needs
-//! the same model for thousands of pixels; going through OpenCV's `projectPoints` for each
-//! would cost an FFI call and `Mat` allocations per point, so the model lives here instead.
-//! The tests check it against `projectPoints`.
+//! The renderer projects a few hundred points per frame and the triangulation stage undoes
+//! the distortion of every detected corner; going through OpenCV's `projectPoints` /
+//! `undistortPoints` for each would cost an FFI call and `Mat` allocations per point, so the
+//! model lives here instead. The tests check it against both OpenCV functions.
+//!
+//! Two pixel kinds appear: *raw* (distorted) pixels, as the camera records them, and
+//! *undistorted* pixels, where an ideal pinhole with the same K would have seen the point
+//! (what the projection matrix and the fundamental matrix work on).
 
 use glam::{DMat3, DVec2, DVec3};
 use nalgebra::Matrix3x4;
@@ -11,7 +17,8 @@ use nalgebra::Matrix3x4;
 /// Points closer to the image plane than this are treated as behind the camera, m.
 pub const MIN_DEPTH_M: f64 = 1e-3;
 
-/// Iterations of the fixed-point distortion inversion, as in OpenCV's `undistortPoints`.
+/// Iterations of the fixed-point distortion inversion (OpenCV's `undistortPoints` uses 5 by
+/// default; more costs nothing for a handful of points and converges further).
 const UNDISTORT_ITERATIONS: usize = 20;
 
 /// One calibrated camera placed in the robot's base frame.
@@ -52,6 +59,11 @@ impl PinholeCamera {
         self.rot_cam_base * p_base + self.t_cam_base
     }
 
+    /// Depth of a base-frame point along the optical axis, m (negative behind the camera).
+    pub fn depth(&self, p_base: DVec3) -> f64 {
+        self.to_camera(p_base).z
+    }
+
     /// Optical centre in the base frame, m.
     pub fn centre(&self) -> DVec3 {
         -(self.rot_cam_base.transpose() * self.t_cam_base)
@@ -62,19 +74,31 @@ impl PinholeCamera {
         self.rot_cam_base.row(2)
     }
 
-    /// Pixel of a base-frame point (distorted, as the camera records it), or `None` when the
-    /// point is not in front of the camera. Pixel centres are at integer coordinates (OpenCV).
+    /// Raw pixel of a base-frame point (distorted, as the camera records it), or `None` when
+    /// the point is not in front of the camera. Pixel centres are at integer coordinates
+    /// (OpenCV).
     pub fn project(&self, p_base: DVec3) -> Option<DVec2> {
         self.project_camera_point(self.to_camera(p_base))
     }
 
-    /// Pixel of a point given in the camera frame (m), or `None` behind the camera.
+    /// Raw pixel of a point given in the camera frame (m), or `None` behind the camera.
     pub fn project_camera_point(&self, p_cam: DVec3) -> Option<DVec2> {
         if p_cam.z < MIN_DEPTH_M {
             return None;
         }
         let normalized = DVec2::new(p_cam.x / p_cam.z, p_cam.y / p_cam.z);
         Some(self.normalized_to_pixel(self.distort(normalized)))
+    }
+
+    /// Undistorted pixel of a base-frame point (the ideal pinhole, what
+    /// [`PinholeCamera::projection_matrix`] gives), or `None` behind the camera.
+    pub fn project_undistorted(&self, p_base: DVec3) -> Option<DVec2> {
+        let c = self.to_camera(p_base);
+        if c.z < MIN_DEPTH_M {
+            return None;
+        }
+        let h = self.k * c;
+        Some(DVec2::new(h.x / h.z, h.y / h.z))
     }
 
     /// Applies the radial-tangential model to normalized image coordinates (x/z, y/z).
@@ -128,13 +152,33 @@ impl PinholeCamera {
         DVec2::new(x, y)
     }
 
-    /// Undistorted pixel: where an ideal pinhole with the same K would have seen the point.
-    /// Feed these, not raw pixels, to [`PinholeCamera::projection_matrix`]-based triangulation.
+    /// Undistorted pixel of a raw pixel (OpenCV's `undistortPoints` with `P = K`), px.
+    /// Exactly the identity without distortion. Feed these, not raw pixels, to
+    /// [`PinholeCamera::projection_matrix`]-based triangulation and the fundamental matrix.
     pub fn undistort_pixel(&self, px: DVec2) -> DVec2 {
+        if !self.has_distortion() {
+            return px;
+        }
         self.normalized_to_pixel(self.undistort(self.pixel_to_normalized(px)))
     }
 
-    /// Unit viewing ray through a (distorted) pixel, in the base frame.
+    /// Raw pixel the camera records for a point whose undistorted pixel is `px` (the inverse
+    /// of [`PinholeCamera::undistort_pixel`]), px. Exactly the identity without distortion.
+    pub fn distort_pixel(&self, px: DVec2) -> DVec2 {
+        if !self.has_distortion() {
+            return px;
+        }
+        self.normalized_to_pixel(self.distort(self.pixel_to_normalized(px)))
+    }
+
+    /// The base-frame point at depth `z` (m, along the optical axis) seen at undistorted
+    /// pixel `px`.
+    pub fn point_at_depth(&self, px: DVec2, z: f64) -> DVec3 {
+        let n = self.k.inverse() * DVec3::new(px.x, px.y, 1.0);
+        self.rot_cam_base.transpose() * (n * z - self.t_cam_base)
+    }
+
+    /// Unit viewing ray through a raw pixel, in the base frame.
     pub fn pixel_ray(&self, px: DVec2) -> DVec3 {
         let n = self.undistort(self.pixel_to_normalized(px));
         (self.rot_cam_base.transpose() * DVec3::new(n.x, n.y, 1.0)).normalize()
@@ -160,7 +204,7 @@ impl PinholeCamera {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::camera::StereoCalibration;
+    use crate::StereoCalibration;
     use nalgebra::Vector4;
     use opencv::core::{Mat, MatTraitConst, Point2d, Point3d, Vector};
 
@@ -189,6 +233,10 @@ mod tests {
         pts
     }
 
+    fn k_mat(cam: &PinholeCamera) -> Mat {
+        Mat::from_slice_2d(&cam.k.transpose().to_cols_array_2d()).unwrap()
+    }
+
     /// The pure model must agree with OpenCV's, or triangulation would be biased.
     #[test]
     fn projection_matches_opencv_project_points() {
@@ -201,14 +249,13 @@ mod tests {
         opencv::calib3d::rodrigues(&rmat, &mut rvec, &mut opencv::core::no_array()).unwrap();
         let t = cam.t_cam_base;
         let tvec = Mat::from_slice_2d(&[[t.x], [t.y], [t.z]]).unwrap();
-        let kmat = Mat::from_slice_2d(&cam.k.transpose().to_cols_array_2d()).unwrap();
         let dmat = Mat::from_slice_2d(&[cam.dist]).unwrap();
         let mut image: Vector<Point2d> = Vector::new();
         opencv::calib3d::project_points(
             &object,
             &rvec,
             &tvec,
-            &kmat,
+            &k_mat(&cam),
             &dmat,
             &mut image,
             &mut opencv::core::no_array(),
@@ -226,6 +273,42 @@ mod tests {
         assert_eq!(rmat.rows(), 3);
     }
 
+    /// `undistort_pixel` is what OpenCV's `undistortPoints` gives with `P = K`.
+    #[test]
+    fn undistort_pixel_matches_opencv_undistort_points() {
+        let cam = distorted_camera();
+        let raw: Vec<DVec2> = sample_points()
+            .iter()
+            .map(|p| cam.project(*p).unwrap())
+            .collect();
+        let src: Vector<Point2d> = raw.iter().map(|p| Point2d::new(p.x, p.y)).collect();
+        let mut dst: Vector<Point2d> = Vector::new();
+        let dmat = Mat::from_slice_2d(&[cam.dist]).unwrap();
+        let criteria = opencv::core::TermCriteria::new(
+            opencv::core::TermCriteria_COUNT | opencv::core::TermCriteria_EPS,
+            100,
+            1e-14,
+        )
+        .unwrap();
+        opencv::calib3d::undistort_points_iter(
+            &src,
+            &mut dst,
+            &k_mat(&cam),
+            &dmat,
+            &opencv::core::no_array(),
+            &k_mat(&cam),
+            criteria,
+        )
+        .unwrap();
+        for (px, cv) in raw.iter().zip(dst.iter()) {
+            let ours = cam.undistort_pixel(*px);
+            assert!(
+                (ours - DVec2::new(cv.x, cv.y)).length() < 1e-6,
+                "{px:?}: ours {ours:?} opencv {cv:?}"
+            );
+        }
+    }
+
     #[test]
     fn undistort_inverts_distort_inside_the_image() {
         let cam = distorted_camera();
@@ -237,6 +320,34 @@ mod tests {
                 (ray - expected).length() < 1e-7,
                 "{p:?}: {ray:?} vs {expected:?}"
             );
+            // The pixel-level pair: raw -> undistorted is the ideal pinhole's pixel, and back.
+            let ideal = cam.project_undistorted(p).unwrap();
+            let u = cam.undistort_pixel(px);
+            assert!((u - ideal).length() < 1e-6, "{p:?}: {u:?} vs {ideal:?}");
+            assert!((cam.distort_pixel(ideal) - px).length() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn without_distortion_pixels_pass_unchanged() {
+        let cam = StereoCalibration::kengoro_head().left_camera();
+        let px = DVec2::new(123.456, 321.987);
+        assert_eq!(cam.undistort_pixel(px), px);
+        assert_eq!(cam.distort_pixel(px), px);
+        let p = DVec3::new(0.7, -0.4, 1.2);
+        assert!((cam.project(p).unwrap() - cam.project_undistorted(p).unwrap()).length() < 1e-9);
+    }
+
+    /// Back-projection at a depth lands on the point, and `depth` measures along the axis.
+    #[test]
+    fn point_at_depth_inverts_the_undistorted_projection() {
+        let cam = distorted_camera();
+        for p in sample_points() {
+            let z = cam.depth(p);
+            assert!((z - (p - cam.centre()).dot(cam.optical_axis())).abs() < 1e-12);
+            let px = cam.project_undistorted(p).unwrap();
+            let q = cam.point_at_depth(px, z);
+            assert!((q - p).length() < 1e-9, "{p:?}: {q:?}");
         }
     }
 
@@ -252,6 +363,13 @@ mod tests {
                 assert!((px - cam.project(x).unwrap()).length() < 1e-9);
             }
         }
+        let cam = distorted_camera();
+        let p = cam.projection_matrix();
+        for x in sample_points() {
+            let h = p * Vector4::new(x.x, x.y, x.z, 1.0);
+            let px = DVec2::new(h.x / h.z, h.y / h.z);
+            assert!((px - cam.project_undistorted(x).unwrap()).length() < 1e-9);
+        }
     }
 
     #[test]
@@ -259,6 +377,9 @@ mod tests {
         let cam = StereoCalibration::kengoro_head().left_camera();
         let behind = cam.centre() - cam.optical_axis() * 0.5;
         assert!(cam.project(behind).is_none());
-        assert!(cam.project(cam.centre() + cam.optical_axis()).is_some());
+        assert!(cam.project_undistorted(behind).is_none());
+        assert!(cam.depth(behind) < 0.0);
+        let ahead = cam.centre() + cam.optical_axis();
+        assert!(cam.project(ahead).is_some() && cam.project_undistorted(ahead).is_some());
     }
 }
