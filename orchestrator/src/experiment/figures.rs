@@ -7,6 +7,7 @@
 
 use super::png_backend::{MatBackend, canvas, save_png};
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
@@ -80,6 +81,59 @@ fn colour(i: usize) -> RGBColor {
     C[i % C.len()]
 }
 
+/// A chart on f64 axes, as every panel here is.
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// One panel in the figures' common style: caption, margins, label areas and a mesh with
+/// its axis names; `whole_x` labels the x axis with whole numbers (trials), at most that
+/// many.
+fn panel<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: &str,
+    (x, x_desc): (Range<f64>, &str),
+    (y, y_desc): (Range<f64>, &str),
+    whole_x: Option<usize>,
+) -> Result<Chart<'a, DB>, String> {
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x, y)
+        .map_err(e)?;
+    let whole = |v: &f64| format!("{v:.0}");
+    let mut mesh = chart.configure_mesh();
+    mesh.label_style(("sans-serif", 15))
+        .axis_desc_style(("sans-serif", 16))
+        .x_desc(x_desc)
+        .y_desc(y_desc);
+    if let Some(n) = whole_x {
+        mesh.x_labels(n).x_label_formatter(&whole);
+    }
+    mesh.draw().map_err(e)?;
+    Ok(chart)
+}
+
+/// Draws the legend of the series labelled so far.
+fn legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    position: SeriesLabelPosition,
+) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE)
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(e)
+}
+
+/// The legend mark of a line drawn in `c`.
+fn line_mark(c: RGBColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+}
+
 /// One muscle shown in the length-and-tension figure.
 #[derive(Debug, Clone)]
 pub struct FeaturedMuscle {
@@ -139,24 +193,13 @@ impl Figure for LengthTension {
             .filter(|v| v.is_finite())
             .fold(1.0f64, f64::max);
         for (k, m) in self.motions.iter().enumerate() {
-            let mut chart = ChartBuilder::on(&panels[k])
-                .caption(
-                    format!("motion {}: muscle length (dashed: reference)", m.trial),
-                    ("sans-serif", 18),
-                )
-                .margin(12)
-                .x_label_area_size(40)
-                .y_label_area_size(60)
-                .build_cartesian_2d(t_range.clone(), with_legend_room(l_range.clone()))
-                .map_err(e)?;
-            chart
-                .configure_mesh()
-                .label_style(("sans-serif", 15))
-                .axis_desc_style(("sans-serif", 16))
-                .x_desc("time, s")
-                .y_desc("length change, mm")
-                .draw()
-                .map_err(e)?;
+            let mut chart = panel(
+                &panels[k],
+                &format!("motion {}: muscle length (dashed: reference)", m.trial),
+                (t_range.clone(), "time, s"),
+                (with_legend_room(l_range.clone()), "length change, mm"),
+                None,
+            )?;
             for (i, muscle) in self.muscles.iter().enumerate() {
                 let c = colour(i);
                 let pts = |v: &[f64]| {
@@ -176,38 +219,18 @@ impl Figure for LengthTension {
                         .draw_series(LineSeries::new(pts(l), c.stroke_width(2)))
                         .map_err(e)?
                         .label(format!("{} ({})", muscle.name, muscle.role))
-                        .legend(move |(x, y)| {
-                            PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-                        });
+                        .legend(line_mark(c));
                 }
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE)
-                .border_style(BLACK)
-                .label_font(("sans-serif", 14))
-                .draw()
-                .map_err(e)?;
+            legend(&mut chart, SeriesLabelPosition::UpperRight)?;
 
-            let mut chart = ChartBuilder::on(&panels[cols + k])
-                .caption(
-                    format!("motion {}: muscle tension", m.trial),
-                    ("sans-serif", 18),
-                )
-                .margin(12)
-                .x_label_area_size(40)
-                .y_label_area_size(60)
-                .build_cartesian_2d(t_range.clone(), with_legend_room(0.0..t_max * 1.05))
-                .map_err(e)?;
-            chart
-                .configure_mesh()
-                .label_style(("sans-serif", 15))
-                .axis_desc_style(("sans-serif", 16))
-                .x_desc("time, s")
-                .y_desc("tension, N")
-                .draw()
-                .map_err(e)?;
+            let mut chart = panel(
+                &panels[cols + k],
+                &format!("motion {}: muscle tension", m.trial),
+                (t_range.clone(), "time, s"),
+                (with_legend_room(0.0..t_max * 1.05), "tension, N"),
+                None,
+            )?;
             for (i, muscle) in self.muscles.iter().enumerate() {
                 let c = colour(i);
                 if let Some(t) = m.tension_n.get(i) {
@@ -217,19 +240,10 @@ impl Figure for LengthTension {
                         .draw_series(LineSeries::new(pts, c.stroke_width(2)))
                         .map_err(e)?
                         .label(format!("{} ({})", muscle.name, muscle.role))
-                        .legend(move |(x, y)| {
-                            PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-                        });
+                        .legend(line_mark(c));
                 }
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE)
-                .border_style(BLACK)
-                .label_font(("sans-serif", 14))
-                .draw()
-                .map_err(e)?;
+            legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         }
         Ok(())
     }
@@ -286,21 +300,13 @@ impl Figure for Trajectories {
                 .into_iter()
                 .enumerate()
             {
-                let mut chart = ChartBuilder::on(&panels[2 * k + col])
-                    .caption(format!("{}: x-{name}", s.label), ("sans-serif", 18))
-                    .margin(12)
-                    .x_label_area_size(40)
-                    .y_label_area_size(60)
-                    .build_cartesian_2d(x.clone(), with_legend_room(range))
-                    .map_err(e)?;
-                chart
-                    .configure_mesh()
-                    .label_style(("sans-serif", 15))
-                    .axis_desc_style(("sans-serif", 16))
-                    .x_desc("x, m")
-                    .y_desc(format!("{name}, m"))
-                    .draw()
-                    .map_err(e)?;
+                let mut chart = panel(
+                    &panels[2 * k + col],
+                    &format!("{}: x-{name}", s.label),
+                    (x.clone(), "x, m"),
+                    (with_legend_room(range), &format!("{name}, m")),
+                    None,
+                )?;
                 let proj = |v: &[[f64; 3]]| v.iter().map(|p| (p[0], p[axis])).collect::<Vec<_>>();
                 for (i, (truth, vision, what)) in [
                     (&s.truth_racket, &s.vision_racket, "racket face"),
@@ -317,9 +323,7 @@ impl Figure for Trajectories {
                         .draw_series(LineSeries::new(truth.clone(), c.stroke_width(2)))
                         .map_err(e)?
                         .label(format!("{what}, truth"))
-                        .legend(move |(x, y)| {
-                            PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-                        });
+                        .legend(line_mark(c));
                     // Open rings every 50 ms: a still (hanging) shuttle is a point.
                     chart
                         .draw_series(
@@ -347,14 +351,7 @@ impl Figure for Trajectories {
                         .label("racket face at the planned hit time")
                         .legend(|(x, y)| Cross::new((x + 10, y), 5, BLACK.stroke_width(2)));
                 }
-                chart
-                    .configure_series_labels()
-                    .position(SeriesLabelPosition::UpperLeft)
-                    .background_style(WHITE)
-                    .border_style(BLACK)
-                    .label_font(("sans-serif", 14))
-                    .draw()
-                    .map_err(e)?;
+                legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
             }
         }
         Ok(())
@@ -402,21 +399,13 @@ impl Figure for SwingTensions {
             (0usize, "largest antagonist tension"),
             (1, "mean agonist tension"),
         ] {
-            let mut chart = ChartBuilder::on(&panels[col])
-                .caption(title, ("sans-serif", 18))
-                .margin(12)
-                .x_label_area_size(40)
-                .y_label_area_size(60)
-                .build_cartesian_2d(t.clone(), with_legend_room(0.0..top * 1.05))
-                .map_err(e)?;
-            chart
-                .configure_mesh()
-                .label_style(("sans-serif", 15))
-                .axis_desc_style(("sans-serif", 16))
-                .x_desc("time, s")
-                .y_desc("tension, N")
-                .draw()
-                .map_err(e)?;
+            let mut chart = panel(
+                &panels[col],
+                title,
+                (t.clone(), "time, s"),
+                (with_legend_room(0.0..top * 1.05), "tension, N"),
+                None,
+            )?;
             for (i, s) in self.swings.iter().enumerate() {
                 let c = colour(i);
                 let pts: Vec<(f64, f64)> = s
@@ -428,18 +417,9 @@ impl Figure for SwingTensions {
                     .draw_series(LineSeries::new(pts, c.stroke_width(2)))
                     .map_err(e)?
                     .label(s.label.clone())
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-                    });
+                    .legend(line_mark(c));
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE)
-                .border_style(BLACK)
-                .label_font(("sans-serif", 14))
-                .draw()
-                .map_err(e)?;
+            legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         }
         Ok(())
     }
@@ -483,23 +463,14 @@ impl Figure for Trend {
             .flat_map(|t| [t.1, t.2, t.3])
             .filter(|v| v.is_finite())
             .fold(1.0f64, f64::max);
-        let mut chart = ChartBuilder::on(&panels[0])
-            .caption("tension", ("sans-serif", 18))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(60)
-            .build_cartesian_2d(x.clone(), with_legend_room(0.0..top * 1.05))
-            .map_err(e)?;
-        chart
-            .configure_mesh()
-            .label_style(("sans-serif", 15))
-            .axis_desc_style(("sans-serif", 16))
-            .x_desc(self.trial_name)
-            .y_desc("tension, N")
-            .x_labels((last as usize).min(20))
-            .x_label_formatter(&|v| format!("{v:.0}"))
-            .draw()
-            .map_err(e)?;
+        let ticks = Some((last as usize).min(20));
+        let mut chart = panel(
+            &panels[0],
+            "tension",
+            (x.clone(), self.trial_name),
+            (with_legend_room(0.0..top * 1.05), "tension, N"),
+            ticks,
+        )?;
         let names = ["antagonist peak", "antagonist mean", "agonist mean"];
         for (i, name) in names.into_iter().enumerate() {
             let c = colour(i);
@@ -513,21 +484,12 @@ impl Figure for Trend {
                 .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
                 .map_err(e)?
                 .label(name)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-                });
+                .legend(line_mark(c));
             chart
                 .draw_series(pts.into_iter().map(|p| Circle::new(p, 4, c.filled())))
                 .map_err(e)?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE)
-            .border_style(BLACK)
-            .label_font(("sans-serif", 14))
-            .draw()
-            .map_err(e)?;
+        legend(&mut chart, SeriesLabelPosition::UpperRight)?;
 
         let top = self
             .error
@@ -535,23 +497,13 @@ impl Figure for Trend {
             .map(|p| p.1)
             .filter(|v| v.is_finite())
             .fold(1e-3f64, f64::max);
-        let mut chart = ChartBuilder::on(&panels[1])
-            .caption(self.error_name, ("sans-serif", 18))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(60)
-            .build_cartesian_2d(x, 0.0..top * 1.15)
-            .map_err(e)?;
-        chart
-            .configure_mesh()
-            .label_style(("sans-serif", 15))
-            .axis_desc_style(("sans-serif", 16))
-            .x_desc(self.trial_name)
-            .y_desc(self.error_name)
-            .x_labels((last as usize).min(20))
-            .x_label_formatter(&|v| format!("{v:.0}"))
-            .draw()
-            .map_err(e)?;
+        let mut chart = panel(
+            &panels[1],
+            self.error_name,
+            (x, self.trial_name),
+            (0.0..top * 1.15, self.error_name),
+            ticks,
+        )?;
         let c = colour(3);
         let pts: Vec<(f64, f64)> = self.error.iter().map(|p| (f64::from(p.0), p.1)).collect();
         chart
