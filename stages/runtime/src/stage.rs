@@ -17,13 +17,15 @@ use iceoryx2::config::Config;
 use iceoryx2::node::Node;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::{
-    AllocationStrategy, FileDescriptorBased, FileName, NodeBuilder, NodeName, SemanticString,
-    SignalHandlingMode, ipc,
+    AllocationStrategy, FileDescriptorBased, FileName, IceoryxSend, NodeBuilder, NodeName,
+    SemanticString, SignalHandlingMode, ZeroCopySend, ipc,
 };
+use iceoryx2::service::builder::publish_subscribe::Builder as PubSubBuilder;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use myoflow_schema::{
     Header, Heartbeat, LockstepDone, LockstepTick, Service, ServiceName, StageHealth, Trace,
 };
+use std::fmt::Debug;
 use std::mem::ManuallyDrop;
 use std::rc::Rc;
 use std::time::Duration;
@@ -342,20 +344,15 @@ impl Stage {
     ) -> Result<SlicePublisher<E, H>, Error> {
         let ctx = self.ctx(service);
         let qos = Qos::of(service);
-        let factory = self
-            .node
-            .service_builder(&iox_name(&self.names, service, &self.stage)?)
-            .publish_subscribe::<[E]>()
-            .user_header::<UserHeader<H>>()
-            .enable_safe_overflow(true)
-            .history_size(qos.history)
-            .subscriber_max_buffer_size(qos.max_buffer)
-            .subscriber_max_borrowed_samples(qos.max_borrowed)
-            .max_publishers(qos.max_publishers)
-            .max_subscribers(qos.max_subscribers)
-            .max_nodes(MAX_NODES)
-            .open_or_create()
-            .map_err(|e| ctx.err_pub("open or create service", e))?;
+        let factory = with_qos(
+            self.node
+                .service_builder(&iox_name(&self.names, service, &self.stage)?)
+                .publish_subscribe::<[E]>()
+                .user_header::<UserHeader<H>>(),
+            &qos,
+        )
+        .open_or_create()
+        .map_err(|e| ctx.err_pub("open or create service", e))?;
         let port = factory
             .publisher_builder()
             .initial_max_slice_len(max_len.max(1))
@@ -402,20 +399,15 @@ impl Stage {
         self.prepare_hop(service)?;
         let ctx = self.ctx(service);
         let qos = Qos::of(service);
-        let factory = self
-            .node
-            .service_builder(&iox_name(&self.names, service, &self.stage)?)
-            .publish_subscribe::<[E]>()
-            .user_header::<UserHeader<H>>()
-            .enable_safe_overflow(true)
-            .history_size(qos.history)
-            .subscriber_max_buffer_size(qos.max_buffer)
-            .subscriber_max_borrowed_samples(qos.max_borrowed)
-            .max_publishers(qos.max_publishers)
-            .max_subscribers(qos.max_subscribers)
-            .max_nodes(MAX_NODES)
-            .open_or_create()
-            .map_err(|e| ctx.err_pub("open or create service", e))?;
+        let factory = with_qos(
+            self.node
+                .service_builder(&iox_name(&self.names, service, &self.stage)?)
+                .publish_subscribe::<[E]>()
+                .user_header::<UserHeader<H>>(),
+            &qos,
+        )
+        .open_or_create()
+        .map_err(|e| ctx.err_pub("open or create service", e))?;
         let port = factory
             .subscriber_builder()
             .buffer_size(buffer_size(&qos, keep, &ctx))
@@ -905,16 +897,13 @@ fn event_service(
         .map_err(|e| Error::iox(stage, Some(service), "open or create event service", e))
 }
 
-fn make_publisher<T: Message>(
-    node: &Node<Ipc>,
-    names: &ServiceName,
-    service: Service,
-    ctx: PortCtx,
-) -> Result<Publisher<T>, Error> {
-    let qos = Qos::of(service);
-    let factory = node
-        .service_builder(&iox_name(names, service, &ctx.stage)?)
-        .publish_subscribe::<T>()
+/// The service settings every pub-sub port applies, from the service's QoS: an opener
+/// must ask for what the creator configured, so they are written once.
+fn with_qos<P: Debug + IceoryxSend + ?Sized, U: Debug + ZeroCopySend>(
+    builder: PubSubBuilder<P, U, Ipc>,
+    qos: &Qos,
+) -> PubSubBuilder<P, U, Ipc> {
+    builder
         .enable_safe_overflow(true)
         .history_size(qos.history)
         .subscriber_max_buffer_size(qos.max_buffer)
@@ -922,8 +911,22 @@ fn make_publisher<T: Message>(
         .max_publishers(qos.max_publishers)
         .max_subscribers(qos.max_subscribers)
         .max_nodes(MAX_NODES)
-        .open_or_create()
-        .map_err(|e| ctx.err_pub("open or create service", e))?;
+}
+
+fn make_publisher<T: Message>(
+    node: &Node<Ipc>,
+    names: &ServiceName,
+    service: Service,
+    ctx: PortCtx,
+) -> Result<Publisher<T>, Error> {
+    let qos = Qos::of(service);
+    let factory = with_qos(
+        node.service_builder(&iox_name(names, service, &ctx.stage)?)
+            .publish_subscribe::<T>(),
+        &qos,
+    )
+    .open_or_create()
+    .map_err(|e| ctx.err_pub("open or create service", e))?;
     let port = factory
         .publisher_builder()
         .create()
@@ -983,18 +986,13 @@ fn make_subscriber<T: Message>(
     ctx: PortCtx,
 ) -> Result<Subscriber<T>, Error> {
     let qos = Qos::of(service);
-    let factory = node
-        .service_builder(&iox_name(names, service, &ctx.stage)?)
-        .publish_subscribe::<T>()
-        .enable_safe_overflow(true)
-        .history_size(qos.history)
-        .subscriber_max_buffer_size(qos.max_buffer)
-        .subscriber_max_borrowed_samples(qos.max_borrowed)
-        .max_publishers(qos.max_publishers)
-        .max_subscribers(qos.max_subscribers)
-        .max_nodes(MAX_NODES)
-        .open_or_create()
-        .map_err(|e| ctx.err_pub("open or create service", e))?;
+    let factory = with_qos(
+        node.service_builder(&iox_name(names, service, &ctx.stage)?)
+            .publish_subscribe::<T>(),
+        &qos,
+    )
+    .open_or_create()
+    .map_err(|e| ctx.err_pub("open or create service", e))?;
     let port = factory
         .subscriber_builder()
         .buffer_size(buffer_size(&qos, keep, &ctx))
