@@ -22,6 +22,7 @@ use iceoryx2::prelude::{
 };
 use iceoryx2::service::builder::publish_subscribe::Builder as PubSubBuilder;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use myoflow_schema::{
     Header, Heartbeat, LockstepDone, LockstepTick, Service, ServiceName, StageHealth, Trace,
 };
@@ -343,16 +344,7 @@ impl Stage {
         max_len: usize,
     ) -> Result<SlicePublisher<E, H>, Error> {
         let ctx = self.ctx(service);
-        let qos = Qos::of(service);
-        let factory = with_qos(
-            self.node
-                .service_builder(&iox_name(&self.names, service, &self.stage)?)
-                .publish_subscribe::<[E]>()
-                .user_header::<UserHeader<H>>(),
-            &qos,
-        )
-        .open_or_create()
-        .map_err(|e| ctx.err_pub("open or create service", e))?;
+        let factory = slice_service::<E, H>(&self.node, &self.names, service, &ctx)?;
         let port = factory
             .publisher_builder()
             .initial_max_slice_len(max_len.max(1))
@@ -399,15 +391,7 @@ impl Stage {
         self.prepare_hop(service)?;
         let ctx = self.ctx(service);
         let qos = Qos::of(service);
-        let factory = with_qos(
-            self.node
-                .service_builder(&iox_name(&self.names, service, &self.stage)?)
-                .publish_subscribe::<[E]>()
-                .user_header::<UserHeader<H>>(),
-            &qos,
-        )
-        .open_or_create()
-        .map_err(|e| ctx.err_pub("open or create service", e))?;
+        let factory = slice_service::<E, H>(&self.node, &self.names, service, &ctx)?;
         let port = factory
             .subscriber_builder()
             .buffer_size(buffer_size(&qos, keep, &ctx))
@@ -913,20 +897,47 @@ fn with_qos<P: Debug + IceoryxSend + ?Sized, U: Debug + ZeroCopySend>(
         .max_nodes(MAX_NODES)
 }
 
+/// The service of fixed-size messages `T` on `service`, opened or created with its QoS.
+fn fixed_service<T: Message>(
+    node: &Node<Ipc>,
+    names: &ServiceName,
+    service: Service,
+    ctx: &PortCtx,
+) -> Result<PubSubFactory<Ipc, T, ()>, Error> {
+    with_qos(
+        node.service_builder(&iox_name(names, service, &ctx.stage)?)
+            .publish_subscribe::<T>(),
+        &Qos::of(service),
+    )
+    .open_or_create()
+    .map_err(|e| ctx.err_pub("open or create service", e))
+}
+
+/// The service of `[E]` slices with user header `H` on `service`, opened or created with
+/// its QoS.
+fn slice_service<E: Element, H: Message>(
+    node: &Node<Ipc>,
+    names: &ServiceName,
+    service: Service,
+    ctx: &PortCtx,
+) -> Result<PubSubFactory<Ipc, [E], UserHeader<H>>, Error> {
+    with_qos(
+        node.service_builder(&iox_name(names, service, &ctx.stage)?)
+            .publish_subscribe::<[E]>()
+            .user_header::<UserHeader<H>>(),
+        &Qos::of(service),
+    )
+    .open_or_create()
+    .map_err(|e| ctx.err_pub("open or create service", e))
+}
+
 fn make_publisher<T: Message>(
     node: &Node<Ipc>,
     names: &ServiceName,
     service: Service,
     ctx: PortCtx,
 ) -> Result<Publisher<T>, Error> {
-    let qos = Qos::of(service);
-    let factory = with_qos(
-        node.service_builder(&iox_name(names, service, &ctx.stage)?)
-            .publish_subscribe::<T>(),
-        &qos,
-    )
-    .open_or_create()
-    .map_err(|e| ctx.err_pub("open or create service", e))?;
+    let factory = fixed_service::<T>(node, names, service, &ctx)?;
     let port = factory
         .publisher_builder()
         .create()
@@ -986,13 +997,7 @@ fn make_subscriber<T: Message>(
     ctx: PortCtx,
 ) -> Result<Subscriber<T>, Error> {
     let qos = Qos::of(service);
-    let factory = with_qos(
-        node.service_builder(&iox_name(names, service, &ctx.stage)?)
-            .publish_subscribe::<T>(),
-        &qos,
-    )
-    .open_or_create()
-    .map_err(|e| ctx.err_pub("open or create service", e))?;
+    let factory = fixed_service::<T>(node, names, service, &ctx)?;
     let port = factory
         .subscriber_builder()
         .buffer_size(buffer_size(&qos, keep, &ctx))
