@@ -55,8 +55,9 @@ struct TransportArgs {
     #[arg(long, default_value_t = 1000)]
     warmup: u64,
     /// Seconds of recording per transport and size, whichever of this and --iterations ends
-    /// first (0: no limit); the warm-up gets at most a quarter of it.
-    #[arg(long, default_value_t = 0.8)]
+    /// first (0: no limit); the warm-up gets at most a quarter of it. Default 2: the Unix
+    /// socket copy of a stereo frame takes ~1.2 ms a hop, and a ratio needs 1000 hops.
+    #[arg(long, default_value_t = 2.0)]
     budget: f64,
     /// Output folder for the .hgrm files, transport.json and the SVG plots.
     #[arg(long, default_value = "out/bench")]
