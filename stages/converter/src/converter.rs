@@ -51,10 +51,7 @@ pub struct Converter {
     /// Header (seq, publish time) of the last state estimated from, to skip repeats.
     last_state_stamp: Option<(u64, u64)>,
     state_trace: Trace,
-    kin_hat: Kinematics,
-    g: DMatrix<f64>,
-    roles: Vec<Role>,
-    agonist_m: Vec<f64>,
+    scratch: Scratch,
     pending: CorrectionSet,
     active: CorrectionSet,
     /// The reference sent last cycle, m.
@@ -63,7 +60,6 @@ pub struct Converter {
     hold_from: Vec<f64>,
     phase: Phase,
     last_started: u32,
-    agonist_failures: u64,
 }
 
 impl Converter {
@@ -150,10 +146,13 @@ impl Converter {
             last_estimate: None,
             last_state_stamp: None,
             state_trace: Trace::ZERO,
-            kin_hat: Kinematics::new(robot),
-            g: DMatrix::zeros(m, n),
-            roles,
-            agonist_m: vec![0.0; m],
+            scratch: Scratch {
+                kin_hat: Kinematics::new(robot),
+                g: DMatrix::zeros(m, n),
+                roles,
+                agonist_m: vec![0.0; m],
+                failures: 0,
+            },
             pending: CorrectionSet::empty(cycles, m, n),
             active: CorrectionSet::empty(cycles, m, n),
             last_out: vec![0.0; m],
@@ -163,7 +162,6 @@ impl Converter {
                 elapsed: 0,
             },
             last_started: 0,
-            agonist_failures: 0,
             robot: robot.clone(),
             params,
             muscles: m,
@@ -213,7 +211,7 @@ impl Converter {
     /// Cycles where the agonist correction could not be computed (non-finite Jacobian) and
     /// was left out, since start.
     pub fn agonist_failures(&self) -> u64 {
-        self.agonist_failures
+        self.scratch.failures
     }
 
     /// Takes the modifier's corrections for trial `header.for_trial`, checking their shape
@@ -387,13 +385,7 @@ impl Converter {
                     mask,
                     &self.robot,
                     &self.theta_hat,
-                    Scratch {
-                        kin_hat: &mut self.kin_hat,
-                        g: &mut self.g,
-                        roles: &mut self.roles,
-                        agonist_m: &mut self.agonist_m,
-                        failures: &mut self.agonist_failures,
-                    },
+                    &mut self.scratch,
                     o,
                 );
             }
@@ -420,13 +412,7 @@ impl Converter {
                 mask,
                 &self.robot,
                 &self.theta_hat,
-                Scratch {
-                    kin_hat: &mut self.kin_hat,
-                    g: &mut self.g,
-                    roles: &mut self.roles,
-                    agonist_m: &mut self.agonist_m,
-                    failures: &mut self.agonist_failures,
-                },
+                &mut self.scratch,
                 o,
             );
         }
@@ -450,13 +436,15 @@ impl Converter {
     }
 }
 
-/// The buffers the agonist correction is computed in.
-struct Scratch<'a> {
-    kin_hat: &'a mut Kinematics,
-    g: &'a mut DMatrix<f64>,
-    roles: &'a mut [Role],
-    agonist_m: &'a mut [f64],
-    failures: &'a mut u64,
+/// The buffers the agonist correction is computed in, allocated once, and how often it
+/// could not be computed.
+#[derive(Debug, Clone)]
+struct Scratch {
+    kin_hat: Kinematics,
+    g: DMatrix<f64>,
+    roles: Vec<Role>,
+    agonist_m: Vec<f64>,
+    failures: u64,
 }
 
 /// Adds `set`'s corrections for cycle `c` to `o`: the antagonist lengths, and the agonist
@@ -467,7 +455,7 @@ fn add_corrections(
     mask: u32,
     robot: &Robot,
     theta_hat: &[f64],
-    s: Scratch<'_>,
+    s: &mut Scratch,
     o: &mut [f64],
 ) {
     let m = o.len();
@@ -485,14 +473,14 @@ fn add_corrections(
         };
     }
     s.kin_hat.update(robot, theta_hat);
-    s.kin_hat.muscle_jacobian(robot, s.g);
-    match agonist_length_corrections(s.g, &set.theta_diff_rad, s.roles, s.agonist_m) {
+    s.kin_hat.muscle_jacobian(robot, &mut s.g);
+    match agonist_length_corrections(&s.g, &set.theta_diff_rad, &s.roles, &mut s.agonist_m) {
         Ok(()) => {
             for (o, &d) in o.iter_mut().zip(s.agonist_m.iter()) {
                 *o += d;
             }
         }
-        Err(_) => *s.failures += 1,
+        Err(_) => s.failures += 1,
     }
 }
 
