@@ -4,5 +4,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
 # The pipeline tests start the stage binaries, which `cargo test` alone does not always build.
-cargo build --workspace --bins --locked
+# Built together with the tests, so that the binaries and the tests share one feature
+# resolution (dev-dependencies included) and every crate is compiled once, not twice.
+cargo build --workspace --bins --tests --locked
 cargo test --workspace --locked "$@"
