@@ -14,6 +14,7 @@ pub mod laws;
 pub mod mjcf;
 pub mod motion;
 mod robot;
+pub mod wire_fit;
 
 pub use description::DescriptionError;
 pub use estimation::{EstimateReport, EstimatorParams, JointEstimator};
@@ -21,3 +22,4 @@ pub use file_error::FileError;
 pub use kinematics::Kinematics;
 pub use motion::{Motion, MotionError};
 pub use robot::{Joint, Link, Marker, Muscle, Racket, Robot, ViaPoint};
+pub use wire_fit::WireFitError;

@@ -1,16 +1,15 @@
 //! The converter's schedule (lead-in, trials, pauses) and its per-cycle reference.
 
 use myoflow_model::laws::{Role, agonist_length_corrections, classify};
-use myoflow_model::{EstimateReport, JointEstimator, Kinematics, Motion, Robot};
+use myoflow_model::{EstimateReport, JointEstimator, Kinematics, Motion, Robot, wire_fit};
 use myoflow_schema::{
-    CorrectionsHeader, Header, MAX_JOINTS, MAX_MUSCLES, MotionEvent, MotionEventKind, MuscleRef,
-    MuscleState, Trace,
+    CorrectionsHeader, Header, MotionEvent, MotionEventKind, MuscleRef, MuscleState, Trace,
 };
 use nalgebra::DMatrix;
 
 use crate::corrections::{CorrectionSet, CorrectionsDisposition, validate};
 use crate::error::ConverterError;
-use crate::params::{ConverterParams, MAX_MOTION_CYCLES};
+use crate::params::ConverterParams;
 
 /// Where the converter is in its schedule (what the *next* step will publish).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -70,24 +69,8 @@ impl Converter {
         motion: &Motion,
         params: ConverterParams,
     ) -> Result<Self, ConverterError> {
+        wire_fit::check(robot, motion)?;
         let (m, n) = (robot.muscle_count(), robot.dof());
-        if m == 0 || m > MAX_MUSCLES || n == 0 || n > MAX_JOINTS {
-            return Err(ConverterError::RobotTooLarge {
-                robot: robot.name.clone(),
-                muscles: m,
-                joints: n,
-                max_muscles: MAX_MUSCLES,
-                max_joints: MAX_JOINTS,
-            });
-        }
-        if motion.dof() != n {
-            return Err(ConverterError::JointMismatch {
-                motion: motion.name.clone(),
-                robot: robot.name.clone(),
-                got: motion.dof(),
-                want: n,
-            });
-        }
         if params.period_ns == 0 {
             return Err(ConverterError::Param {
                 param: "period_ns",
@@ -104,16 +87,7 @@ impl Converter {
             });
         }
         let period_s = params.period_ns as f64 / 1e9;
-        let cycles_u64 = motion.cycles(period_s);
-        if !(2..=MAX_MOTION_CYCLES as u64).contains(&cycles_u64) {
-            return Err(ConverterError::MotionLength {
-                motion: motion.name.clone(),
-                cycles: cycles_u64,
-                period_ns: params.period_ns,
-                max: MAX_MOTION_CYCLES,
-            });
-        }
-        let cycles = cycles_u64 as usize;
+        let cycles = wire_fit::motion_cycles(motion, params.period_ns)?;
 
         let mut kin = Kinematics::new(robot);
         let mut q = vec![0.0; n];

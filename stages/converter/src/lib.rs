@@ -28,4 +28,5 @@ pub use args::*;
 pub use converter::{Converter, Phase, StepOutput};
 pub use corrections::CorrectionsDisposition;
 pub use error::ConverterError;
-pub use params::{ConverterParams, MAX_MOTION_CYCLES};
+pub use myoflow_model::wire_fit::MAX_MOTION_CYCLES;
+pub use params::ConverterParams;

@@ -4,11 +4,6 @@ use myoflow_model::EstimatorParams;
 use myoflow_model::laws::DEFAULT_DEAD_BAND_M_PER_S;
 use serde::Deserialize;
 
-/// Longest motion the converter accepts, cycles (5 min at 1 kHz). The model lengths and
-/// two correction buffers are held for the whole motion; this keeps them under ~250 MB
-/// for 32 muscles instead of letting a typo in a motion file exhaust memory.
-pub const MAX_MOTION_CYCLES: usize = 300_000;
-
 /// Converter settings. `serde(default)`: fields left out take [`ConverterParams::default`].
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(default, deny_unknown_fields)]

@@ -4,6 +4,7 @@ mod common;
 
 use common::*;
 use myoflow_converter::{Converter, ConverterError, ConverterParams, CorrectionsDisposition};
+use myoflow_model::WireFitError;
 use myoflow_schema::{MAX_JOINTS, MuscleRef};
 
 fn setup() -> (Converter, Vec<Vec<f64>>, usize, usize, usize) {
@@ -139,7 +140,10 @@ fn bad_configuration_is_refused() {
         ..ConverterParams::default()
     };
     let e = Converter::new(&robot, &motion, p).unwrap_err();
-    assert!(matches!(e, ConverterError::MotionLength { .. }), "{e}");
+    assert!(
+        matches!(e, ConverterError::Fit(WireFitError::MotionLength { .. })),
+        "{e}"
+    );
     let wrong = myoflow_model::Motion::from_keyframes(
         "wrong".into(),
         None,
@@ -147,5 +151,11 @@ fn bad_configuration_is_refused() {
         vec![vec![0.0; 3], vec![0.0; 3]],
     );
     let e = Converter::new(&robot, &wrong, ConverterParams::default()).unwrap_err();
-    assert!(e.to_string().contains("3 joints"), "{e}");
+    assert!(
+        matches!(e, ConverterError::Fit(WireFitError::JointMismatch { .. })),
+        "{e}"
+    );
+    let text = e.to_string();
+    assert!(text.starts_with("converter: motion 'wrong'"), "{text}");
+    assert!(text.contains("3 joints"), "{text}");
 }

@@ -4,10 +4,9 @@ use glam::DVec3;
 use myoflow_model::laws::{
     AntagonistRecorder, CorrectionTrajectory, Role, position_error, theta_diff,
 };
-use myoflow_model::{Kinematics, Motion, Robot};
+use myoflow_model::{Kinematics, Motion, Robot, wire_fit};
 use myoflow_schema::{
-    CorrectionsHeader, MAX_JOINTS, MAX_MUSCLES, MotionEvent, MotionEventKind, MuscleState, Targets,
-    Trace,
+    CorrectionsHeader, MAX_JOINTS, MotionEvent, MotionEventKind, MuscleState, Targets, Trace,
 };
 use nalgebra::DMatrix;
 
@@ -18,9 +17,6 @@ use crate::report::{
     StartSource, TrialReport,
 };
 use crate::vision::VisionLog;
-
-/// Longest motion the modifier records, cycles (5 min at 1 kHz), as the converter.
-const MAX_MOTION_CYCLES: usize = 300_000;
 
 /// The open trial's record, indexed by cycle.
 #[derive(Debug, Clone)]
@@ -115,24 +111,8 @@ impl Modifier {
         motion: &Motion,
         params: ModifierParams,
     ) -> Result<Self, ModifierError> {
+        wire_fit::check(robot, motion)?;
         let (m, n) = (robot.muscle_count(), robot.dof());
-        if m == 0 || m > MAX_MUSCLES || n == 0 || n > MAX_JOINTS {
-            return Err(ModifierError::RobotTooLarge {
-                robot: robot.name.clone(),
-                muscles: m,
-                joints: n,
-                max_muscles: MAX_MUSCLES,
-                max_joints: MAX_JOINTS,
-            });
-        }
-        if motion.dof() != n {
-            return Err(ModifierError::JointMismatch {
-                motion: motion.name.clone(),
-                robot: robot.name.clone(),
-                got: motion.dof(),
-                want: n,
-            });
-        }
         let param = |param: &'static str, problem: String| ModifierError::Param { param, problem };
         if params.period_ns == 0 {
             return Err(param("period_ns", "must be > 0 ns".into()));
@@ -154,16 +134,7 @@ impl Modifier {
         }
         params.antagonist.validate()?;
         params.agonist.validate(n)?;
-        let cycles_u64 = motion.cycles(params.period_ns as f64 / 1e9);
-        if !(2..=MAX_MOTION_CYCLES as u64).contains(&cycles_u64) {
-            return Err(ModifierError::MotionLength {
-                motion: motion.name.clone(),
-                cycles: cycles_u64,
-                period_ns: params.period_ns,
-                max: MAX_MOTION_CYCLES,
-            });
-        }
-        let cycles = cycles_u64 as usize;
+        let cycles = wire_fit::motion_cycles(motion, params.period_ns)?;
         let mut j_hit = DMatrix::zeros(3, n);
         if let Some(h) = motion.hit_time_s {
             let mut q = vec![0.0; n];

@@ -12,7 +12,7 @@ use myoflow_model::{Kinematics, Motion, Robot};
 use myoflow_modifier::{
     AgonistOutcome, AgonistSkip, Modifier, ModifierParams, StartSource, TrialReport,
 };
-use myoflow_schema::{CorrectionsHeader, Header, MAX_JOINTS, MotionEventKind as K, Targets};
+use myoflow_schema::{CorrectionsHeader, MotionEventKind as K, Targets};
 use nalgebra::DMatrix;
 
 const START: u64 = 5_000 * MS;
@@ -52,15 +52,7 @@ fn trial(md: &mut Modifier, n: u32, start: u64, seen: &[Targets]) -> TrialReport
 }
 
 fn corrections(md: &Modifier) -> CorrectionsHeader {
-    let mut h = CorrectionsHeader {
-        header: Header::ZERO,
-        for_trial: 0,
-        muscles: 0,
-        cycles: 0,
-        joint_count: 0,
-        agonist_valid: 0,
-        theta_diff_rad: [9.0; MAX_JOINTS],
-    };
+    let mut h = blank_corrections(9.0);
     let mut p = vec![0.0; md.corrections_len()];
     md.fill_corrections(&mut h, &mut p).unwrap();
     h

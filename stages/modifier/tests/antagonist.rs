@@ -7,10 +7,12 @@ use common::*;
 use myoflow_model::laws::{
     AntagonistParams, AntagonistRecorder, CorrectionTrajectory, KGF_N, Role,
 };
+use myoflow_model::{Motion, WireFitError};
 use myoflow_modifier::{
-    AntagonistOutcome, AntagonistSkip, FinishCause, Modifier, ModifierParams, TrialReport,
+    AntagonistOutcome, AntagonistSkip, FinishCause, Modifier, ModifierError, ModifierParams,
+    TrialReport,
 };
-use myoflow_schema::{CorrectionsHeader, Header, MAX_JOINTS, MotionEventKind as K};
+use myoflow_schema::{CorrectionsHeader, MotionEventKind as K};
 
 /// Hand-built tensions and roles of one trial: 21 cycles x m muscles.
 struct Trial {
@@ -67,18 +69,6 @@ fn expected(t: &Trial, p: &AntagonistParams, rows: &[usize]) -> CorrectionTrajec
     rec.finish()
 }
 
-fn empty_header() -> CorrectionsHeader {
-    CorrectionsHeader {
-        header: Header::ZERO,
-        for_trial: 0,
-        muscles: 0,
-        cycles: 0,
-        joint_count: 0,
-        agonist_valid: 0,
-        theta_diff_rad: [0.0; MAX_JOINTS],
-    }
-}
-
 fn play(md: &mut Modifier, n: u32, t: &Trial, order: &[usize]) -> TrialReport {
     let start = n as u64 * 10_000 * MS;
     assert!(
@@ -105,7 +95,7 @@ fn play(md: &mut Modifier, n: u32, t: &Trial, order: &[usize]) -> TrialReport {
 }
 
 fn payload(md: &Modifier) -> (CorrectionsHeader, Vec<f64>) {
-    let mut h = empty_header();
+    let mut h = blank_corrections(0.0);
     let mut p = vec![f64::NAN; md.corrections_len()];
     md.fill_corrections(&mut h, &mut p).unwrap();
     (h, p)
@@ -318,7 +308,7 @@ fn how_a_trial_finishes() {
 fn events_of_another_motion_are_errors_and_nothing_is_there_before_a_trial() {
     let robot = robot();
     let md0 = Modifier::new(&robot, &short_motion(&robot), params()).unwrap();
-    let mut h = empty_header();
+    let mut h = blank_corrections(0.0);
     let mut p = vec![0.0; md0.corrections_len()];
     assert!(md0.fill_corrections(&mut h, &mut p).is_err());
     let mut md = md0.clone();
@@ -330,4 +320,35 @@ fn events_of_another_motion_are_errors_and_nothing_is_there_before_a_trial() {
     let t = trial(robot.muscle_count(), 0);
     play(&mut md, 1, &t, &(0..21).collect::<Vec<_>>());
     assert!(md.fill_corrections(&mut h, &mut p[1..]).is_err());
+}
+
+#[test]
+fn a_robot_and_motion_that_do_not_fit_are_refused_by_name() {
+    let robot = robot();
+    let wrong = Motion::from_keyframes(
+        "wrong".into(),
+        None,
+        vec![0.0, 1.0],
+        vec![vec![0.0; robot.dof() + 1]; 2],
+    );
+    let e = Modifier::new(&robot, &wrong, params()).unwrap_err();
+    assert!(
+        matches!(e, ModifierError::Fit(WireFitError::JointMismatch { .. })),
+        "{e}"
+    );
+    let text = e.to_string();
+    assert!(text.starts_with("modifier: motion 'wrong'"), "{text}");
+    assert!(text.contains(&robot.name), "{text}");
+    let p = ModifierParams {
+        period_ns: 50 * MS, // 20 ms motion at 50 ms: one cycle
+        ..params()
+    };
+    let e = Modifier::new(&robot, &short_motion(&robot), p).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            ModifierError::Fit(WireFitError::MotionLength { cycles: 1, .. })
+        ),
+        "{e}"
+    );
 }

@@ -4,7 +4,8 @@
 
 use myoflow_model::{Motion, Robot};
 use myoflow_schema::{
-    Header, MotionEvent, MotionEventKind, MuscleState, Observation, Targets, Trace,
+    CorrectionsHeader, Header, MAX_JOINTS, MotionEvent, MotionEventKind, MuscleState, Observation,
+    Targets, Trace,
 };
 
 pub const PERIOD_NS: u64 = 1_000_000;
@@ -43,6 +44,20 @@ pub fn short_motion(robot: &Robot) -> Motion {
         vec![0.0, 0.01, 0.02],
         vec![a.clone(), b, a],
     )
+}
+
+/// A corrections header for `fill_corrections` to fill: every count zero, every
+/// `theta_diff_rad` slot `theta` (a value other than 0 shows which slots it left alone).
+pub fn blank_corrections(theta: f64) -> CorrectionsHeader {
+    CorrectionsHeader {
+        header: Header::ZERO,
+        for_trial: 0,
+        muscles: 0,
+        cycles: 0,
+        joint_count: 0,
+        agonist_valid: 0,
+        theta_diff_rad: [theta; MAX_JOINTS],
+    }
 }
 
 pub fn event(kind: MotionEventKind, trial: u32, cycles: u64, publish_ns: u64) -> MotionEvent {
