@@ -75,6 +75,26 @@ pub enum RecordError {
     WriterGone { path: PathBuf },
 }
 
+impl RecordError {
+    /// `map_err` adapter for an MCAP failure on `path` while doing `action`.
+    fn mcap<'a>(path: &'a Path, action: &'static str) -> impl Fn(mcap::McapError) -> Self + 'a {
+        move |source| Self::Mcap {
+            path: path.to_owned(),
+            action,
+            source,
+        }
+    }
+
+    /// `map_err` adapter for an I/O failure on `path` while doing `action`.
+    fn io<'a>(path: &'a Path, action: &'static str) -> impl Fn(std::io::Error) -> Self + 'a {
+        move |source| Self::Io {
+            path: path.to_owned(),
+            action,
+            source,
+        }
+    }
+}
+
 /// Counts since the recording started.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct RecordStats {
@@ -202,19 +222,8 @@ impl Recorder {
     /// The subscribers count toward each service's `max_subscribers`: with frames, the
     /// stereo-frame service needs room for the recorder beside triangulation and any monitor.
     pub fn new(stage: &Stage, path: &Path, frames: FrameRecording) -> Result<Self, RecordError> {
-        let io = |action, source| RecordError::Io {
-            path: path.to_owned(),
-            action,
-            source,
-        };
-        let mcap_err = |action| {
-            move |source| RecordError::Mcap {
-                path: path.to_owned(),
-                action,
-                source,
-            }
-        };
-        let file = File::create(path).map_err(|e| io("create file", e))?;
+        let mcap_err = |action| RecordError::mcap(path, action);
+        let file = File::create(path).map_err(RecordError::io(path, "create file"))?;
         let mut w = mcap::WriteOptions::new()
             .profile("myoflow")
             .create(BufWriter::with_capacity(1 << 20, file))
@@ -334,7 +343,7 @@ impl Recorder {
         let writer = std::thread::Builder::new()
             .name("myoflow-record".into())
             .spawn(move || write_loop(w, jobs_rx, free_tx, png, &thread_path))
-            .map_err(|e| io("start the writer thread", e))?;
+            .map_err(RecordError::io(path, "start the writer thread"))?;
         Ok(Recorder {
             path: path.to_owned(),
             muscle_ref: pod(stage, Service::MuscleRef, c_ref).map_err(port(Service::MuscleRef))?,
@@ -561,13 +570,7 @@ fn write_loop(
     png: Option<PngChannels>,
     path: &Path,
 ) -> Result<(), RecordError> {
-    let mcap_err = |action| {
-        move |source| RecordError::Mcap {
-            path: path.to_owned(),
-            action,
-            source,
-        }
-    };
+    let mcap_err = |action| RecordError::mcap(path, action);
     let mut encoder = PngEncoder::default();
     for mut batch in jobs {
         for e in &batch.entries {
@@ -616,11 +619,7 @@ fn write_loop(
     }
     w.finish().map_err(mcap_err("write summary"))?;
     let mut out = w.into_inner();
-    out.flush().map_err(|source| RecordError::Io {
-        path: path.to_owned(),
-        action: "flush",
-        source,
-    })
+    out.flush().map_err(RecordError::io(path, "flush"))
 }
 
 /// A schema value from its wire bytes (`None` if too short).
@@ -789,18 +788,8 @@ pub fn read(path: &Path) -> Result<Recording, RecordError> {
         path: path.to_owned(),
         problem,
     };
-    let mcap_err = |action| {
-        move |source| RecordError::Mcap {
-            path: path.to_owned(),
-            action,
-            source,
-        }
-    };
-    let buf = std::fs::read(path).map_err(|source| RecordError::Io {
-        path: path.to_owned(),
-        action: "read file",
-        source,
-    })?;
+    let mcap_err = |action| RecordError::mcap(path, action);
+    let buf = std::fs::read(path).map_err(RecordError::io(path, "read file"))?;
     let by_topic: BTreeMap<String, Service> = Service::ALL
         .iter()
         .map(|&s| (format!("/{}", s.suffix()), s))

@@ -250,13 +250,18 @@ pub fn pose_reprojection_px(
 mod tests {
     use super::*;
 
-    fn rig_cameras() -> [PinholeCamera; 2] {
+    /// A rectified, distortion-free 960x540 rig with a 65 mm baseline, its left camera at
+    /// `r_base_left`, `t_base_left` (m) in the base frame.
+    fn rectified_rig(
+        r_base_left: DMat3,
+        t_base_left: DVec3,
+    ) -> myoflow_camera_model::StereoCalibration {
         let k = DMat3::from_cols(
             DVec3::new(840.0, 0.0, 0.0),
             DVec3::new(0.0, 840.0, 0.0),
             DVec3::new(480.0, 270.0, 1.0),
         );
-        let rig = myoflow_camera_model::StereoCalibration {
+        myoflow_camera_model::StereoCalibration {
             image_width: 960,
             image_height: 540,
             k1: k,
@@ -265,10 +270,17 @@ mod tests {
             d2: [0.0; 5],
             r: DMat3::IDENTITY,
             t: DVec3::new(-0.065, 0.0, 0.0),
-            r_base_left: DMat3::from_rotation_y(0.2) * DMat3::from_rotation_x(0.1),
-            t_base_left: DVec3::new(0.1, 0.02, 1.5),
-        };
-        rig.cameras()
+            r_base_left,
+            t_base_left,
+        }
+    }
+
+    fn rig_cameras() -> [PinholeCamera; 2] {
+        rectified_rig(
+            DMat3::from_rotation_y(0.2) * DMat3::from_rotation_x(0.1),
+            DVec3::new(0.1, 0.02, 1.5),
+        )
+        .cameras()
     }
 
     #[test]
@@ -290,23 +302,7 @@ mod tests {
 
     #[test]
     fn sampson_measures_vertical_disparity_on_a_rectified_rig() {
-        let k = DMat3::from_cols(
-            DVec3::new(840.0, 0.0, 0.0),
-            DVec3::new(0.0, 840.0, 0.0),
-            DVec3::new(480.0, 270.0, 1.0),
-        );
-        let rig = myoflow_camera_model::StereoCalibration {
-            image_width: 960,
-            image_height: 540,
-            k1: k,
-            d1: [0.0; 5],
-            k2: k,
-            d2: [0.0; 5],
-            r: DMat3::IDENTITY,
-            t: DVec3::new(-0.065, 0.0, 0.0),
-            r_base_left: DMat3::IDENTITY,
-            t_base_left: DVec3::ZERO,
-        };
+        let rig = rectified_rig(DMat3::IDENTITY, DVec3::ZERO);
         let f = rig.fundamental();
         let d = sampson_px(&f, DVec2::new(500.0, 300.0), DVec2::new(440.0, 303.0));
         assert!((d - 3.0 / 2f64.sqrt()).abs() < 1e-9, "{d}");
