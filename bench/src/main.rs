@@ -12,6 +12,7 @@ use myoflow_bench::transport::{
     self, DEFAULT_SIZES, HopSpec, Kind, PeerMode, RunConfig, available_cpus, pin_current_thread,
 };
 use myoflow_bench::{Error, pipeline, plot};
+use serde::Serialize;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -230,25 +231,21 @@ fn run_transport(args: &TransportArgs) -> Result<ExitCode, Error> {
         failures,
     };
     let written = report::write_outputs(&args.out, &results, &report)?;
-    if args.json {
-        let text = serde_json::to_string_pretty(&report).map_err(|e| Error::Histogram {
+    finish(
+        &report,
+        args.json,
+        |e| Error::Histogram {
             what: "report".into(),
             detail: e.to_string(),
-        })?;
-        println!("{text}");
-    } else {
-        print!("{}", report.table());
-        println!(
-            "\n{} files in {} (hgrm/, transport.json, transport-*.svg)",
+        },
+        || report.table(),
+        &format!(
+            "{} files in {} (hgrm/, transport.json, transport-*.svg)",
             written.len(),
             args.out.display()
-        );
-    }
-    Ok(if report.failures.is_empty() {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    })
+        ),
+        report.failures.is_empty(),
+    )
 }
 
 fn run_pipeline(args: &PipelineArgs) -> Result<ExitCode, Error> {
@@ -270,20 +267,43 @@ fn run_pipeline(args: &PipelineArgs) -> Result<ExitCode, Error> {
     };
     let report = pipeline::measure(&settings)?;
     let written = pipeline::write_outputs(&args.out, &report)?;
-    if args.json {
-        let text = serde_json::to_string_pretty(&report).map_err(|e| Error::Report {
+    finish(
+        &report,
+        args.json,
+        |e| Error::Report {
             problem: format!("serialising the report: {e}"),
-        })?;
-        println!("{text}");
-    } else {
-        print!("{}", report.table());
-        println!(
-            "\n{} files in {} (pipeline.json, pipeline-hops.csv, pipeline-breakdown.svg)",
+        },
+        || report.table(),
+        &format!(
+            "{} files in {} (pipeline.json, pipeline-hops.csv, pipeline-breakdown.svg)",
             written.len(),
             args.out.display()
+        ),
+        report.failure.is_none(),
+    )
+}
+
+/// Ends a measuring command: prints `report` as pretty JSON with `--json` (`json_error`
+/// names a failure to serialise it), else its `table` and the line saying where the `files`
+/// went; a run that was not `ok` exits with failure.
+fn finish(
+    report: &impl Serialize,
+    json: bool,
+    json_error: impl FnOnce(serde_json::Error) -> Error,
+    table: impl FnOnce() -> String,
+    files: &str,
+    ok: bool,
+) -> Result<ExitCode, Error> {
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(report).map_err(json_error)?
         );
+    } else {
+        print!("{}", table());
+        println!("\n{files}");
     }
-    Ok(if report.failure.is_none() {
+    Ok(if ok {
         ExitCode::SUCCESS
     } else {
         ExitCode::FAILURE

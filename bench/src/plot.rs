@@ -5,6 +5,7 @@
 use crate::Error;
 use crate::transport::{HopResult, Kind};
 use plotters::prelude::*;
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 const SIZE: (u32, u32) = (960, 600);
@@ -93,7 +94,6 @@ pub fn transport_plots(dir: &Path, results: &[HopResult]) -> Result<Vec<PathBuf>
 }
 
 fn percentile_curves(path: &Path, size: usize, results: &[&HopResult]) -> Result<(), Error> {
-    let err = plot_err(path);
     let curves: Vec<(Kind, Vec<(f64, f64)>)> = results.iter().map(|r| (r.kind, curve(r))).collect();
     let points = curves.iter().flat_map(|(_, c)| c.iter());
     let (mut x_max, mut y_min, mut y_max) = (10.0f64, f64::MAX, 0.0f64);
@@ -105,51 +105,25 @@ fn percentile_curves(path: &Path, size: usize, results: &[&HopResult]) -> Result
     if y_max <= 0.0 {
         (y_min, y_max) = (0.1, 1.0);
     }
-    let root = SVGBackend::new(path, SIZE).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(&e))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            format!(
-                "one hop, {} B payload: latency by percentile",
-                thousands(size)
-            ),
-            ("sans-serif", 22),
-        )
-        .margin(16)
-        .x_label_area_size(48)
-        .y_label_area_size(72)
-        .build_cartesian_2d(
-            (1.0..x_max * 1.2).log_scale(),
-            (y_min * 0.8..y_max * 1.25).log_scale(),
-        )
-        .map_err(|e| err(&e))?;
-    chart
-        .configure_mesh()
-        .x_desc("percentile")
-        .y_desc("one-way latency, us")
-        .x_label_formatter(&|x| percentile_label(*x))
-        .draw()
-        .map_err(|e| err(&e))?;
-    for (kind, points) in curves {
-        let c = colour(kind);
-        chart
-            .draw_series(LineSeries::new(points, c.stroke_width(2)))
-            .map_err(|e| err(&e))?
-            .label(kind.label())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(2)));
-    }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| err(&e))?;
-    root.present().map_err(|e| err(&e))
+    log_log_svg(
+        path,
+        &format!(
+            "one hop, {} B payload: latency by percentile",
+            thousands(size)
+        ),
+        (1.0..x_max * 1.2, "percentile"),
+        (y_min * 0.8..y_max * 1.25, "one-way latency, us"),
+        &|x| percentile_label(*x),
+        |chart| {
+            for (kind, points) in curves {
+                kind_line(chart, kind, points)?;
+            }
+            Ok(())
+        },
+    )
 }
 
 fn median_by_size(path: &Path, results: &[HopResult]) -> Result<(), Error> {
-    let err = plot_err(path);
     let p50 = |r: &HopResult| r.hops.value_at_quantile(0.5).max(1) as f64 / 1000.0;
     let (mut s_min, mut s_max, mut y_min, mut y_max) = (f64::MAX, 0.0f64, f64::MAX, 0.0f64);
     for r in results {
@@ -161,48 +135,66 @@ fn median_by_size(path: &Path, results: &[HopResult]) -> Result<(), Error> {
     if s_max <= s_min {
         s_max = s_min * 10.0;
     }
+    log_log_svg(
+        path,
+        "one hop: median latency by payload size",
+        (s_min * 0.7..s_max * 1.4, "payload"),
+        (y_min * 0.7..y_max * 1.4, "median one-way latency, us"),
+        &|b| bytes_label(*b),
+        |chart| {
+            for kind in Kind::ALL {
+                let mut points: Vec<(f64, f64)> = results
+                    .iter()
+                    .filter(|r| r.kind == kind)
+                    .map(|r| (r.size as f64, p50(r)))
+                    .collect();
+                if points.is_empty() {
+                    continue;
+                }
+                points.sort_by(|a, b| a.0.total_cmp(&b.0));
+                kind_line(chart, kind, points.clone())?;
+                let c = colour(kind);
+                chart.draw_series(points.into_iter().map(|p| Circle::new(p, 3, c.filled())))?;
+            }
+            Ok(())
+        },
+    )
+}
+
+/// A chart of the plots: log-scaled on both axes, drawn on an SVG file.
+type LogChart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<LogCoord<f64>, LogCoord<f64>>>;
+
+/// What drawing on a [`LogChart`] can fail with.
+type Drawn = Result<(), DrawingAreaErrorKind<std::io::Error>>;
+
+/// Writes the SVG `path` in the plots' common style: `caption`, both axes log-scaled with
+/// their names, x labels from `x_label`, the series `series` draws, and their legend.
+fn log_log_svg(
+    path: &Path,
+    caption: &str,
+    (x, x_desc): (Range<f64>, &str),
+    (y, y_desc): (Range<f64>, &str),
+    x_label: &dyn Fn(&f64) -> String,
+    series: impl FnOnce(&mut LogChart<'_, '_>) -> Drawn,
+) -> Result<(), Error> {
+    let err = plot_err(path);
     let root = SVGBackend::new(path, SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let mut chart = ChartBuilder::on(&root)
-        .caption(
-            "one hop: median latency by payload size",
-            ("sans-serif", 22),
-        )
+        .caption(caption, ("sans-serif", 22))
         .margin(16)
         .x_label_area_size(48)
         .y_label_area_size(72)
-        .build_cartesian_2d(
-            (s_min * 0.7..s_max * 1.4).log_scale(),
-            (y_min * 0.7..y_max * 1.4).log_scale(),
-        )
+        .build_cartesian_2d(x.log_scale(), y.log_scale())
         .map_err(|e| err(&e))?;
     chart
         .configure_mesh()
-        .x_desc("payload")
-        .y_desc("median one-way latency, us")
-        .x_label_formatter(&|b| bytes_label(*b))
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .x_label_formatter(x_label)
         .draw()
         .map_err(|e| err(&e))?;
-    for kind in Kind::ALL {
-        let mut points: Vec<(f64, f64)> = results
-            .iter()
-            .filter(|r| r.kind == kind)
-            .map(|r| (r.size as f64, p50(r)))
-            .collect();
-        if points.is_empty() {
-            continue;
-        }
-        points.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let c = colour(kind);
-        chart
-            .draw_series(LineSeries::new(points.clone(), c.stroke_width(2)))
-            .map_err(|e| err(&e))?
-            .label(kind.label())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(2)));
-        chart
-            .draw_series(points.into_iter().map(|p| Circle::new(p, 3, c.filled())))
-            .map_err(|e| err(&e))?;
-    }
+    series(&mut chart).map_err(|e| err(&e))?;
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::UpperLeft)
@@ -211,6 +203,16 @@ fn median_by_size(path: &Path, results: &[HopResult]) -> Result<(), Error> {
         .draw()
         .map_err(|e| err(&e))?;
     root.present().map_err(|e| err(&e))
+}
+
+/// `points` as the line of `kind`, with its legend entry.
+fn kind_line(chart: &mut LogChart<'_, '_>, kind: Kind, points: Vec<(f64, f64)>) -> Drawn {
+    let c = colour(kind);
+    chart
+        .draw_series(LineSeries::new(points, c.stroke_width(2)))?
+        .label(kind.label())
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(2)));
+    Ok(())
 }
 
 #[cfg(test)]

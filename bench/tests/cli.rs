@@ -1,13 +1,13 @@
 //! The `transport` command end to end, with the pong side in real child processes: a tiny
 //! verified run of every transport writes its table data, `.hgrm` files and plots.
 
-use std::process::Command;
+mod common;
 
 #[test]
 fn transport_runs_every_transport_across_processes_and_writes_its_files() {
-    let out = std::env::temp_dir().join(format!("myoflow-bench-cli-{}", std::process::id()));
-    let run = Command::new(env!("CARGO_BIN_EXE_myoflow-bench"))
-        .args([
+    let out = common::scratch("cli");
+    let (report, stderr) = common::bench_json(
+        &[
             "transport",
             "--sizes",
             "64,5000",
@@ -18,16 +18,9 @@ fn transport_runs_every_transport_across_processes_and_writes_its_files() {
             "--budget",
             "0",
             "--verify",
-            "--json",
-            "--out",
-        ])
-        .arg(&out)
-        .output()
-        .expect("running myoflow-bench");
-    let stderr = String::from_utf8_lossy(&run.stderr);
-    assert!(run.status.success(), "myoflow-bench failed:\n{stderr}");
-    let report: serde_json::Value =
-        serde_json::from_slice(&run.stdout).expect("--json prints one JSON document");
+        ],
+        &out,
+    );
     let results = report["results"].as_array().expect("results");
     assert_eq!(results.len(), 12, "6 transports x 2 sizes:\n{stderr}");
     for r in results {

@@ -1,12 +1,9 @@
 //! The `pipeline` command end to end: a short real-time run of the fake pipeline as processes
 //! (`myoflow run`) reports every hop and writes its files. No timing asserts.
 
-use std::path::PathBuf;
-use std::process::Command;
+mod common;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
-}
+use std::path::PathBuf;
 
 #[test]
 fn pipeline_reports_every_hop_with_non_negative_latencies() {
@@ -17,27 +14,16 @@ fn pipeline_reports_every_hop_with_non_negative_latencies() {
         "{} not built: run `cargo build --workspace --bins` (the stages too)",
         myoflow.display()
     );
-    let out = std::env::temp_dir().join(format!("myoflow-bench-pipeline-{}", std::process::id()));
-    let run = Command::new(&bench)
-        .current_dir(root())
-        .args([
+    let out = common::scratch("pipeline");
+    let (report, _) = common::bench_json(
+        &[
             "pipeline",
             "config/pipelines/fake-realtime.toml",
             "--duration",
             "2.5",
-            "--json",
-            "--out",
-        ])
-        .arg(&out)
-        .output()
-        .expect("running myoflow-bench");
-    let stderr = String::from_utf8_lossy(&run.stderr);
-    assert!(
-        run.status.success(),
-        "myoflow-bench pipeline failed:\n{stderr}"
+        ],
+        &out,
     );
-    let report: serde_json::Value =
-        serde_json::from_slice(&run.stdout).expect("--json prints one JSON document");
     let hops = report["hops"].as_array().expect("hops");
     let has = |service: &str, consumer: &str| {
         hops.iter()

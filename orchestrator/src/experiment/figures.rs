@@ -5,6 +5,7 @@
 //! plotters' SVG backend, the PNG through [`MatBackend`] (OpenCV; no font file needed).
 //! All text is ASCII, which the PNG's built-in fonts can draw.
 
+use super::RoleTensions;
 use super::png_backend::{MatBackend, canvas, save_png};
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
@@ -134,6 +135,44 @@ fn line_mark(c: RGBColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
     move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
 }
 
+/// A white page with `title` on top in `size` points: what every figure draws on.
+fn page<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    size: u32,
+) -> Result<DrawingArea<DB, Shift>, String> {
+    root.fill(&WHITE).map_err(e)?;
+    root.titled(title, ("sans-serif", size)).map_err(e)
+}
+
+/// `pts` as a solid line in `c`, in the legend as `label` when there is one.
+fn line<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    pts: &[(f64, f64)],
+    c: RGBColor,
+    label: Option<String>,
+) -> Result<(), String> {
+    let series = chart
+        .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
+        .map_err(e)?;
+    if let Some(label) = label {
+        series.label(label).legend(line_mark(c));
+    }
+    Ok(())
+}
+
+/// A filled dot in `c` at each of `pts` (the trials of a trend).
+fn dots<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    pts: &[(f64, f64)],
+    c: RGBColor,
+) -> Result<(), String> {
+    chart
+        .draw_series(pts.iter().map(|&p| Circle::new(p, 4, c.filled())))
+        .map_err(e)?;
+    Ok(())
+}
+
 /// One muscle shown in the length-and-tension figure.
 #[derive(Debug, Clone)]
 pub struct FeaturedMuscle {
@@ -170,13 +209,7 @@ impl Figure for LengthTension {
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        root.fill(&WHITE).map_err(e)?;
-        let root = root
-            .titled(
-                "Transition of muscle length and tension",
-                ("sans-serif", 26),
-            )
-            .map_err(e)?;
+        let root = page(root, "Transition of muscle length and tension", 26)?;
         let cols = self.motions.len().max(1);
         let panels = root.split_evenly((2, cols));
         let t_range = range_of(self.motions.iter().flat_map(|m| m.t_s.iter().copied()));
@@ -215,11 +248,8 @@ impl Figure for LengthTension {
                         .map_err(e)?;
                 }
                 if let Some(l) = m.measured_mm.get(i) {
-                    chart
-                        .draw_series(LineSeries::new(pts(l), c.stroke_width(2)))
-                        .map_err(e)?
-                        .label(format!("{} ({})", muscle.name, muscle.role))
-                        .legend(line_mark(c));
+                    let label = format!("{} ({})", muscle.name, muscle.role);
+                    line(&mut chart, &pts(l), c, Some(label))?;
                 }
             }
             legend(&mut chart, SeriesLabelPosition::UpperRight)?;
@@ -236,11 +266,8 @@ impl Figure for LengthTension {
                 if let Some(t) = m.tension_n.get(i) {
                     let pts: Vec<(f64, f64)> =
                         m.t_s.iter().copied().zip(t.iter().copied()).collect();
-                    chart
-                        .draw_series(LineSeries::new(pts, c.stroke_width(2)))
-                        .map_err(e)?
-                        .label(format!("{} ({})", muscle.name, muscle.role))
-                        .legend(line_mark(c));
+                    let label = format!("{} ({})", muscle.name, muscle.role);
+                    line(&mut chart, &pts, c, Some(label))?;
                 }
             }
             legend(&mut chart, SeriesLabelPosition::UpperRight)?;
@@ -276,13 +303,11 @@ impl Figure for Trajectories {
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        root.fill(&WHITE).map_err(e)?;
-        let root = root
-            .titled(
-                "Racket face and shuttle around the planned hit: truth (lines) and vision (dots)",
-                ("sans-serif", 24),
-            )
-            .map_err(e)?;
+        let root = page(
+            root,
+            "Racket face and shuttle around the planned hit: truth (lines) and vision (dots)",
+            24,
+        )?;
         let panels = root.split_evenly((self.swings.len().max(1), 2));
         let all = |axis: usize| {
             range_of(self.swings.iter().flat_map(move |s| {
@@ -319,11 +344,7 @@ impl Figure for Trajectories {
                     // Darker dots of the same hue: vision beside its truth.
                     let d = RGBColor(c.0 / 2, c.1 / 2, c.2 / 2);
                     let truth = proj(truth);
-                    chart
-                        .draw_series(LineSeries::new(truth.clone(), c.stroke_width(2)))
-                        .map_err(e)?
-                        .label(format!("{what}, truth"))
-                        .legend(line_mark(c));
+                    line(&mut chart, &truth, c, Some(format!("{what}, truth")))?;
                     // Open rings every 50 ms: a still (hanging) shuttle is a point.
                     chart
                         .draw_series(
@@ -379,10 +400,7 @@ impl Figure for SwingTensions {
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        root.fill(&WHITE).map_err(e)?;
-        let root = root
-            .titled("Muscle tension per swing", ("sans-serif", 24))
-            .map_err(e)?;
+        let root = page(root, "Muscle tension per swing", 24)?;
         let panels = root.split_evenly((1, 2));
         let t = range_of(
             self.swings
@@ -413,11 +431,7 @@ impl Figure for SwingTensions {
                     .iter()
                     .map(|p| (p.0, if col == 0 { p.1 } else { p.2 }))
                     .collect();
-                chart
-                    .draw_series(LineSeries::new(pts, c.stroke_width(2)))
-                    .map_err(e)?
-                    .label(s.label.clone())
-                    .legend(line_mark(c));
+                line(&mut chart, &pts, c, Some(s.label.clone()))?;
             }
             legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         }
@@ -425,15 +439,15 @@ impl Figure for SwingTensions {
     }
 }
 
-/// (trial, antagonist peak N, antagonist mean N, agonist mean N).
-pub type TrialTensions = (u32, f64, f64, f64);
+/// A trial's number and tensions.
+pub type TrialTensions = (u32, RoleTensions);
 
 /// The per-trial numbers over the trials, to see whether the corrections converge.
 #[derive(Debug, Clone)]
 pub struct Trend {
     /// "motion" or "swing".
     pub trial_name: &'static str,
-    /// Per trial: (trial, antagonist peak N, antagonist mean N, agonist mean N).
+    /// Per trial: its number and tensions.
     pub tensions: Vec<TrialTensions>,
     /// What the right panel shows, with its unit.
     pub error_name: &'static str,
@@ -447,20 +461,15 @@ impl Figure for Trend {
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        root.fill(&WHITE).map_err(e)?;
-        let root = root
-            .titled(
-                &format!("Per {}: do the corrections converge?", self.trial_name),
-                ("sans-serif", 24),
-            )
-            .map_err(e)?;
+        let title = format!("Per {}: do the corrections converge?", self.trial_name);
+        let root = page(root, &title, 24)?;
         let panels = root.split_evenly((1, 2));
         let last = self.tensions.iter().map(|t| t.0).max().unwrap_or(1).max(2);
         let x = 0.8..f64::from(last) + 0.2;
         let top = self
             .tensions
             .iter()
-            .flat_map(|t| [t.1, t.2, t.3])
+            .flat_map(|t| t.1.values())
             .filter(|v| v.is_finite())
             .fold(1.0f64, f64::max);
         let ticks = Some((last as usize).min(20));
@@ -474,20 +483,14 @@ impl Figure for Trend {
         let names = ["antagonist peak", "antagonist mean", "agonist mean"];
         for (i, name) in names.into_iter().enumerate() {
             let c = colour(i);
-            let value = |t: &TrialTensions| [t.1, t.2, t.3][i];
+            let value = |t: &TrialTensions| t.1.values()[i];
             let pts: Vec<(f64, f64)> = self
                 .tensions
                 .iter()
                 .map(|t| (f64::from(t.0), value(t)))
                 .collect();
-            chart
-                .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
-                .map_err(e)?
-                .label(name)
-                .legend(line_mark(c));
-            chart
-                .draw_series(pts.into_iter().map(|p| Circle::new(p, 4, c.filled())))
-                .map_err(e)?;
+            line(&mut chart, &pts, c, Some(name.into()))?;
+            dots(&mut chart, &pts, c)?;
         }
         legend(&mut chart, SeriesLabelPosition::UpperRight)?;
 
@@ -506,12 +509,8 @@ impl Figure for Trend {
         )?;
         let c = colour(3);
         let pts: Vec<(f64, f64)> = self.error.iter().map(|p| (f64::from(p.0), p.1)).collect();
-        chart
-            .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
-            .map_err(e)?;
-        chart
-            .draw_series(pts.into_iter().map(|p| Circle::new(p, 4, c.filled())))
-            .map_err(e)?;
+        line(&mut chart, &pts, c, None)?;
+        dots(&mut chart, &pts, c)?;
         Ok(())
     }
 }

@@ -13,11 +13,12 @@
 //! - badminton: the forehand swing, `iterations + 2` swings; per swing hit or miss, miss
 //!   distance, hit point on the face and the same tensions.
 //!
-//! The hand is the racket's grip point (where the hand holds the racket, at the end of the
-//! kinematic chain), computed with the kinematic model both from the true joint angles
-//! (world state) and from the planned ones: the error is the joint tracking error seen at
-//! the hand, free of the model's tendon errors, which only the plant knows.
+//! The flow is the same for both (`conduct`: run and record; `Output`: figures and report;
+//! `print`: table or JSON); what sets each apart (its pipeline, its analysis, its table and
+//! figures) is in its own module, and its rows tell the common flow the rest ([`Trial`]).
 
+mod antagonist;
+mod badminton;
 mod figures;
 pub mod metrics;
 mod png_backend;
@@ -25,32 +26,26 @@ mod report;
 #[cfg(test)]
 mod tests;
 
+pub use antagonist::{MotionResult, antagonist};
+pub use badminton::{SwingResult, badminton};
+
 use crate::InputError;
 use crate::pipeline::Pipeline;
 use crate::record::{self, FrameRecording, Recording};
 use crate::run_cmd::{self, RunArgs};
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, Subcommand};
-use figures::{
-    FeaturedMuscle, LengthTension, MotionCurves, SwingPaths, SwingTension, SwingTensions,
-    Trajectories,
-};
+use figures::{Figure, Trend, TrialTensions};
 use metrics::TrialData;
-use myoflow_model::{Kinematics, Motion, Robot};
+use myoflow_model::{Motion, Robot};
 use report::{FigureRef, Report, Table, num};
 use serde::Serialize;
+use serde::ser::{SerializeStruct, Serializer};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
-/// Experiment 1's pipeline file.
-pub const ANTAGONIST_PIPELINE: &str = "config/pipelines/experiment-antagonist.toml";
-/// Experiment 2's pipeline file.
-pub const BADMINTON_PIPELINE: &str = "config/pipelines/experiment-badminton.toml";
-
 /// Every how many cycles the figures take a sample (5 ms: smooth curves, small SVGs).
 const FIGURE_STEP: usize = 5;
-/// Window of the trajectory figure around the planned hit time, s before and after.
-const HIT_WINDOW_S: (f64, f64) = (0.3, 0.2);
 
 #[derive(Subcommand)]
 pub enum ExperimentCommand {
@@ -64,7 +59,8 @@ pub enum ExperimentCommand {
 
 #[derive(Args)]
 pub struct ExperimentArgs {
-    /// Seed of the fake hardware's model error and sensor noise, and of the cameras.
+    /// Seed of the fake hardware's sensor noise and the cameras' pixel noise. The robot's
+    /// model error is not seeded here: it is the shipped robot's fixed identity.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Folder for run.mcap, the figures and report.md (default out/experiment-<name>).
@@ -98,28 +94,75 @@ pub struct Options {
     pub namespace: Option<String>,
 }
 
-/// One motion of experiment 1.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct MotionResult {
-    pub trial: u32,
+/// A trial's measured tensions split by the converter's roles, which both experiments
+/// report per trial (in the JSON beside the trial's other numbers).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RoleTensions {
     /// Largest measured tension of a muscle while it was an antagonist, N.
     #[serde(rename = "antagonist_peak_N")]
     pub antagonist_peak_n: f64,
-    /// Mean measured antagonist tension over the motion's (cycle, muscle) pairs, N.
+    /// Mean measured antagonist tension over the trial's (cycle, muscle) pairs, N.
     #[serde(rename = "antagonist_mean_N")]
     pub antagonist_mean_n: f64,
     /// Mean measured agonist tension, N.
     #[serde(rename = "agonist_mean_N")]
     pub agonist_mean_n: f64,
-    /// RMS distance of the true hand (racket grip) from the planned one, m; null without
-    /// world states.
-    pub hand_rms_error_m: Option<f64>,
 }
 
-/// Experiment 1's result.
-#[derive(Debug, Clone, Serialize)]
-pub struct AntagonistSummary {
-    pub motions: Vec<MotionResult>,
+impl RoleTensions {
+    /// The table columns of [`RoleTensions::cells`].
+    const HEADER: [&'static str; 3] = ["antagonist peak N", "antagonist mean N", "agonist mean N"];
+
+    fn of(trial: &TrialData) -> Self {
+        let s = metrics::tension_stats(trial);
+        Self {
+            antagonist_peak_n: s.antagonist_peak_n,
+            antagonist_mean_n: s.antagonist_mean_n,
+            agonist_mean_n: s.agonist_mean_n,
+        }
+    }
+
+    /// The numbers as table cells, N: the peak to 0.1, the means to 0.01.
+    fn cells(&self) -> [String; 3] {
+        [
+            num(Some(self.antagonist_peak_n), 1),
+            num(Some(self.antagonist_mean_n), 2),
+            num(Some(self.agonist_mean_n), 2),
+        ]
+    }
+
+    /// The numbers in [`RoleTensions::HEADER`]'s order, N.
+    fn values(&self) -> [f64; 3] {
+        [
+            self.antagonist_peak_n,
+            self.antagonist_mean_n,
+            self.agonist_mean_n,
+        ]
+    }
+}
+
+/// One trial's row of an experiment: what the flow both experiments share needs to know of
+/// it to serialise, tabulate and plot it.
+pub trait Trial: Serialize + Sized {
+    /// What one trial is ("motion", "swing"): the trend figure's axis, caption and file.
+    const NAME: &'static str;
+    /// The rows' key in the JSON ("motions", "swings").
+    const KEY: &'static str;
+    /// What the trend figure's right panel shows, with its unit.
+    const ERROR_NAME: &'static str;
+    /// The trial's number and tensions.
+    fn tensions(&self) -> TrialTensions;
+    /// The trial's value in the trend's right panel, in the unit of [`Trial::ERROR_NAME`].
+    fn error(&self) -> Option<f64>;
+    /// The rows as the table of report.md and of the terminal.
+    fn table(rows: &[Self]) -> Table;
+}
+
+/// An experiment's result, what `--json` prints.
+#[derive(Debug, Clone)]
+pub struct Summary<R> {
+    /// One row per trial, under the key [`Trial::KEY`] in the JSON.
+    pub trials: Vec<R>,
     pub seed: u64,
     /// The run's lockstep log hash (null when the run has none).
     pub log_hash: Value,
@@ -127,30 +170,21 @@ pub struct AntagonistSummary {
     pub files: Vec<PathBuf>,
 }
 
-/// One swing of experiment 2.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct SwingResult {
-    pub trial: u32,
-    pub hit: bool,
-    /// Closest approach of the cork to the face disc, m; null on a hit.
-    pub miss_distance_m: Option<f64>,
-    /// Hit point in the face frame [u along the long axis, v], m; null without a hit.
-    pub hit_point_on_face_m: Option<[f64; 2]>,
-    #[serde(rename = "antagonist_peak_N")]
-    pub antagonist_peak_n: f64,
-    #[serde(rename = "antagonist_mean_N")]
-    pub antagonist_mean_n: f64,
-    #[serde(rename = "agonist_mean_N")]
-    pub agonist_mean_n: f64,
-}
-
+/// Experiment 1's result.
+pub type AntagonistSummary = Summary<MotionResult>;
 /// Experiment 2's result.
-#[derive(Debug, Clone, Serialize)]
-pub struct BadmintonSummary {
-    pub swings: Vec<SwingResult>,
-    pub seed: u64,
-    pub log_hash: Value,
-    pub files: Vec<PathBuf>,
+pub type BadmintonSummary = Summary<SwingResult>;
+
+/// By hand: the rows' key depends on the experiment.
+impl<R: Trial> Serialize for Summary<R> {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let mut s = serializer.serialize_struct("Summary", 4)?;
+        s.serialize_field(R::KEY, &self.trials)?;
+        s.serialize_field("seed", &self.seed)?;
+        s.serialize_field("log_hash", &self.log_hash)?;
+        s.serialize_field("files", &self.files)?;
+        s.end()
+    }
 }
 
 pub fn run(cmd: ExperimentCommand) -> Result<()> {
@@ -168,33 +202,24 @@ pub fn run(cmd: ExperimentCommand) -> Result<()> {
         duration_scale: 1.0,
         namespace: args.namespace.clone(),
     };
-    let (json, table, files) = match cmd {
-        ExperimentCommand::Antagonist(_) => {
-            let s = antagonist(&opts)?;
-            (
-                serde_json::to_value(&s)?,
-                antagonist_table(&s.motions),
-                s.files,
-            )
-        }
-        ExperimentCommand::Badminton(_) => {
-            let s = badminton(&opts)?;
-            (
-                serde_json::to_value(&s)?,
-                badminton_table(&s.swings),
-                s.files,
-            )
-        }
-    };
-    if args.json {
-        println!("{json}");
+    match cmd {
+        ExperimentCommand::Antagonist(_) => print(&antagonist(&opts)?, args.json, &opts.out),
+        ExperimentCommand::Badminton(_) => print(&badminton(&opts)?, args.json, &opts.out),
+    }
+}
+
+/// Prints a summary: as one JSON object, or as the table and the files written into `out`.
+fn print<R: Trial>(summary: &Summary<R>, json: bool, out: &Path) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_value(summary)?);
     } else {
-        print!("{}", table.plain());
-        let names: Vec<String> = files
+        print!("{}", R::table(&summary.trials).plain());
+        let names: Vec<String> = summary
+            .files
             .iter()
             .filter_map(|f| f.file_name().map(|n| n.to_string_lossy().into_owned()))
             .collect();
-        println!("in {}: {}", opts.out.display(), names.join(", "));
+        println!("in {}: {}", out.display(), names.join(", "));
     }
     Ok(())
 }
@@ -212,36 +237,87 @@ fn check(opts: &Options) -> Result<()> {
     Ok(())
 }
 
-/// Experiment 1: runs [`ANTAGONIST_PIPELINE`] and writes figures and report into `opts.out`.
-pub fn antagonist(opts: &Options) -> Result<AntagonistSummary> {
+/// An experiment from start to end: runs `pipeline` for the `lead` uncorrected trials plus
+/// the corrected repetitions, recording it, analyses the run with `analyse` (which writes
+/// the figures and report) and adds the run's log hash and recording to the summary.
+fn conduct<R>(
+    opts: &Options,
+    pipeline: &str,
+    lead: u32,
+    analyse: impl FnOnce(&Run) -> Result<Summary<R>>,
+) -> Result<Summary<R>> {
     check(opts)?;
-    let run = execute(opts, Path::new(ANTAGONIST_PIPELINE), opts.iterations + 1)?;
-    let mut s = analyse_antagonist(
-        &run.recording,
-        &run.robot,
-        &run.motion,
-        opts.seed,
-        &opts.out,
-    )?;
+    let run = execute(opts, Path::new(pipeline), opts.iterations + lead)?;
+    let mut s = analyse(&run)?;
     s.log_hash = run.report["log_hash"].clone();
     s.files.push(run.record_path);
     Ok(s)
 }
 
-/// Experiment 2: runs [`BADMINTON_PIPELINE`] and writes figures and report into `opts.out`.
-pub fn badminton(opts: &Options) -> Result<BadmintonSummary> {
-    check(opts)?;
-    let run = execute(opts, Path::new(BADMINTON_PIPELINE), opts.iterations + 2)?;
-    let mut s = analyse_badminton(
-        &run.recording,
-        &run.report,
-        &run.motion,
-        opts.seed,
-        &opts.out,
-    )?;
-    s.log_hash = run.report["log_hash"].clone();
-    s.files.push(run.record_path);
-    Ok(s)
+/// What an analysis writes into its folder: its figures (SVG and PNG each) in the order
+/// given, then the trend over the trials, then report.md, which the file list names first.
+struct Output<'a> {
+    dir: &'a Path,
+    files: Vec<PathBuf>,
+    figures: Vec<FigureRef>,
+}
+
+impl<'a> Output<'a> {
+    fn create(dir: &'a Path) -> Result<Self> {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        Ok(Self {
+            dir,
+            files: Vec::new(),
+            figures: Vec::new(),
+        })
+    }
+
+    /// Writes `<stem>.svg` and `<stem>.png`, shown in the report under `caption`.
+    fn figure(&mut self, figure: &impl Figure, stem: &str, caption: &str) -> Result<()> {
+        let written = figures::write(figure, self.dir, stem).map_err(|e| anyhow!(e))?;
+        self.files.extend(written);
+        self.figures.push(FigureRef {
+            caption: caption.into(),
+            stem: stem.into(),
+        });
+        Ok(())
+    }
+
+    /// Writes the trend figure `per_<trial>` and report.md (`intro`, then the trials' table
+    /// and the figures); returns the summary without the run's facts ([`conduct`] adds them).
+    fn finish<R: Trial>(
+        mut self,
+        title: &str,
+        intro: Vec<String>,
+        trials: Vec<R>,
+        seed: u64,
+    ) -> Result<Summary<R>> {
+        let trend = Trend {
+            trial_name: R::NAME,
+            tensions: trials.iter().map(R::tensions).collect(),
+            error_name: R::ERROR_NAME,
+            error: trials
+                .iter()
+                .filter_map(|t| Some((t.tensions().0, t.error()?)))
+                .collect(),
+        };
+        let name = R::NAME;
+        self.figure(&trend, &format!("per_{name}"), &format!("Per {name}"))?;
+        let report = Report {
+            title: title.into(),
+            intro,
+            table: R::table(&trials),
+            figures: self.figures,
+        };
+        self.files
+            .insert(0, report.write(self.dir).map_err(|e| anyhow!(e))?);
+        Ok(Summary {
+            trials,
+            seed,
+            log_hash: Value::Null,
+            files: self.files,
+        })
+    }
 }
 
 /// A finished run: its report, its recording and the robot and motion it played.
@@ -362,391 +438,4 @@ fn scaled_pipeline(pipeline: &Path, scale: f64, out: &Path) -> Result<PathBuf> {
     let path = out.join("pipeline.toml");
     std::fs::write(&path, ptext).with_context(|| format!("writing {}", path.display()))?;
     Ok(path)
-}
-
-/// Experiment 1's numbers, figure and report from a recording of its run.
-pub fn analyse_antagonist(
-    rec: &Recording,
-    robot: &Robot,
-    motion: &Motion,
-    seed: u64,
-    out: &Path,
-) -> Result<AntagonistSummary> {
-    let trials = metrics::trials(rec)?;
-    let mut kin = Kinematics::new(robot);
-    let dof = robot.dof();
-    let motions: Vec<MotionResult> = trials
-        .iter()
-        .map(|t| {
-            let stats = metrics::tension_stats(t);
-            let rms = metrics::hand_rms_error(
-                t,
-                dof,
-                |time, q| motion.sample(time, q),
-                |q| {
-                    kin.update(robot, q);
-                    kin.racket_grip(robot)
-                },
-            );
-            MotionResult {
-                trial: t.trial,
-                antagonist_peak_n: stats.antagonist_peak_n,
-                antagonist_mean_n: stats.antagonist_mean_n,
-                agonist_mean_n: stats.agonist_mean_n,
-                hand_rms_error_m: rms,
-            }
-        })
-        .collect();
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let mut files = Vec::new();
-    let mut figs = Vec::new();
-    if let Some(fig) = length_tension(&trials, robot) {
-        files.extend(figures::write(&fig, out, "muscle_length_tension").map_err(|e| anyhow!(e))?);
-        figs.push(FigureRef {
-            caption: "Transition of muscle length and tension".into(),
-            stem: "muscle_length_tension".into(),
-        });
-    }
-    let trend = figures::Trend {
-        trial_name: "motion",
-        tensions: motions
-            .iter()
-            .map(|m| {
-                (
-                    m.trial,
-                    m.antagonist_peak_n,
-                    m.antagonist_mean_n,
-                    m.agonist_mean_n,
-                )
-            })
-            .collect(),
-        error_name: "hand RMS error, mm",
-        error: motions
-            .iter()
-            .filter_map(|m| Some((m.trial, m.hand_rms_error_m? * 1e3)))
-            .collect(),
-    };
-    files.extend(figures::write(&trend, out, "per_motion").map_err(|e| anyhow!(e))?);
-    figs.push(FigureRef {
-        caption: "Per motion".into(),
-        stem: "per_motion".into(),
-    });
-    let report = Report {
-        title: "Experiment 1: antagonist modifier".into(),
-        intro: vec![
-            format!(
-                "The dynamic hand motion `{}` played {} times on the fake hardware (lockstep, \
-                 seed {seed}); after each motion the antagonist modifier (Eq. 1) lengthens the \
-                 next motion's references of the muscles that were loaded antagonists.",
-                motion.name,
-                trials.len()
-            ),
-            "Tensions are the motor driver's measured tensions, split by the role the \
-             converter gave each muscle at each cycle (antagonist = its reference lengthens). \
-             Hand error: RMS over the motion of the distance between the racket grip at the \
-             true joint angles and at the planned ones (kinematic model, both)."
-                .into(),
-        ],
-        table: antagonist_table(&motions),
-        figures: figs,
-    };
-    files.insert(0, report.write(out).map_err(|e| anyhow!(e))?);
-    Ok(AntagonistSummary {
-        motions,
-        seed,
-        log_hash: Value::Null,
-        files,
-    })
-}
-
-fn antagonist_table(motions: &[MotionResult]) -> Table {
-    Table {
-        header: [
-            "motion",
-            "antagonist peak N",
-            "antagonist mean N",
-            "agonist mean N",
-            "hand RMS error mm",
-        ]
-        .map(String::from)
-        .to_vec(),
-        rows: motions
-            .iter()
-            .map(|m| {
-                vec![
-                    m.trial.to_string(),
-                    num(Some(m.antagonist_peak_n), 1),
-                    num(Some(m.antagonist_mean_n), 2),
-                    num(Some(m.agonist_mean_n), 2),
-                    num(m.hand_rms_error_m.map(|e| e * 1e3), 1),
-                ]
-            })
-            .collect(),
-    }
-}
-
-/// The first motion's most loaded antagonist and the two agonists pulling against it, over
-/// the first motions (all up to three, else the first, second and last).
-fn length_tension(trials: &[TrialData], robot: &Robot) -> Option<LengthTension> {
-    let first = trials.first()?;
-    let (ant, agonists) = metrics::featured_muscles(first, 2)?;
-    let muscles: Vec<usize> = std::iter::once(ant).chain(agonists).collect();
-    let base: Vec<f64> = muscles
-        .iter()
-        .map(|&i| {
-            first
-                .refs
-                .iter()
-                .flatten()
-                .next()
-                .map_or(0.0, |r| r.length_ref_m[i])
-        })
-        .collect();
-    let shown: Vec<&TrialData> = if trials.len() <= 3 {
-        trials.iter().collect()
-    } else {
-        vec![&trials[0], &trials[1], &trials[trials.len() - 1]]
-    };
-    let motions = shown
-        .into_iter()
-        .map(|t| {
-            let mut c = MotionCurves {
-                trial: t.trial,
-                t_s: Vec::new(),
-                ref_mm: vec![Vec::new(); muscles.len()],
-                measured_mm: vec![Vec::new(); muscles.len()],
-                tension_n: vec![Vec::new(); muscles.len()],
-            };
-            for k in (0..t.states.len()).step_by(FIGURE_STEP) {
-                let (Some(s), Some(r)) = (&t.states[k], &t.refs[k]) else {
-                    continue;
-                };
-                c.t_s.push(t.cycle_time_s(k));
-                for (j, &i) in muscles.iter().enumerate() {
-                    c.ref_mm[j].push((r.length_ref_m[i] - base[j]) * 1e3);
-                    c.measured_mm[j].push((s.length_m[i] - base[j]) * 1e3);
-                    c.tension_n[j].push(s.tension_n[i]);
-                }
-            }
-            c
-        })
-        .collect();
-    let name = |i: usize| {
-        robot
-            .muscles
-            .get(i)
-            .map_or_else(|| format!("muscle {i}"), |m| m.name.clone())
-    };
-    Some(LengthTension {
-        muscles: muscles
-            .iter()
-            .enumerate()
-            .map(|(j, &i)| FeaturedMuscle {
-                name: name(i),
-                role: if j == 0 { "antagonist" } else { "agonist" },
-            })
-            .collect(),
-        motions,
-    })
-}
-
-/// The fake hardware's outcome of `trial` in a run report (`trials` array).
-fn outcome(report: &Value, trial: u32) -> Option<&Value> {
-    report["trials"]
-        .as_array()?
-        .iter()
-        .find(|o| o["trial"].as_u64() == Some(u64::from(trial)))
-}
-
-/// Experiment 2's numbers, figures and report from a recording of its run and its report
-/// (hit, miss distance and hit point come from the fake hardware's trial outcomes).
-pub fn analyse_badminton(
-    rec: &Recording,
-    run_report: &Value,
-    motion: &Motion,
-    seed: u64,
-    out: &Path,
-) -> Result<BadmintonSummary> {
-    let trials = metrics::trials(rec)?;
-    let swings: Vec<SwingResult> = trials
-        .iter()
-        .map(|t| {
-            let stats = metrics::tension_stats(t);
-            let o = outcome(run_report, t.trial);
-            let hit_point = o.and_then(|o| {
-                let uv = o["hit_point_on_face_m"].as_array()?;
-                Some([uv.first()?.as_f64()?, uv.get(1)?.as_f64()?])
-            });
-            SwingResult {
-                trial: t.trial,
-                hit: o.and_then(|o| o["hit"].as_bool()).unwrap_or(false),
-                miss_distance_m: o.and_then(|o| o["miss_distance_m"].as_f64()),
-                hit_point_on_face_m: hit_point,
-                antagonist_peak_n: stats.antagonist_peak_n,
-                antagonist_mean_n: stats.antagonist_mean_n,
-                agonist_mean_n: stats.agonist_mean_n,
-            }
-        })
-        .collect();
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let label = |t: &TrialData| {
-        let hit = swings.iter().any(|s| s.trial == t.trial && s.hit);
-        format!("swing {} ({})", t.trial, if hit { "hit" } else { "miss" })
-    };
-    let (from, to) = match motion.hit_time_s {
-        Some(h) => (h - HIT_WINDOW_S.0, h + HIT_WINDOW_S.1),
-        None => (f64::NEG_INFINITY, f64::INFINITY),
-    };
-    let paths = Trajectories {
-        swings: trials
-            .iter()
-            .map(|t| {
-                let inside = |ns: u64| (from..=to).contains(&t.time_s(ns));
-                let world: Vec<_> = t
-                    .world
-                    .iter()
-                    .filter(|w| inside(w.header.publish_ns))
-                    .step_by(FIGURE_STEP)
-                    .collect();
-                let seen = t.targets.iter().filter(|v| inside(v.capture_ns));
-                SwingPaths {
-                    label: label(t),
-                    truth_racket: world.iter().map(|w| w.racket_face_m).collect(),
-                    truth_shuttle: world.iter().map(|w| w.shuttle_m).collect(),
-                    vision_racket: seen
-                        .clone()
-                        .filter(|v| v.racket.valid != 0)
-                        .map(|v| v.racket.position_m)
-                        .collect(),
-                    vision_shuttle: seen
-                        .filter(|v| v.shuttle.valid != 0)
-                        .map(|v| v.shuttle.position_m)
-                        .collect(),
-                    racket_at_hit: motion.hit_time_s.and_then(|h| {
-                        t.world
-                            .iter()
-                            .min_by(|a, b| {
-                                let d = |w: &&myoflow_schema::WorldState| {
-                                    (t.time_s(w.header.publish_ns) - h).abs()
-                                };
-                                d(a).total_cmp(&d(b))
-                            })
-                            .map(|w| w.racket_face_m)
-                    }),
-                }
-            })
-            .collect(),
-    };
-    let tensions = SwingTensions {
-        swings: trials
-            .iter()
-            .map(|t| SwingTension {
-                label: label(t),
-                series: metrics::role_tension_series(t)
-                    .into_iter()
-                    .step_by(FIGURE_STEP)
-                    .collect(),
-            })
-            .collect(),
-    };
-    let trend = figures::Trend {
-        trial_name: "swing",
-        tensions: swings
-            .iter()
-            .map(|s| {
-                (
-                    s.trial,
-                    s.antagonist_peak_n,
-                    s.antagonist_mean_n,
-                    s.agonist_mean_n,
-                )
-            })
-            .collect(),
-        error_name: "miss distance, mm (0: hit)",
-        error: swings
-            .iter()
-            .filter_map(|s| {
-                let d = if s.hit { Some(0.0) } else { s.miss_distance_m };
-                Some((s.trial, d? * 1e3))
-            })
-            .collect(),
-    };
-    let mut files = Vec::new();
-    files.extend(figures::write(&paths, out, "swing_trajectories").map_err(|e| anyhow!(e))?);
-    files.extend(figures::write(&tensions, out, "swing_tensions").map_err(|e| anyhow!(e))?);
-    files.extend(figures::write(&trend, out, "per_swing").map_err(|e| anyhow!(e))?);
-    let report = Report {
-        title: "Experiment 2: agonist and antagonist modifiers (badminton)".into(),
-        intro: vec![
-            format!(
-                "The forehand swing `{}`, planned on the kinematic model alone, played {} times \
-                 on the fake hardware (lockstep, seed {seed}); swing 1 as planned. After each \
-                 swing the modifier computes the next one's corrections: the agonist \
-                 correction (Eqs. 3-5) from what vision saw of the racket and the shuttle, the \
-                 antagonist correction (Eq. 1) from the measured tensions.",
-                motion.name,
-                trials.len()
-            ),
-            "Hit, miss distance (closest approach of the cork to the face disc) and hit point \
-             on the face ([u along the head's long axis, v], m from the face centre) are the \
-             fake hardware's ground truth; tensions are the motor driver's measurements, \
-             split by the converter's roles."
-                .into(),
-        ],
-        table: badminton_table(&swings),
-        figures: vec![
-            FigureRef {
-                caption: "Racket face and shuttle trajectories".into(),
-                stem: "swing_trajectories".into(),
-            },
-            FigureRef {
-                caption: "Tensions per swing".into(),
-                stem: "swing_tensions".into(),
-            },
-            FigureRef {
-                caption: "Per swing".into(),
-                stem: "per_swing".into(),
-            },
-        ],
-    };
-    files.insert(0, report.write(out).map_err(|e| anyhow!(e))?);
-    Ok(BadmintonSummary {
-        swings,
-        seed,
-        log_hash: Value::Null,
-        files,
-    })
-}
-
-fn badminton_table(swings: &[SwingResult]) -> Table {
-    Table {
-        header: [
-            "swing",
-            "hit",
-            "miss distance mm",
-            "hit point u,v mm",
-            "antagonist peak N",
-            "antagonist mean N",
-            "agonist mean N",
-        ]
-        .map(String::from)
-        .to_vec(),
-        rows: swings
-            .iter()
-            .map(|s| {
-                vec![
-                    s.trial.to_string(),
-                    if s.hit { "yes" } else { "no" }.to_owned(),
-                    num(s.miss_distance_m.map(|d| d * 1e3), 1),
-                    s.hit_point_on_face_m.map_or_else(
-                        || "-".to_owned(),
-                        |[u, v]| format!("{:.1},{:.1}", u * 1e3, v * 1e3),
-                    ),
-                    num(Some(s.antagonist_peak_n), 1),
-                    num(Some(s.antagonist_mean_n), 2),
-                    num(Some(s.agonist_mean_n), 2),
-                ]
-            })
-            .collect(),
-    }
 }

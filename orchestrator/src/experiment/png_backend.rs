@@ -102,8 +102,29 @@ fn pt((x, y): BackendCoord) -> Point {
     Point::new(x, y)
 }
 
-fn thickness<S: BackendStyle>(style: &S) -> i32 {
-    style.stroke_width().max(1) as i32
+/// OpenCV's thickness argument: `FILLED`, else the style's stroke width (at least 1 px).
+fn thickness<S: BackendStyle>(style: &S, fill: bool) -> i32 {
+    if fill {
+        imgproc::FILLED
+    } else {
+        style.stroke_width().max(1) as i32
+    }
+}
+
+/// A path as OpenCV's list of contours; `None` with fewer than `min` points.
+fn contour(
+    path: impl IntoIterator<Item = BackendCoord>,
+    min: usize,
+) -> Option<Vector<Vector<Point>>> {
+    let pts: Vector<Point> = path.into_iter().map(pt).collect();
+    (pts.len() >= min).then(|| std::iter::once(pts).collect())
+}
+
+/// Blends `rgb` with weight `alpha` into the BGR pixel `px`.
+fn blend(px: &mut core::Vec3b, (r, g, b): (u8, u8, u8), alpha: f64) {
+    for (c, v) in [b, g, r].into_iter().enumerate() {
+        px[c] = (f64::from(px[c]) * (1.0 - alpha) + f64::from(v) * alpha).round() as u8;
+    }
 }
 
 /// Hershey scale and the text's (width, height including descenders), px. plotters lays
@@ -143,12 +164,8 @@ impl DrawingBackend for MatBackend<'_> {
         if x < 0 || y < 0 || x >= self.size.0 as i32 || y >= self.size.1 as i32 {
             return Ok(());
         }
-        let a = color.alpha.clamp(0.0, 1.0);
         let px = self.img.at_2d_mut::<core::Vec3b>(y, x).map_err(cv)?;
-        let (r, g, b) = color.rgb;
-        for (c, v) in [b, g, r].into_iter().enumerate() {
-            px[c] = (f64::from(px[c]) * (1.0 - a) + f64::from(v) * a).round() as u8;
-        }
+        blend(px, color.rgb, color.alpha.clamp(0.0, 1.0));
         Ok(())
     }
 
@@ -158,7 +175,7 @@ impl DrawingBackend for MatBackend<'_> {
         to: BackendCoord,
         style: &S,
     ) -> Result<(), Error> {
-        let t = thickness(style);
+        let t = thickness(style, false);
         self.paint(style.color(), |img, c| {
             imgproc::line(img, pt(from), pt(to), c, t, imgproc::LINE_AA, 0)
         })
@@ -171,11 +188,7 @@ impl DrawingBackend for MatBackend<'_> {
         style: &S,
         fill: bool,
     ) -> Result<(), Error> {
-        let t = if fill {
-            imgproc::FILLED
-        } else {
-            thickness(style)
-        };
+        let t = thickness(style, fill);
         let rect = core::Rect::from_points(pt(upper_left), pt(bottom_right));
         self.paint(style.color(), |img, c| {
             imgproc::rectangle(img, rect, c, t, imgproc::LINE_8, 0)
@@ -187,13 +200,10 @@ impl DrawingBackend for MatBackend<'_> {
         path: I,
         style: &S,
     ) -> Result<(), Error> {
-        let pts: Vector<Point> = path.into_iter().map(pt).collect();
-        if pts.len() < 2 {
+        let Some(all) = contour(path, 2) else {
             return Ok(());
-        }
-        let t = thickness(style);
-        let mut all = Vector::<Vector<Point>>::new();
-        all.push(pts);
+        };
+        let t = thickness(style, false);
         self.paint(style.color(), |img, c| {
             imgproc::polylines(img, &all, false, c, t, imgproc::LINE_AA, 0)
         })
@@ -206,11 +216,7 @@ impl DrawingBackend for MatBackend<'_> {
         style: &S,
         fill: bool,
     ) -> Result<(), Error> {
-        let t = if fill {
-            imgproc::FILLED
-        } else {
-            thickness(style)
-        };
+        let t = thickness(style, fill);
         self.paint(style.color(), |img, c| {
             imgproc::circle(img, pt(center), radius as i32, c, t, imgproc::LINE_AA, 0)
         })
@@ -221,12 +227,9 @@ impl DrawingBackend for MatBackend<'_> {
         vert: I,
         style: &S,
     ) -> Result<(), Error> {
-        let pts: Vector<Point> = vert.into_iter().map(pt).collect();
-        if pts.len() < 3 {
+        let Some(all) = contour(vert, 3) else {
             return Ok(());
-        }
-        let mut all = Vector::<Vector<Point>>::new();
-        all.push(pts);
+        };
         self.paint(style.color(), |img, c| {
             imgproc::fill_poly(img, &all, c, imgproc::LINE_AA, 0, Point::new(0, 0))
         })
@@ -289,7 +292,6 @@ impl DrawingBackend for MatBackend<'_> {
         let corners = [(dx, dy), (dx + w, dy + h)].map(|(x, y)| trans.transform(x, y));
         let left = pos.0 + corners[0].0.min(corners[1].0);
         let top = pos.1 + corners[0].1.min(corners[1].1);
-        let (r, g, b) = color.rgb;
         let (iw, ih) = (self.size.0 as i32, self.size.1 as i32);
         for my in 0..mask.rows() {
             for mx in 0..mask.cols() {
@@ -298,11 +300,8 @@ impl DrawingBackend for MatBackend<'_> {
                 if m == 0 || x < 0 || y < 0 || x >= iw || y >= ih {
                     continue;
                 }
-                let a = color.alpha * f64::from(m) / 255.0;
                 let px = self.img.at_2d_mut::<core::Vec3b>(y, x).map_err(cv)?;
-                for (c, v) in [b, g, r].into_iter().enumerate() {
-                    px[c] = (f64::from(px[c]) * (1.0 - a) + f64::from(v) * a).round() as u8;
-                }
+                blend(px, color.rgb, color.alpha * f64::from(m) / 255.0);
             }
         }
         Ok(())

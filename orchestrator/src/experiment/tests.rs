@@ -3,6 +3,8 @@
 //! their outcomes asserted need the lockstep run and the physics; they call
 //! [`super::antagonist`] / [`super::badminton`] with short [`super::Options`].)
 
+use super::antagonist::analyse_antagonist;
+use super::badminton::analyse_badminton;
 use super::metrics::{self, MetricsError};
 use super::*;
 use crate::record::{RecordedMessage, Recorder};
@@ -334,11 +336,11 @@ fn antagonist_analysis_writes_figure_and_report() {
     let rec = in_memory(synthetic(dof, &|t, q| motion.sample(t, q)));
     let dir = temp_dir("ant");
     let s = analyse_antagonist(&rec, &robot, &motion, 7, &dir).unwrap();
-    assert_eq!(s.motions.len(), 2);
-    assert_eq!(s.motions[0].antagonist_peak_n, 30.0);
-    assert_eq!(s.motions[1].agonist_mean_n, 23.0 / 8.0);
+    assert_eq!(s.trials.len(), 2);
+    assert_eq!(s.trials[0].tensions.antagonist_peak_n, 30.0);
+    assert_eq!(s.trials[1].tensions.agonist_mean_n, 23.0 / 8.0);
     // Joint 0 (scapula elevation) off by 3-4 mrad moves the grip by millimetres.
-    let e = s.motions[0].hand_rms_error_m.unwrap();
+    let e = s.trials[0].hand_rms_error_m.unwrap();
     assert!(e > 1e-4 && e < 1e-2, "{e}");
     let json = serde_json::to_value(&s).unwrap();
     assert_eq!(json["motions"][0]["antagonist_peak_N"], 30.0);
@@ -389,12 +391,12 @@ fn badminton_analysis_takes_hits_from_the_run_report() {
     let mut short = motion.clone();
     short.hit_time_s = Some(0.002);
     let s = analyse_badminton(&rec, &report, &short, 3, &dir).unwrap();
-    assert_eq!(s.swings.len(), 2);
-    assert!(!s.swings[0].hit && s.swings[1].hit);
-    assert_eq!(s.swings[0].miss_distance_m, Some(0.125));
-    assert_eq!(s.swings[0].hit_point_on_face_m, None);
-    assert_eq!(s.swings[1].hit_point_on_face_m, Some([0.01, -0.02]));
-    assert_eq!(s.swings[1].antagonist_peak_n, 15.0);
+    assert_eq!(s.trials.len(), 2);
+    assert!(!s.trials[0].hit && s.trials[1].hit);
+    assert_eq!(s.trials[0].miss_distance_m, Some(0.125));
+    assert_eq!(s.trials[0].hit_point_on_face_m, None);
+    assert_eq!(s.trials[1].hit_point_on_face_m, Some([0.01, -0.02]));
+    assert_eq!(s.trials[1].tensions.antagonist_peak_n, 15.0);
     let json = serde_json::to_value(&s).unwrap();
     assert_eq!(
         json["swings"][1]["hit_point_on_face_m"],
