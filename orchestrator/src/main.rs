@@ -1,5 +1,6 @@
 //! `myoflow`: the command line of the pipeline (and, in later issues, its supervisor).
 
+mod error_text;
 mod experiment;
 mod inprocess;
 mod lockstep;
@@ -52,7 +53,7 @@ pub struct InputError(pub anyhow::Error);
 
 impl std::fmt::Display for InputError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{:#}", self.0)
+        f.write_str(&error_text::one_line(&self.0))
     }
 }
 
@@ -71,7 +72,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_text::one_line(&e));
             if e.downcast_ref::<InputError>().is_some() {
                 ExitCode::from(2)
             } else {

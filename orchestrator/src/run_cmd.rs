@@ -180,7 +180,7 @@ pub fn execute(args: &RunArgs) -> Result<Value> {
             |_tick| observe(&mut monitor, recorder.as_mut(), &events, &mut ended_trials),
         );
         if let Err(e) = result {
-            let why = format!("{e:#}");
+            let why = crate::error_text::one_line(&e);
             eprintln!("run: {why}; stopping the pipeline");
             failure = Some(why);
         }

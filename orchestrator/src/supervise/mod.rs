@@ -233,7 +233,7 @@ impl Supervisor {
             // racing another cleaner) must not be in the way of the new process.
             let _ = cleanup_dead_nodes(&self.namespace);
             if let Err(e) = self.spawn(i) {
-                return Ok(Some(format!("{e:#}")));
+                return Ok(Some(crate::error_text::one_line(&e)));
             }
             let slot = &self.slots[i];
             eprintln!(
