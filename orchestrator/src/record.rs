@@ -85,6 +85,15 @@ impl RecordError {
         }
     }
 
+    /// `map_err` adapter for a failure of the recorder's port on `service`.
+    fn port(path: &Path, service: Service) -> impl Fn(myoflow_runtime::Error) -> Self + '_ {
+        move |source| Self::Port {
+            path: path.to_owned(),
+            service,
+            source,
+        }
+    }
+
     /// `map_err` adapter for an I/O failure on `path` while doing `action`.
     fn io<'a>(path: &'a Path, action: &'static str) -> impl Fn(std::io::Error) -> Self + 'a {
         move |source| Self::Io {
@@ -292,13 +301,7 @@ impl Recorder {
             }
         };
 
-        let port = |service| {
-            move |source| RecordError::Port {
-                path: path.to_owned(),
-                service,
-                source,
-            }
-        };
+        let port = |service| RecordError::port(path, service);
         fn pod<T: Message>(
             stage: &Stage,
             service: Service,
@@ -433,11 +436,7 @@ impl Recorder {
                 Service::MotionEvent => drain(&mut self.motion_event, batch, stats),
                 _ => Ok(false),
             }
-            .map_err(|source| RecordError::Port {
-                path: self.path.clone(),
-                service,
-                source,
-            })?;
+            .map_err(RecordError::port(&self.path, service))?;
             if !more {
                 return Ok(());
             }
@@ -448,11 +447,10 @@ impl Recorder {
     fn drain_corrections(&mut self) -> Result<(), RecordError> {
         loop {
             let s = &mut self.corrections;
-            let sample = s.sub.take().map_err(|source| RecordError::Port {
-                path: self.path.clone(),
-                service: Service::Corrections,
-                source,
-            })?;
+            let sample = s
+                .sub
+                .take()
+                .map_err(RecordError::port(&self.path, Service::Corrections))?;
             let Some(sample) = sample else {
                 return Ok(());
             };
@@ -474,11 +472,10 @@ impl Recorder {
             let Some(s) = &mut self.frames else {
                 return Ok(());
             };
-            let sample = s.sub.take().map_err(|source| RecordError::Port {
-                path: self.path.clone(),
-                service: Service::StereoFrame,
-                source,
-            })?;
+            let sample = s
+                .sub
+                .take()
+                .map_err(RecordError::port(&self.path, Service::StereoFrame))?;
             let Some(sample) = sample else {
                 return Ok(());
             };
