@@ -13,11 +13,10 @@
 //! OpenCV runs on one thread so the figures are per core.
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
-use glam::{DQuat, DVec2, DVec3};
-use myoflow_fakehw::camera::{
-    Marker, Racket, RenderOptions, Scene, Shuttle, StereoCalibration, StereoRenderer,
-};
+use glam::DVec3;
+use myoflow_fakehw::camera::{RenderOptions, Scene, Shuttle, StereoCalibration, StereoRenderer};
 use myoflow_fakehw::plant::{Plant, PlantConfig};
+use myoflow_fakehw::truth::scene_from_kinematics;
 use myoflow_model::laws::motor::{clamp_tensions, target_tensions};
 use myoflow_model::{EstimatorParams, JointEstimator, Kinematics, Robot};
 use myoflow_schema::{FrameHeader, Header, PixelFormat, Targets, Trace};
@@ -124,27 +123,11 @@ fn motor_law(c: &mut Criterion) {
 }
 
 /// What the cameras see at the hit pose, built from the robot description as the fake
-/// hardware's ground truth does (stages/triangulation/tests/common).
+/// hardware's ground truth builds it.
 fn hit_scene(robot: &Robot) -> Scene {
     let mut kin = Kinematics::new(robot);
     kin.update(robot, &offset_pose(robot, 0.0));
-    let (rot, face) = kin.racket_face_frame(robot);
-    let r = &robot.racket;
-    let rim_bottom = face - rot.col(0) * r.face_semi_axes[0];
-    Scene {
-        racket: Racket {
-            centre: face,
-            orientation: DQuat::from_mat3(&rot),
-            semi_axes: DVec2::from_array(r.face_semi_axes),
-            shaft: [rim_bottom, kin.racket_grip(robot)],
-        },
-        marker: Marker {
-            id: r.marker.id as i32,
-            corners: kin.marker_corners(robot),
-        },
-        shuttle: Shuttle::hanging(CORK),
-        racket_image_velocity_px_s: None,
-    }
+    scene_from_kinematics(robot, &kin, Shuttle::hanging(CORK))
 }
 
 /// The camera stage's header of frame 1.
@@ -184,6 +167,11 @@ fn vision(c: &mut Criterion) {
     let n = renderer.image_bytes();
     let (mut left, mut right) = (vec![0u8; n], vec![0u8; n]);
     let scene = hit_scene(&robot);
+    // Once outside the timing, so that the triangulation below has a rendered pair even when
+    // a filter skips the rendering benchmark.
+    renderer
+        .render(&scene, &mut left, &mut right)
+        .expect("rendering the hit scene");
     c.bench_function("render one stereo pair (960x540 BGR8)", |b| {
         b.iter(|| {
             renderer

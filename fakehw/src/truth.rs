@@ -4,6 +4,7 @@ use crate::camera::{Marker as SceneMarker, Racket as SceneRacket, Scene, Shuttle
 use crate::plant::Plant;
 use crate::world::World;
 use glam::{DMat3, DQuat, DVec2, DVec3};
+use myoflow_model::{Kinematics, Robot};
 use serde::Serialize;
 
 /// What really happened, which nothing on the control path may read.
@@ -49,36 +50,43 @@ impl GroundTruth {
         plant.kinematics().racket_face_frame(plant.true_robot()).0
     }
 
-    /// The scene the cameras see: the racket head and shaft from the true robot's racket
-    /// geometry, its marker, and the shuttle hanging or flying feathers-first-away.
+    /// The scene the cameras see: the true robot's racket as the plant holds it, and the
+    /// shuttle hanging or flying feathers-first-away.
     pub fn scene(plant: &Plant, world: &World) -> Scene {
-        let robot = plant.true_robot();
-        let kin = plant.kinematics();
-        let (rot, face) = kin.racket_face_frame(robot);
-        let r = &robot.racket;
-        let rim_bottom = face - rot.col(0) * r.face_semi_axes[0];
         let v = world.shuttle_velocity_m_s();
         let axis = if v.length() > 0.5 {
             -v.normalize()
         } else {
             DVec3::Z
         };
-        Scene {
-            racket: SceneRacket {
-                centre: face,
-                orientation: DQuat::from_mat3(&rot),
-                semi_axes: DVec2::from_array(r.face_semi_axes),
-                shaft: [rim_bottom, kin.racket_grip(robot)],
-            },
-            marker: SceneMarker {
-                id: r.marker.id as i32,
-                corners: kin.marker_corners(robot),
-            },
-            shuttle: SceneShuttle {
-                cork: world.shuttle_position_m(),
-                axis,
-            },
-            racket_image_velocity_px_s: None,
-        }
+        let shuttle = SceneShuttle {
+            cork: world.shuttle_position_m(),
+            axis,
+        };
+        scene_from_kinematics(plant.true_robot(), plant.kinematics(), shuttle)
+    }
+}
+
+/// The scene the cameras see with `robot`'s racket where `kin` (updated to a pose of
+/// `robot`) puts it: head and shaft from the racket geometry, and its marker. The one
+/// construction the ground truth, the tests and the benchmarks share, so that the marker the
+/// renderer draws is the one the description defines.
+pub fn scene_from_kinematics(robot: &Robot, kin: &Kinematics, shuttle: SceneShuttle) -> Scene {
+    let (rot, face) = kin.racket_face_frame(robot);
+    let r = &robot.racket;
+    let rim_bottom = face - rot.col(0) * r.face_semi_axes[0];
+    Scene {
+        racket: SceneRacket {
+            centre: face,
+            orientation: DQuat::from_mat3(&rot),
+            semi_axes: DVec2::from_array(r.face_semi_axes),
+            shaft: [rim_bottom, kin.racket_grip(robot)],
+        },
+        marker: SceneMarker {
+            id: r.marker.id as i32,
+            corners: kin.marker_corners(robot),
+        },
+        shuttle,
+        racket_image_velocity_px_s: None,
     }
 }

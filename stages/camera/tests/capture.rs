@@ -2,27 +2,18 @@
 //! copying, end of stream, looping) and the v4l2 source's handling of a missing camera;
 //! and the pipeline-file syntax of the source configuration.
 
+use common::empty_header;
 use myoflow_camera::{
     CameraError, CaptureStatus, Device, FIRST_RETRY_NS, FileSource, FrameLayout, FrameSource,
     MAX_RETRY_NS, SourceConfig, V4l2Source, open,
 };
-use myoflow_schema::{FrameHeader, Header, PixelFormat};
+use myoflow_schema::PixelFormat;
 use opencv::core::{CV_8UC3, Mat, Scalar, Vector};
 use opencv::imgcodecs;
 use opencv::prelude::*;
 use std::path::{Path, PathBuf};
 
-fn empty_header() -> FrameHeader {
-    FrameHeader {
-        header: Header::ZERO,
-        sequence: 0,
-        capture_ns: [0; 2],
-        width: 0,
-        height: 0,
-        stride: 0,
-        pixel_format: PixelFormat(0),
-    }
-}
+mod common;
 
 /// A scratch directory for this test process and test.
 struct Scratch(PathBuf);

@@ -1,6 +1,7 @@
 //! The fake source: world state in, rendered stereo pair in the caller's buffer out, exactly
 //! what the fake hardware's renderer draws for the ground-truth scene.
 
+use common::empty_header;
 use glam::{DVec2, DVec3};
 use myoflow_camera::{
     CameraError, CaptureStatus, FakeSource, FrameLayout, FrameSource, SourceConfig, open,
@@ -10,11 +11,13 @@ use myoflow_fake_hardware::{FakeHardware, SceneFile};
 use myoflow_fakehw::camera::{RenderOptions, Scene, StereoCalibration, StereoRenderer};
 use myoflow_fakehw::truth::GroundTruth;
 use myoflow_model::Robot;
-use myoflow_schema::{FrameHeader, Header, PixelFormat, SensorReading, WorldState};
+use myoflow_schema::{PixelFormat, SensorReading, WorldState};
 use opencv::core::{Mat, Point2f, Vec3b, Vector};
 use opencv::prelude::*;
 use opencv::{aruco, imgproc};
 use std::path::{Path, PathBuf};
+
+mod common;
 
 fn config(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -24,18 +27,6 @@ fn config(name: &str) -> PathBuf {
 
 fn calibration() -> StereoCalibration {
     StereoCalibration::load(&config("cameras/kengoro-head.yaml")).unwrap()
-}
-
-fn empty_header() -> FrameHeader {
-    FrameHeader {
-        header: Header::ZERO,
-        sequence: 0,
-        capture_ns: [0; 2],
-        width: 0,
-        height: 0,
-        stride: 0,
-        pixel_format: PixelFormat(0),
-    }
 }
 
 /// The fake hardware's forehand sample as the fake hardware would publish it.

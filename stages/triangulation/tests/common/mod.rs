@@ -6,10 +6,9 @@
 
 use std::path::PathBuf;
 
-use glam::{DQuat, DVec2, DVec3};
-use myoflow_fakehw::camera::{
-    Marker, Racket, RenderOptions, Scene, Shuttle, StereoCalibration, StereoRenderer,
-};
+use glam::DVec3;
+use myoflow_fakehw::camera::{RenderOptions, Scene, Shuttle, StereoCalibration, StereoRenderer};
+use myoflow_fakehw::truth::scene_from_kinematics;
 use myoflow_model::{Kinematics, Robot};
 use myoflow_schema::{FrameHeader, Header, PixelFormat, Targets, Trace};
 use myoflow_triangulation::{RacketGeometry, Triangulator, TriangulatorParams};
@@ -42,24 +41,8 @@ pub fn robot() -> Robot {
 pub fn scene_at(robot: &Robot, q: &[f64], cork: DVec3) -> (Scene, DVec3) {
     let mut kin = Kinematics::new(robot);
     kin.update(robot, q);
-    let (rot, face) = kin.racket_face_frame(robot);
-    let r = &robot.racket;
-    let rim_bottom = face - rot.col(0) * r.face_semi_axes[0];
-    let scene = Scene {
-        racket: Racket {
-            centre: face,
-            orientation: DQuat::from_mat3(&rot),
-            semi_axes: DVec2::from_array(r.face_semi_axes),
-            shaft: [rim_bottom, kin.racket_grip(robot)],
-        },
-        marker: Marker {
-            id: r.marker.id as i32,
-            corners: kin.marker_corners(robot),
-        },
-        shuttle: Shuttle::hanging(cork),
-        racket_image_velocity_px_s: None,
-    };
-    (scene, face)
+    let scene = scene_from_kinematics(robot, &kin, Shuttle::hanging(cork));
+    (scene, scene.racket.centre)
 }
 
 pub struct Fixture {
