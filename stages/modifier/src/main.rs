@@ -11,6 +11,7 @@ use myoflow_schema::{CorrectionsHeader, MotionEvent, MuscleState, Service, Targe
 use std::time::Duration;
 
 fn publish(
+    robot: &Robot,
     modifier: &Modifier,
     out: &SlicePublisher<f64, CorrectionsHeader>,
     report: &TrialReport,
@@ -26,11 +27,11 @@ fn publish(
     header.header.publish_ns = now_ns;
     loan.send()?;
     eprintln!(
-        "modifier: trial {} ended: antagonist peak {:.1} N, mean {:.1} N; agonist {:?}; corrections for trial {}",
+        "modifier: trial {} ended: antagonist peak {:.1} N, mean {:.1} N; {}; corrections for trial {}",
         report.trial,
         report.peak_antagonist_tension_n,
         report.mean_antagonist_tension_n,
-        report.agonist,
+        report.agonist.describe(robot.joint_names()),
         report.for_trial
     );
     Ok(())
@@ -81,7 +82,7 @@ fn main() -> Result<()> {
                 .lockstep_tick()
                 .or(wake.tick.map(|t| t.index))
                 .unwrap_or(0);
-            publish(&modifier, &out, &r, stage.now_ns(), tick, seq)?;
+            publish(&robot, &modifier, &out, &r, stage.now_ns(), tick, seq)?;
             reports.push(format!(
                 "{{\"trial\":{},\"antagonist_peak_N\":{},\"antagonist_mean_N\":{},\"agonist_valid\":{}}}",
                 r.trial, r.peak_antagonist_tension_n, r.mean_antagonist_tension_n, r.agonist_valid

@@ -156,3 +156,92 @@ pub struct TrialReport {
     /// Whether the corrections for `for_trial` carry an agonist correction.
     pub agonist_valid: bool,
 }
+
+impl AgonistOutcome {
+    /// One line for the stage's log: how far from the shuttle the cameras saw the racket
+    /// face's centre pass, when, and the joint correction that implies, by joint name
+    /// (`joint_names` in the robot's order). The centre's distance is not the miss: a
+    /// swing hits while the shuttle is anywhere on the face.
+    pub fn describe<'a>(&self, joint_names: impl IntoIterator<Item = &'a str>) -> String {
+        let e = match self {
+            AgonistOutcome::Skipped(why) => return format!("agonist skipped: {why}"),
+            AgonistOutcome::Computed(e) => e,
+        };
+        let mm = e.p_diff_m * 1e3;
+        let lead_ms = (e.closest_ns as f64 - e.hit_ns as f64) / 1e6;
+        let mut line = format!(
+            "agonist (vision): racket face centre {:.0} mm from the shuttle at its closest \
+             (shuttle - face = {:+.0}, {:+.0}, {:+.0} mm), {:.1} ms {} the planned hit; joint \
+             correction",
+            mm.length(),
+            mm.x,
+            mm.y,
+            mm.z,
+            lead_ms.abs(),
+            if lead_ms < 0.0 { "before" } else { "after" },
+        );
+        let mut any = false;
+        for (name, d) in joint_names.into_iter().zip(e.theta_diff_rad) {
+            if d != 0.0 {
+                line.push_str(&format!(" {name} {d:+.3} rad"));
+                any = true;
+            }
+        }
+        if !any {
+            line.push_str(" none");
+        }
+        if e.limit_scale < 1.0 {
+            line.push_str(&format!(" (scaled by {:.2} to the limit)", e.limit_scale));
+        }
+        line
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn estimate() -> AgonistEstimate {
+        let mut theta = [0.0; MAX_JOINTS];
+        theta[1] = 0.25;
+        theta[2] = -0.0625;
+        AgonistEstimate {
+            hit_ns: 1_000_000_000,
+            closest_ns: 991_500_000,
+            racket_m: DVec3::ZERO,
+            racket_bracket_ns: [0, 0],
+            shuttle_m: DVec3::ZERO,
+            shuttle_samples: 3,
+            p_diff_m: DVec3::new(0.03, -0.04, 0.0),
+            theta_diff_rad: theta,
+            rank: 2,
+            limit_scale: 1.0,
+        }
+    }
+
+    #[test]
+    fn the_log_line_names_the_miss_its_timing_and_the_corrected_joints() {
+        let line = AgonistOutcome::Computed(estimate()).describe(["a", "b", "c"]);
+        assert_eq!(
+            line,
+            "agonist (vision): racket face centre 50 mm from the shuttle at its closest \
+             (shuttle - face = +30, -40, +0 mm), 8.5 ms before the planned hit; joint \
+             correction b +0.250 rad c -0.062 rad"
+        );
+    }
+
+    #[test]
+    fn a_limited_or_skipped_estimate_says_so() {
+        let mut e = estimate();
+        e.limit_scale = 0.5;
+        e.closest_ns = e.hit_ns + 2_000_000;
+        let line = AgonistOutcome::Computed(e).describe(["a", "b", "c"]);
+        assert!(line.contains("2.0 ms after the planned hit"), "{line}");
+        assert!(line.ends_with("(scaled by 0.50 to the limit)"), "{line}");
+        let skipped = AgonistOutcome::Skipped(AgonistSkip::NoHitTime).describe(["a"]);
+        assert_eq!(
+            skipped,
+            "agonist skipped: the motion has no planned hit time (hit_time_s)"
+        );
+    }
+}
