@@ -461,9 +461,12 @@ impl Stage {
                 self.health = StageHealth::STOPPING;
                 return Ok(None);
             }
-            let mono = monotonic_ns();
+            let mut mono = monotonic_ns();
             if mono >= self.next_heartbeat_ns {
                 self.publish_heartbeat(mono)?;
+                // `spin` stamps its wake-up with `mono`: not with a time from before the
+                // heartbeat went out.
+                mono = monotonic_ns();
             }
             if self.lockstep.is_some() {
                 if let Some(wake) = self.poll_lockstep()? {
@@ -522,8 +525,10 @@ impl Stage {
         if tick.is_none() && inputs == 0 {
             return Ok(None);
         }
+        // `mono` was read this round: a second clock read would only add its own cost to
+        // every hop (busy-poll stages never run in lockstep, so it is the stage's clock).
         Ok(Some(Wake {
-            now_ns: self.now_ns(),
+            now_ns: mono,
             tick,
             inputs: Inputs(inputs),
         }))
@@ -628,7 +633,12 @@ impl Stage {
         }
         self.shared.newest_origin_ns.set(0);
         self.step = Some(StepStart {
-            mono_ns: monotonic_ns(),
+            // In real time the wake-up's time was read from the monotonic clock just now.
+            mono_ns: if self.lockstep.is_none() {
+                wake.now_ns
+            } else {
+                monotonic_ns()
+            },
             now_ns: wake.now_ns,
             complete_by_ns,
         });
