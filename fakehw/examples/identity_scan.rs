@@ -35,19 +35,17 @@ fn track(
     world: WorldConfig,
 ) -> Result<(TrackReport, Option<f64>)> {
     let mut tracker = Tracker::new(robot.clone(), motion.clone(), config, world, 1)?;
-    let cycles = (motion.duration_s() * 1000.0).round() as u64;
     let hit_cycle = motion.hit_time_s.map(|h| (h * 1000.0).round() as u64);
     let mut at_hit = None;
-    while tracker.cycle() < cycles {
-        tracker.step()?;
-        if Some(tracker.cycle()) == hit_cycle {
-            let face = tracker
+    tracker.run_motion(|t| {
+        if Some(t.cycle()) == hit_cycle {
+            let face = t
                 .plant()
                 .kinematics()
-                .racket_face_center(tracker.plant().true_robot());
-            at_hit = Some((face - tracker.world().shuttle_position_m()).length());
+                .racket_face_center(t.plant().true_robot());
+            at_hit = Some((face - t.world().shuttle_position_m()).length());
         }
-    }
+    })?;
     Ok((tracker.report(), at_hit))
 }
 

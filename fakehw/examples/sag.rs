@@ -21,14 +21,13 @@ fn track(robot: &Robot, file: &str, config: &PlantConfig, world: WorldConfig) ->
     let mut tracker = Tracker::new(robot.clone(), motion.clone(), config, world, 1)?;
     let (mut sq, mut q) = (vec![0.0; n], vec![0.0; n]);
     let cycles = (duration * 1000.0).round() as u64;
-    while tracker.cycle() < cycles {
-        tracker.step()?;
+    tracker.run_motion(|t| {
         // The plant is 1 ms further on than the reference it was given.
-        motion.sample(tracker.cycle() as f64 * 1e-3, &mut q);
-        for (s, (a, b)) in sq.iter_mut().zip(tracker.plant().q().iter().zip(&q)) {
+        motion.sample(t.cycle() as f64 * 1e-3, &mut q);
+        for (s, (a, b)) in sq.iter_mut().zip(t.plant().q().iter().zip(&q)) {
             *s += (a - b) * (a - b);
         }
-    }
+    })?;
     let r = tracker.report();
     println!(
         "{file}: joint rms {:.4} rad, face rms {:.4} m, hit {}, miss {:.3} m, antagonist peak {:.1} N ({} at {:.2} s)",

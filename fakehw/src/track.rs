@@ -210,9 +210,25 @@ impl Tracker {
 
     /// Runs until `duration_s` of simulated time have passed.
     pub fn run_for(&mut self, duration_s: f64) -> Result<(), TrackError> {
+        self.run_for_each(duration_s, |_| {})
+    }
+
+    /// Runs the whole motion, handing the tracker to `after_step` after every cycle: the
+    /// way to look at the truth at instants of interest (around the planned hit, say)
+    /// without writing the cycle loop again.
+    pub fn run_motion(&mut self, after_step: impl FnMut(&Self)) -> Result<(), TrackError> {
+        self.run_for_each(self.motion.duration_s(), after_step)
+    }
+
+    fn run_for_each(
+        &mut self,
+        duration_s: f64,
+        mut after_step: impl FnMut(&Self),
+    ) -> Result<(), TrackError> {
         let cycles = (duration_s / CONTROL_PERIOD_S).round() as u64;
         while self.cycle < cycles {
             self.step()?;
+            after_step(self);
         }
         Ok(())
     }

@@ -76,17 +76,14 @@ fn track(
 ) -> (TrackReport, Vec<NearHit>) {
     let motion = motion(robot, name);
     let hit_ms = motion.hit_time_s.map(|h| (h * 1000.0).round() as i64);
-    let duration = motion.duration_s();
     let mut tracker = Tracker::new(robot.clone(), motion, config, world(), seed).unwrap();
     let cams = cameras();
     let mut near = Vec::new();
-    let cycles = (duration * 1000.0).round() as u64;
-    while tracker.cycle() < cycles {
-        tracker.step().unwrap();
-        let Some(hit_ms) = hit_ms else { continue };
+    let mut look = |tracker: &Tracker| {
+        let Some(hit_ms) = hit_ms else { return };
         let now_ms = (tracker.plant().time_ns() / 1_000_000) as i64;
         let Some(&dt) = NEAR_HIT_MS.iter().find(|&&k| hit_ms + k == now_ms) else {
-            continue;
+            return;
         };
         let truth = GroundTruth::of(tracker.plant(), tracker.world());
         let corners = truth.marker_corners_world.map(DVec3::from_array);
@@ -115,7 +112,8 @@ fn track(
             inside,
             facing_deg,
         });
-    }
+    };
+    tracker.run_motion(&mut look).unwrap();
     (tracker.report(), near)
 }
 
