@@ -168,9 +168,11 @@ fn badminton_swing_one_misses_and_the_corrected_swings_hit() {
 
 /// Experiment 1's outcomes (issue 6) on the shipped robot, for two seeds: after one
 /// correction the antagonist mean and peak drop, the agonists pull less, and the hand
-/// tracks the plan no more than 10 % worse. Measured for seeds 1-5: peak x0.58 (the issue
-/// asks x0.5: the reach's braking antagonists keep ~80 N even on a perfect model), mean
-/// -47 %, agonist mean -23 %, hand error +5 %.
+/// tracks the plan no more than 10 % worse. Measured for seeds 1-5: peak x0.58, mean -47 %,
+/// agonist mean -23 %, hand error +5 %. The issue asks x0.5 for the peak, which one Eq. 1
+/// correction cannot give here: on an antagonistic pair it removes only C*k/2 of the tension
+/// above the threshold (x0.495 at the shipped C*k = 1.08), and braking, gravity and the pose
+/// drift of one-sided loosening come on top.
 #[test]
 fn antagonist_modifier_cuts_internal_force_without_losing_the_hand() {
     for seed in ["1", "5"] {

@@ -12,6 +12,7 @@ use glam::DVec3;
 use myoflow_schema::{
     MAX_MUSCLES, MotionEvent, MotionEventKind, MuscleRef, MuscleState, Service, Targets, WorldState,
 };
+use serde::Serialize;
 
 /// Why a recording cannot be analysed.
 #[derive(Debug, thiserror::Error)]
@@ -151,15 +152,25 @@ pub fn trials(rec: &Recording) -> Result<Vec<TrialData>, MetricsError> {
     Ok(out)
 }
 
+/// A trial's measured tensions split by the converter's roles, which both experiments
+/// report per trial (in the JSON beside the trial's other numbers).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RoleTensions {
+    /// Largest measured tension of a muscle while it was an antagonist, N.
+    #[serde(rename = "antagonist_peak_N")]
+    pub antagonist_peak_n: f64,
+    /// Mean measured antagonist tension over the trial's (cycle, muscle) pairs, N.
+    #[serde(rename = "antagonist_mean_N")]
+    pub antagonist_mean_n: f64,
+    /// Mean measured agonist tension, N.
+    #[serde(rename = "agonist_mean_N")]
+    pub agonist_mean_n: f64,
+}
+
 /// Tensions of one trial by role, over its cycles with a muscle state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TensionStats {
-    /// Largest measured tension of a muscle while it was an antagonist, N.
-    pub antagonist_peak_n: f64,
-    /// Mean measured tension over every (cycle, muscle) pair with the muscle an antagonist, N.
-    pub antagonist_mean_n: f64,
-    /// Mean measured tension over every (cycle, muscle) pair with the muscle an agonist, N.
-    pub agonist_mean_n: f64,
+    pub tensions: RoleTensions,
     /// Cycles that had a muscle state, count.
     pub cycles: u64,
 }
@@ -193,9 +204,11 @@ pub fn tension_stats(trial: &TrialData) -> TensionStats {
     }
     let mean = |sum: f64, n: u64| if n > 0 { sum / n as f64 } else { 0.0 };
     TensionStats {
-        antagonist_peak_n: peak,
-        antagonist_mean_n: mean(ant, n_ant),
-        agonist_mean_n: mean(ago, n_ago),
+        tensions: RoleTensions {
+            antagonist_peak_n: peak,
+            antagonist_mean_n: mean(ant, n_ant),
+            agonist_mean_n: mean(ago, n_ago),
+        },
         cycles,
     }
 }

@@ -36,6 +36,7 @@ use crate::run_cmd::{self, RunArgs};
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, Subcommand};
 use figures::{Figure, Trend, TrialTensions};
+pub use metrics::RoleTensions;
 use metrics::TrialData;
 use myoflow_model::{Motion, Robot};
 use report::{FigureRef, Report, Table, num};
@@ -94,32 +95,12 @@ pub struct Options {
     pub namespace: Option<String>,
 }
 
-/// A trial's measured tensions split by the converter's roles, which both experiments
-/// report per trial (in the JSON beside the trial's other numbers).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct RoleTensions {
-    /// Largest measured tension of a muscle while it was an antagonist, N.
-    #[serde(rename = "antagonist_peak_N")]
-    pub antagonist_peak_n: f64,
-    /// Mean measured antagonist tension over the trial's (cycle, muscle) pairs, N.
-    #[serde(rename = "antagonist_mean_N")]
-    pub antagonist_mean_n: f64,
-    /// Mean measured agonist tension, N.
-    #[serde(rename = "agonist_mean_N")]
-    pub agonist_mean_n: f64,
-}
-
 impl RoleTensions {
     /// The table columns of [`RoleTensions::cells`].
     const HEADER: [&'static str; 3] = ["antagonist peak N", "antagonist mean N", "agonist mean N"];
 
     fn of(trial: &TrialData) -> Self {
-        let s = metrics::tension_stats(trial);
-        Self {
-            antagonist_peak_n: s.antagonist_peak_n,
-            antagonist_mean_n: s.antagonist_mean_n,
-            agonist_mean_n: s.agonist_mean_n,
-        }
+        metrics::tension_stats(trial).tensions
     }
 
     /// The numbers as table cells, N: the peak to 0.1, the means to 0.01.

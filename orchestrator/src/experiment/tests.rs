@@ -181,13 +181,13 @@ fn tensions_split_by_role_per_trial() {
     let s1 = metrics::tension_stats(&trials[0]);
     // Antagonists: 20, 30 (muscle 0), 12, 16 (muscle 1). Agonists: the other 8 values.
     assert_eq!(s1.cycles, 4);
-    assert_eq!(s1.antagonist_peak_n, 30.0);
-    assert_eq!(s1.antagonist_mean_n, 19.5);
-    assert_eq!(s1.agonist_mean_n, 46.0 / 8.0);
+    assert_eq!(s1.tensions.antagonist_peak_n, 30.0);
+    assert_eq!(s1.tensions.antagonist_mean_n, 19.5);
+    assert_eq!(s1.tensions.agonist_mean_n, 46.0 / 8.0);
     let s2 = metrics::tension_stats(&trials[1]);
-    assert_eq!(s2.antagonist_peak_n, 15.0);
-    assert_eq!(s2.antagonist_mean_n, 9.75);
-    assert_eq!(s2.agonist_mean_n, 23.0 / 8.0);
+    assert_eq!(s2.tensions.antagonist_peak_n, 15.0);
+    assert_eq!(s2.tensions.antagonist_mean_n, 9.75);
+    assert_eq!(s2.tensions.agonist_mean_n, 23.0 / 8.0);
     // The most loaded antagonist is muscle 0 (30 N at cycle 1); against it pull muscle 2
     // (6 N) then muscle 1 (4 N).
     assert_eq!(
@@ -284,9 +284,9 @@ fn metrics_from_a_recorded_file() {
     let s1 = metrics::tension_stats(&trials[0]);
     assert_eq!(
         (
-            s1.antagonist_peak_n,
-            s1.antagonist_mean_n,
-            s1.agonist_mean_n
+            s1.tensions.antagonist_peak_n,
+            s1.tensions.antagonist_mean_n,
+            s1.tensions.agonist_mean_n
         ),
         (30.0, 19.5, 5.75)
     );
