@@ -143,10 +143,6 @@ fn with_a_perfect_model_eq2_follows_the_motions_closely_and_the_swing_hits() {
         "the planned swing misses on a perfect model: {swing:?}"
     );
     assert_marker_seen(&near, "forehand, zero error");
-    let (reach, _) = track(&robot, "reach", &zero_error(), 1);
-    println!("reach, zero error: {reach:?}");
-    assert!(reach.joint_rms_error_rad < 0.031, "{reach:?}");
-    assert!(reach.face_rms_error_m < 0.056, "{reach:?}");
 }
 
 #[test]
@@ -168,7 +164,24 @@ fn with_the_shipped_errors_the_swing_misses_within_reach_of_the_cameras() {
         assert!(at_hit.face_to_shuttle_m < 0.3, "seed {seed}: {at_hit:?}");
         assert_marker_seen(&near, &format!("forehand, shipped error, seed {seed}"));
     }
-    let (reach, _) = track(&robot, "reach", &PlantConfig::default(), 1);
-    println!("reach, shipped error: {reach:?}");
-    assert!(reach.antagonist_peak_tension_n > KGF_N, "{reach:?}");
+}
+
+/// Experiment 1 measures the internal force that the path errors cause, which is what the
+/// antagonist modifier removes. The tension the motion itself needs (braking, holding the
+/// arm up) it must leave, so the reach may need little of it: on the ideal robot its
+/// antagonists peak below 35 % of the shipped robot's, or no modifier could halve the peak.
+/// The first, faster reach needed 61 % (93 N on infraspinatus).
+#[test]
+fn the_reach_loads_its_antagonists_mostly_through_the_path_errors() {
+    let robot = robot();
+    let (ideal, _) = track(&robot, "reach", &zero_error(), 1);
+    println!("reach, zero error: {ideal:?}");
+    assert!(ideal.joint_rms_error_rad < 0.031, "{ideal:?}");
+    assert!(ideal.face_rms_error_m < 0.056, "{ideal:?}");
+    let (shipped, _) = track(&robot, "reach", &PlantConfig::default(), 1);
+    println!("reach, shipped error: {shipped:?}");
+    assert!(
+        ideal.antagonist_peak_tension_n < 0.35 * shipped.antagonist_peak_tension_n,
+        "ideal {ideal:?}\nshipped {shipped:?}"
+    );
 }

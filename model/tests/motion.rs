@@ -96,11 +96,11 @@ fn sampling_interpolates_through_the_keyframes() {
     let mut q = vec![0.0; robot.dof()];
     m.sample(0.0, &mut q);
     assert_eq!(q[9], 0.3);
-    m.sample(1.1, &mut q);
+    m.sample(1.65, &mut q);
     assert!((q[9] - 1.5).abs() < 1e-12);
     m.sample(10.0, &mut q); // past the end: the last keyframe
     assert!((q[9] - 0.3).abs() < 1e-12);
-    assert_eq!(m.cycles(0.001), 2301);
+    assert_eq!(m.cycles(0.001), 3451);
 }
 
 #[test]
@@ -126,7 +126,10 @@ fn bad_motions_are_rejected_with_the_item() {
         &text.replacen("1.50, 0.30", "2.50, 0.30", 1),
         "outside its limits",
     );
-    check(&text.replacen("t = 1.1", "t = 0.5", 1), "strictly increase");
+    check(
+        &text.replacen("t = 1.65", "t = 0.5", 1),
+        "strictly increase",
+    );
     check(
         &text.replacen("\"wrist_deviation\"]", "]", 1),
         "12 joints listed",

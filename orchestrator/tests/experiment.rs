@@ -152,7 +152,7 @@ fn badminton_experiment_reports_every_swing_and_writes_its_figures() {
 /// Experiment 2's outcomes (issue 6) on the shipped robot, for two seeds: the swing planned
 /// on the model alone misses, the agonist modifier's correction from what the cameras saw
 /// makes swing 2 hit, and swing 3 (both modifiers) hits with the antagonist mean at least
-/// 30 % below swing 2's. Measured for seeds 1-5: -51.5 %.
+/// 30 % below swing 2's. Measured for seeds 1-5: -72 %.
 #[test]
 fn badminton_swing_one_misses_and_the_corrected_swings_hit() {
     for seed in ["3", "4"] {
@@ -167,12 +167,11 @@ fn badminton_swing_one_misses_and_the_corrected_swings_hit() {
 }
 
 /// Experiment 1's outcomes (issue 6) on the shipped robot, for two seeds: after one
-/// correction the antagonist mean and peak drop, the agonists pull less, and the hand
-/// tracks the plan no more than 10 % worse. Measured for seeds 1-5: peak x0.58, mean -47 %,
-/// agonist mean -23 %, hand error +5 %. The issue asks x0.5 for the peak, which one Eq. 1
-/// correction cannot give here: on an antagonistic pair it removes only C*k/2 of the tension
-/// above the threshold (x0.495 at the shipped C*k = 1.08), and braking, gravity and the pose
-/// drift of one-sided loosening come on top.
+/// correction the antagonist peak is at most half, the mean far lower, the agonists pull
+/// less, and the hand tracks the plan no more than 10 % worse. Measured for seeds 1-5: peak
+/// x0.46, mean -74 %, agonist mean -40 %, hand error +1.7 %. Without the pose hold (the
+/// paper's Eq. 1 alone) the peak is x0.58: on an antagonistic pair one correction then
+/// removes only C*k/2 of the tension above the threshold.
 #[test]
 fn antagonist_modifier_cuts_internal_force_without_losing_the_hand() {
     for seed in ["1", "5"] {
@@ -180,11 +179,11 @@ fn antagonist_modifier_cuts_internal_force_without_losing_the_hand() {
         let m = json["motions"].as_array().expect("motions");
         let get = |k: usize, key: &str| m[k][key].as_f64().unwrap();
         assert!(
-            get(1, "antagonist_peak_N") <= 0.65 * get(0, "antagonist_peak_N"),
+            get(1, "antagonist_peak_N") <= 0.5 * get(0, "antagonist_peak_N"),
             "seed {seed}: {json}"
         );
         assert!(
-            get(1, "antagonist_mean_N") <= 0.6 * get(0, "antagonist_mean_N"),
+            get(1, "antagonist_mean_N") <= 0.4 * get(0, "antagonist_mean_N"),
             "seed {seed}: {json}"
         );
         assert!(

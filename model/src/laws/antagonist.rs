@@ -16,13 +16,17 @@
 //! it converges without overshoot for `0 < C k_eff < 1` and without ringing for
 //! `C k_eff < 2`, and since corrections only ever lengthen and Eq. (2) never goes below
 //! T_offset, an overshoot ends as a slack muscle, not an oscillation. The default
-//! C = 6e-5 m/N (0.06 mm/N) gives `C k_eff` = 0.5 on a free pair and 1.0 on a held joint:
-//! the most one trial can take off the pairs that move, while a held muscle lands at its
-//! offset tension. Measured on the shipped fake arm (experiment 1, one correction): C =
-//! 5e-5, 6e-5, 7.5e-5 and 1e-4 cut the antagonist mean by 39, 47, 55 and 66 % but the peak
-//! only to x0.60, x0.58, x0.60 and x0.68, while the hand's tracking error grew by 3, 5, 10
-//! and 22 %: loosened antagonists hold the arm less stiffly, and the arm they let move
-//! stretches other muscles.
+//! C = 6e-5 m/N (0.06 mm/N) gives `C k_eff` = 1.0 on a held joint and 0.5 on a free pair
+//! with Eq. (1) alone. The pose hold ([`super::pose_hold`], on by default) lengthens the
+//! pair's loaded agonist too, so that the joint stays put and the pair also loses `k dl`:
+//! `C k_eff` is then about 1 everywhere, the most one trial can take off without
+//! overshoot. Measured on the shipped fake arm (experiment 1 with its first, faster reach,
+//! one correction), Eq. (1) alone with C = 5e-5, 6e-5, 7.5e-5 and 1e-4 cut the antagonist
+//! mean by 39, 47, 55 and 66 % but the peak only to x0.60, x0.58, x0.60 and x0.68, while
+//! the hand's tracking error grew by 3, 5, 10 and 22 %: loosened antagonists let the arm
+//! move, and the arm they let move stretches other muscles. On the current reach, Eq. (1)
+//! alone takes the peak to x0.58; with the pose hold the mean falls by 74 %, the peak to
+//! x0.46, and the hand error grows by 2 %.
 //!
 //! Smoothing: a centred moving average over W cycles (W odd). At the ends of the motion the
 //! window is truncated to the samples that exist (cycle 0 averages cycles 0..=W/2): this
@@ -68,6 +72,13 @@ pub struct AntagonistParams {
     /// ([`hold_edges`]), so that the average ramps outside the antagonist phase instead of
     /// halving the correction at its first and last cycles. Default true.
     pub hold_edges: bool,
+    /// Lengthen the loaded agonists too, so that the loosening does not turn the joints
+    /// ([`super::pose_hold`]). Default true; false is the paper's Eq. (1) alone.
+    pub pose_hold: bool,
+    /// The pose hold's lambda, N m/rad (> 0): joint directions that the loaded agonists
+    /// hold less stiffly than this are not compensated. Default 1, against k r^2 of about
+    /// 30 N m/rad for one muscle of the shipped arm.
+    pub pose_hold_regularization_n_m_per_rad: f64,
 }
 
 impl Default for AntagonistParams {
@@ -77,6 +88,8 @@ impl Default for AntagonistParams {
             threshold_n: KGF_N,
             window_cycles: 51,
             hold_edges: true,
+            pose_hold: true,
+            pose_hold_regularization_n_m_per_rad: 1.0,
         }
     }
 }
@@ -97,6 +110,14 @@ impl AntagonistParams {
                 item: ITEM,
                 param: "threshold_n",
                 problem: format!("must be finite and >= 0 N, got {}", self.threshold_n),
+            });
+        }
+        let lambda = self.pose_hold_regularization_n_m_per_rad;
+        if !(lambda.is_finite() && lambda > 0.0) {
+            return Err(LawError::InvalidParameter {
+                item: ITEM,
+                param: "pose_hold_regularization_n_m_per_rad",
+                problem: format!("must be finite and > 0 N m/rad, got {lambda}"),
             });
         }
         check_window(ITEM, self.window_cycles)
@@ -246,6 +267,11 @@ impl CorrectionTrajectory {
     /// The flat cycle-major data, m: what goes into the corrections payload.
     pub fn as_slice(&self) -> &[f64] {
         &self.data_m
+    }
+
+    /// The flat data, m, to add to in place (same layout as [`Self::as_slice`]).
+    pub fn as_mut_slice(&mut self) -> &mut [f64] {
+        &mut self.data_m
     }
 
     /// The flat data, m, by value.
@@ -472,6 +498,7 @@ mod tests {
             threshold_n: KGF_N,
             window_cycles: w,
             hold_edges: false,
+            ..AntagonistParams::default()
         }
     }
 

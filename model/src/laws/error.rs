@@ -59,6 +59,8 @@ pub enum LawError {
         expected_muscles: usize,
     },
     /// The SVD of the selected Jacobian did not converge.
+    #[error("laws::{item}: the stiffness matrix is not positive definite (a non-finite input?)")]
+    NotPositiveDefinite { item: &'static str },
     #[error("laws::{item}: SVD of the selected Jacobian columns did not converge")]
     SvdFailed { item: &'static str },
 }

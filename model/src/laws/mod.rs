@@ -30,6 +30,7 @@ pub mod agonist;
 pub mod antagonist;
 mod error;
 pub mod motor;
+pub mod pose_hold;
 pub mod roles;
 
 pub use agonist::{
@@ -42,4 +43,5 @@ pub use antagonist::{
 };
 pub use error::LawError;
 pub use motor::{clamp_tension, clamp_tensions, target_tension, target_tensions};
+pub use pose_hold::PoseHold;
 pub use roles::{DEFAULT_DEAD_BAND_M_PER_S, Role, classify, classify_trajectory};

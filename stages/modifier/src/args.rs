@@ -27,6 +27,10 @@ pub struct Args {
     /// Moving-average window over Eq. (1)'s corrections, cycles (odd; default 51).
     #[arg(long)]
     pub antagonist_window: Option<usize>,
+    /// Lengthen the loaded agonists with the antagonists so that the loosening does not
+    /// turn the joints (default true; false = the paper's Eq. (1) alone).
+    #[arg(long)]
+    pub antagonist_pose_hold: Option<bool>,
     /// First trial whose vision the agonist modifier learns from (default 1).
     #[arg(long, default_value_t = 1)]
     pub agonist_from_trial: u32,
@@ -71,6 +75,9 @@ impl Args {
         }
         if let Some(w) = self.antagonist_window {
             p.antagonist.window_cycles = w;
+        }
+        if let Some(h) = self.antagonist_pose_hold {
+            p.antagonist.pose_hold = h;
         }
         p.agonist_from_trial = self.agonist_from_trial;
         p.antagonist_from_trial = self.antagonist_from_trial;

@@ -5,8 +5,11 @@
 //!   of the motion, indexed by the cycle the motor driver reports (so a dropped or repeated
 //!   sample neither shifts nor stretches the record), with the roles the converter
 //!   classified for that cycle. At the end of the motion the laws' recorder turns it into
-//!   `C max(T - T_threshold, 0)` on antagonists and smooths it; the result is added to the
-//!   corrections of the earlier trials (configurable).
+//!   `C max(T - T_threshold, 0)` on antagonists and smooths it. With the pose hold (on by
+//!   default, `myoflow_model::laws::pose_hold`) the loaded agonists of each cycle are
+//!   lengthened too, by what keeps the model's joint torques unchanged, so that the
+//!   loosening cuts the internal force instead of turning the joints. The result is added
+//!   to the corrections of the earlier trials (configurable).
 //! - **Agonist modifier** (Eqs. 3-4): vision's timestamped racket and shuttle positions are
 //!   kept; at the end of the motion the racket position at the *planned* hit time (motion
 //!   start + `hit_time_s`) is interpolated linearly in time between the two valid
@@ -18,7 +21,7 @@
 //!
 //! Only what the stage is given is used: muscle states, motion events and vision targets.
 //! The core reads no clock, does no I/O, and after [`Modifier::new`] allocates only at the
-//! end of a motion (the smoothed trajectory, once per trial).
+//! end of a motion (the smoothed trajectory and the pose hold's solves, once per trial).
 
 mod args;
 mod error;

@@ -27,10 +27,11 @@ fn publish(
     header.header.publish_ns = now_ns;
     loan.send()?;
     eprintln!(
-        "modifier: trial {} ended: antagonist peak {:.1} N, mean {:.1} N; {}; corrections for trial {}",
+        "modifier: trial {} ended: antagonist peak {:.1} N, mean {:.1} N; {}; {}; corrections for trial {}",
         report.trial,
         report.peak_antagonist_tension_n,
         report.mean_antagonist_tension_n,
+        report.antagonist.describe(),
         report.agonist.describe(robot.joint_names()),
         report.for_trial
     );

@@ -2,7 +2,8 @@
 
 use glam::DVec3;
 use myoflow_model::laws::{
-    AntagonistRecorder, CorrectionTrajectory, Role, position_error, theta_diff,
+    AntagonistRecorder, CorrectionTrajectory, LawError, PoseHold, Role, moving_average,
+    position_error, theta_diff,
 };
 use myoflow_model::{Kinematics, Motion, Robot, wire_fit};
 use myoflow_schema::{
@@ -101,6 +102,47 @@ pub struct Modifier {
     agonist_trace: Trace,
     last_done: u32,
     ignored: Ignored,
+    hold: HoldWork,
+}
+
+/// What the pose hold needs at the end of a motion, allocated with the modifier: the
+/// model at each cycle's planned pose and room for one motion's compensation.
+#[derive(Debug, Clone)]
+struct HoldWork {
+    robot: Robot,
+    kin: Kinematics,
+    /// Planned joint angles, rad, cycle-major (`cycle * joints + j`).
+    q_plan: Vec<f64>,
+    /// Each muscle's Eq. (2) gain k, N/m.
+    stiffness_n_per_m: Vec<f64>,
+    g: DMatrix<f64>,
+    solver: PoseHold,
+    /// Compensation per cycle, then its moving average, m, cycle-major.
+    raw_m: Vec<f64>,
+    smooth_m: Vec<f64>,
+    /// The recorded cycle each cycle's tensions come from (missing ones take the last).
+    source: Vec<usize>,
+}
+
+impl HoldWork {
+    fn new(robot: &Robot, motion: &Motion, cycles: usize, period_ns: u64) -> Self {
+        let (m, n) = (robot.muscle_count(), robot.dof());
+        let mut q_plan = vec![0.0; cycles * n];
+        for (c, q) in q_plan.chunks_exact_mut(n.max(1)).enumerate() {
+            motion.sample((c as u64 * period_ns) as f64 / 1e9, q);
+        }
+        Self {
+            robot: robot.clone(),
+            kin: Kinematics::new(robot),
+            q_plan,
+            stiffness_n_per_m: robot.muscles.iter().map(|mu| mu.k).collect(),
+            g: DMatrix::zeros(m, n),
+            solver: PoseHold::new(m, n),
+            raw_m: vec![0.0; cycles * m],
+            smooth_m: vec![0.0; cycles * m],
+            source: vec![0; cycles],
+        }
+    }
 }
 
 impl Modifier {
@@ -156,6 +198,7 @@ impl Modifier {
             agonist_trace: Trace::ZERO,
             last_done: 0,
             ignored: Ignored::default(),
+            hold: HoldWork::new(robot, motion, cycles, params.period_ns),
             params,
             muscles: m,
             joints: n,
@@ -430,21 +473,22 @@ impl Modifier {
             } else {
                 filled += 1;
             }
-            let mask = self.rec.masks[source];
-            for (i, r) in self.roles.iter_mut().enumerate() {
-                *r = if mask & (1 << i) != 0 {
-                    Role::Antagonist
-                } else {
-                    Role::Agonist
-                };
-            }
+            roles_of(self.rec.masks[source], &mut self.roles);
+            self.hold.source[c] = source;
             let t = &self.rec.tension_n[source * m..(source + 1) * m];
             if let Err(e) = self.recorder.record(&self.roles, t) {
                 self.recorder.clear();
                 return AntagonistOutcome::Skipped(AntagonistSkip::Law(e));
             }
         }
-        let trajectory = self.recorder.finish();
+        let mut trajectory = self.recorder.finish();
+        let mut max_pose_hold_m = 0.0;
+        if self.params.antagonist.pose_hold {
+            match self.pose_hold(&mut trajectory) {
+                Ok(max) => max_pose_hold_m = max,
+                Err(e) => return AntagonistOutcome::Skipped(AntagonistSkip::Law(e)),
+            }
+        }
         let max_correction_m = trajectory.as_slice().iter().copied().fold(0.0, f64::max);
         if self.params.accumulate_antagonist {
             if let Err(e) = self.antagonist_total.accumulate(&trajectory) {
@@ -455,8 +499,51 @@ impl Modifier {
         }
         AntagonistOutcome::Updated {
             max_correction_m,
+            max_pose_hold_m,
             filled_cycles: filled,
         }
+    }
+
+    /// Adds the pose hold to Eq. (1)'s smoothed corrections: per cycle from the model at the
+    /// planned pose and the tensions the motion measured, then smoothed with Eq. (1)'s
+    /// window, because the set of loaded agonists changes from one cycle to the next and
+    /// the reference must not step with it. Returns the largest compensation, m.
+    fn pose_hold(&mut self, trajectory: &mut CorrectionTrajectory) -> Result<f64, LawError> {
+        let (m, n) = (self.muscles, self.joints);
+        let h = &mut self.hold;
+        for c in 0..self.cycles {
+            let source = h.source[c];
+            roles_of(self.rec.masks[source], &mut self.roles);
+            h.kin.update(&h.robot, &h.q_plan[c * n..(c + 1) * n]);
+            h.kin.muscle_jacobian(&h.robot, &mut h.g);
+            let correction = trajectory.cycle(c).ok_or(LawError::LengthMismatch {
+                item: "modifier::pose_hold",
+                arg: "trajectory",
+                got: trajectory.cycles(),
+                expected: self.cycles,
+            })?;
+            h.solver.compensate(
+                &h.g,
+                &h.stiffness_n_per_m,
+                &self.rec.tension_n[source * m..(source + 1) * m],
+                &self.roles,
+                correction,
+                &self.params.antagonist,
+                &mut h.raw_m[c * m..(c + 1) * m],
+            )?;
+        }
+        moving_average(
+            &h.raw_m,
+            m,
+            self.params.antagonist.window_cycles,
+            &mut h.smooth_m,
+        )?;
+        let mut max = 0.0f64;
+        for (d, &s) in trajectory.as_mut_slice().iter_mut().zip(&h.smooth_m) {
+            *d += s;
+            max = max.max(s);
+        }
+        Ok(max)
     }
 
     fn finish_agonist(&mut self) -> AgonistOutcome {
@@ -537,5 +624,16 @@ impl Modifier {
             },
             racket.trace,
         ))
+    }
+}
+
+/// The roles a cycle's `antagonist_mask` gives (bit i set: muscle i is an antagonist).
+fn roles_of(mask: u32, roles: &mut [Role]) {
+    for (i, r) in roles.iter_mut().enumerate() {
+        *r = if mask & (1 << i) != 0 {
+            Role::Antagonist
+        } else {
+            Role::Agonist
+        };
     }
 }

@@ -54,13 +54,40 @@ pub enum AntagonistSkip {
 pub enum AntagonistOutcome {
     /// Eq. (1) was recorded and smoothed; the total now includes it.
     Updated {
-        /// Largest smoothed correction of this trial alone, m.
+        /// Largest smoothed correction of this trial alone (Eq. 1 and pose hold), m.
         max_correction_m: f64,
+        /// Largest agonist lengthening of the pose hold in it, m (0 with it off).
+        max_pose_hold_m: f64,
         /// Cycles without a state, filled from the nearest earlier recorded cycle (the
         /// first recorded one for a leading gap).
         filled_cycles: u64,
     },
     Skipped(AntagonistSkip),
+}
+
+impl AntagonistOutcome {
+    /// One line for the stage's log: how far the next motion loosens, and how much of it is
+    /// the pose hold's lengthening of agonists.
+    pub fn describe(&self) -> String {
+        match self {
+            AntagonistOutcome::Skipped(why) => format!("antagonist skipped: {why}"),
+            AntagonistOutcome::Updated {
+                max_correction_m,
+                max_pose_hold_m,
+                filled_cycles,
+            } => {
+                let mut line = format!(
+                    "antagonist: loosening up to {:.2} mm (pose hold up to {:.2} mm on agonists)",
+                    max_correction_m * 1e3,
+                    max_pose_hold_m * 1e3
+                );
+                if *filled_cycles > 0 {
+                    line.push_str(&format!(", {filled_cycles} cycles without a state filled"));
+                }
+                line
+            }
+        }
+    }
 }
 
 /// Why there is no agonist estimate from this trial.
@@ -243,5 +270,30 @@ mod tests {
             skipped,
             "agonist skipped: the motion has no planned hit time (hit_time_s)"
         );
+    }
+
+    #[test]
+    fn the_antagonist_line_gives_the_loosening_in_millimetres() {
+        let updated = AntagonistOutcome::Updated {
+            max_correction_m: 0.00842,
+            max_pose_hold_m: 0.0051,
+            filled_cycles: 0,
+        };
+        assert_eq!(
+            updated.describe(),
+            "antagonist: loosening up to 8.42 mm (pose hold up to 5.10 mm on agonists)"
+        );
+        let filled = AntagonistOutcome::Updated {
+            max_correction_m: 0.001,
+            max_pose_hold_m: 0.0,
+            filled_cycles: 3,
+        };
+        assert!(
+            filled
+                .describe()
+                .ends_with(", 3 cycles without a state filled")
+        );
+        let skipped = AntagonistOutcome::Skipped(AntagonistSkip::Disabled).describe();
+        assert!(skipped.starts_with("antagonist skipped: "), "{skipped}");
     }
 }

@@ -44,6 +44,9 @@ fn params() -> ModifierParams {
             threshold_n: KGF_N,
             window_cycles: 5,
             hold_edges: true,
+            // Eq. (1) alone: these tests compare the payload with the laws' recorder.
+            pose_hold: false,
+            ..AntagonistParams::default()
         },
         agonist_enabled: false,
         ..ModifierParams::default()
@@ -351,4 +354,50 @@ fn a_robot_and_motion_that_do_not_fit_are_refused_by_name() {
         ),
         "{e}"
     );
+}
+
+/// The pose hold only adds: every entry at least Eq. (1)'s, the extra on agonists that carry
+/// load, none on a muscle that never rises above the threshold.
+#[test]
+fn the_pose_hold_lengthens_loaded_agonists_on_top_of_eq_1() {
+    let robot = robot();
+    let m = robot.muscle_count();
+    let mut t = trial(m, 0);
+    // Muscle 3 stays at its offset tension the whole motion: no spring engaged.
+    for row in &mut t.tensions {
+        row[3] = 7.0;
+    }
+    let all: Vec<usize> = (0..21).collect();
+    let run = |hold: bool| {
+        let mut p = params();
+        p.antagonist.pose_hold = hold;
+        let mut md = Modifier::new(&robot, &short_motion(&robot), p).unwrap();
+        let r = play(&mut md, 1, &t, &all);
+        (r, payload(&md).1)
+    };
+    let (off_report, off) = run(false);
+    let (on_report, on) = run(true);
+    assert!(matches!(
+        off_report.antagonist,
+        AntagonistOutcome::Updated { max_pose_hold_m, .. } if max_pose_hold_m == 0.0
+    ));
+    let AntagonistOutcome::Updated {
+        max_pose_hold_m, ..
+    } = on_report.antagonist
+    else {
+        panic!("{on_report:?}");
+    };
+    assert!(max_pose_hold_m > 0.0, "{on_report:?}");
+    let mut extra = 0.0;
+    for (c, (a, b)) in on.chunks(m).zip(off.chunks(m)).enumerate() {
+        for i in 0..m {
+            let d = a[i] - b[i];
+            assert!(d >= -1e-15, "cycle {c} muscle {i}: {} < {}", a[i], b[i]);
+            if i == 3 {
+                assert_eq!(d, 0.0, "cycle {c}: the unloaded muscle was lengthened");
+            }
+            extra += d;
+        }
+    }
+    assert!(extra > 0.0);
 }
