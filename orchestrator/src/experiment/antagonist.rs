@@ -10,9 +10,12 @@
 use super::figures::{FeaturedMuscle, LengthTension, MotionCurves, TrialTensions};
 use super::metrics::{self, TrialData};
 use super::report::{Table, num};
-use super::{AntagonistSummary, FIGURE_STEP, Options, Output, RoleTensions, Trial, conduct};
+use super::{
+    AntagonistSummary, FIGURE_STEP, Options, Output, RoleTensions, Trial, antagonist_law, conduct,
+};
 use crate::record::Recording;
 use anyhow::Result;
+use myoflow_model::laws::AntagonistParams;
 use myoflow_model::{Kinematics, Motion, Robot};
 use serde::Serialize;
 use std::path::Path;
@@ -73,6 +76,7 @@ pub fn antagonist(opts: &Options) -> Result<AntagonistSummary> {
             &run.recording,
             &run.robot,
             &run.motion,
+            run.antagonist.as_ref(),
             opts.seed,
             &opts.out,
         )
@@ -84,6 +88,7 @@ pub fn analyse_antagonist(
     rec: &Recording,
     robot: &Robot,
     motion: &Motion,
+    antagonist: Option<&AntagonistParams>,
     seed: u64,
     out: &Path,
 ) -> Result<AntagonistSummary> {
@@ -120,10 +125,11 @@ pub fn analyse_antagonist(
     let intro = vec![
         format!(
             "The dynamic hand motion `{}` played {} times on the fake hardware (lockstep, \
-             seed {seed}); after each motion the antagonist modifier (Eq. 1) lengthens the \
-             next motion's references of the muscles that were loaded antagonists.",
+             seed {seed}); after each motion {} lengthens the next motion's references of \
+             the muscles that were loaded antagonists.",
             motion.name,
-            trials.len()
+            trials.len(),
+            antagonist_law(antagonist)
         ),
         "Tensions are the motor driver's measured tensions, split by the role the \
          converter gave each muscle at each cycle (antagonist = its reference lengthens). \

@@ -6,10 +6,13 @@
 use super::figures::{SwingPaths, SwingTension, SwingTensions, Trajectories, TrialTensions};
 use super::metrics::{self, TrialData};
 use super::report::{Table, num};
-use super::{BadmintonSummary, FIGURE_STEP, Options, Output, RoleTensions, Trial, conduct};
+use super::{
+    BadmintonSummary, FIGURE_STEP, Options, Output, RoleTensions, Trial, antagonist_law, conduct,
+};
 use crate::record::Recording;
 use anyhow::Result;
 use myoflow_model::Motion;
+use myoflow_model::laws::AntagonistParams;
 use serde::Serialize;
 use serde_json::Value;
 use std::path::Path;
@@ -90,6 +93,7 @@ pub fn badminton(opts: &Options) -> Result<BadmintonSummary> {
             &run.recording,
             &run.report,
             &run.motion,
+            run.antagonist.as_ref(),
             opts.seed,
             &opts.out,
         )
@@ -110,6 +114,7 @@ pub fn analyse_badminton(
     rec: &Recording,
     run_report: &Value,
     motion: &Motion,
+    antagonist: Option<&AntagonistParams>,
     seed: u64,
     out: &Path,
 ) -> Result<BadmintonSummary> {
@@ -159,10 +164,11 @@ pub fn analyse_badminton(
             "The forehand swing `{}`, planned on the kinematic model alone, played {} times \
              on the fake hardware (lockstep, seed {seed}); swing 1 as planned. After each \
              swing the modifier computes the next one's corrections: the agonist \
-             correction (Eqs. 3-5) from what vision saw of the racket and the shuttle, the \
-             antagonist correction (Eq. 1) from the measured tensions.",
+             correction (Eqs. 3-5) from what vision saw of the racket and the shuttle, and \
+             from the measured tensions {}.",
             motion.name,
-            trials.len()
+            trials.len(),
+            antagonist_law(antagonist)
         ),
         "Hit, miss distance (closest approach of the cork to the face disc) and hit point \
          on the face ([u along the head's long axis, v], m from the face centre) are the \

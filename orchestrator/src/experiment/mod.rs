@@ -34,10 +34,11 @@ use crate::pipeline::Pipeline;
 use crate::record::{self, FrameRecording, Recording};
 use crate::run_cmd::{self, RunArgs};
 use anyhow::{Context, Result, anyhow, bail};
-use clap::{Args, Subcommand};
+use clap::{Args, Parser, Subcommand};
 use figures::{Figure, Trend, TrialTensions};
 pub use metrics::RoleTensions;
 use metrics::TrialData;
+use myoflow_model::laws::AntagonistParams;
 use myoflow_model::{Motion, Robot};
 use report::{FigureRef, Report, Table, num};
 use serde::Serialize;
@@ -308,6 +309,8 @@ struct Run {
     record_path: PathBuf,
     robot: Robot,
     motion: Motion,
+    /// The antagonist modifier's parameters the pipeline gave its modifier stage.
+    antagonist: Option<AntagonistParams>,
 }
 
 fn execute(opts: &Options, pipeline: &Path, trials: u32) -> Result<Run> {
@@ -325,6 +328,8 @@ fn execute(opts: &Options, pipeline: &Path, trials: u32) -> Result<Run> {
         .with_context(|| format!("{}: no stage has a --motion argument", pipeline.display()))?;
     let robot = Robot::load(&robot_path).map_err(|e| InputError(anyhow!(e)))?;
     let motion = Motion::load(&motion_path, &robot).map_err(|e| InputError(anyhow!(e)))?;
+    let antagonist = modifier_antagonist(&spec, &robot)
+        .with_context(|| format!("{}: the modifier's arguments", pipeline.display()))?;
     let record_path = opts.out.join("run.mcap");
     let report = run_pipeline(
         &pipeline,
@@ -343,7 +348,41 @@ fn execute(opts: &Options, pipeline: &Path, trials: u32) -> Result<Run> {
         record_path,
         robot,
         motion,
+        antagonist,
     })
+}
+
+/// The antagonist modifier's parameters from the modifier stage's arguments, parsed as the
+/// stage parses them (`None` without a modifier stage), so that the report says which law
+/// ran.
+fn modifier_antagonist(spec: &Pipeline, robot: &Robot) -> Result<Option<AntagonistParams>> {
+    let Some(stage) = spec.stages.iter().find(|s| {
+        Path::new(&s.binary).file_name().and_then(|f| f.to_str()) == Some("myoflow-modifier")
+    }) else {
+        return Ok(None);
+    };
+    let args = myoflow_modifier::Args::try_parse_from(
+        std::iter::once(stage.binary.clone()).chain(stage.args.iter().cloned()),
+    )?;
+    Ok(Some(args.params(robot)?.antagonist))
+}
+
+/// The antagonist modifier in words, for a report's introduction.
+fn antagonist_law(p: Option<&AntagonistParams>) -> String {
+    let Some(p) = p else {
+        return "the antagonist modifier (Eq. 1)".into();
+    };
+    let hold = if p.pose_hold {
+        "with the pose hold: the loaded agonists are lengthened too, by what keeps the \
+         model's joint torques unchanged"
+    } else {
+        "Eq. 1 alone, without the pose hold"
+    };
+    format!(
+        "the antagonist modifier (Eq. 1, C = {:e} m/N, T_threshold = {:.2} N, a {}-cycle \
+         moving average; {hold})",
+        p.gain_m_per_n, p.threshold_n, p.window_cycles
+    )
 }
 
 /// The one place the experiments start a pipeline: `myoflow run PIPELINE --seed --trials

@@ -9,6 +9,7 @@ use super::metrics::{self, MetricsError};
 use super::*;
 use crate::record::{RecordedMessage, Recorder};
 use glam::DVec3;
+use myoflow_model::laws::AntagonistParams;
 use myoflow_runtime::{Schedule, Stage, StageConfig, bytes_of, leftover_files};
 use myoflow_schema::{
     Header, MotionEvent, MotionEventKind, MuscleRef, MuscleState, Service, Targets, WorldState,
@@ -335,7 +336,7 @@ fn antagonist_analysis_writes_figure_and_report() {
     // True angles = plan + the synthetic offset of joint 0: the hand error is the offset's.
     let rec = in_memory(synthetic(dof, &|t, q| motion.sample(t, q)));
     let dir = temp_dir("ant");
-    let s = analyse_antagonist(&rec, &robot, &motion, 7, &dir).unwrap();
+    let s = analyse_antagonist(&rec, &robot, &motion, None, 7, &dir).unwrap();
     assert_eq!(s.trials.len(), 2);
     assert_eq!(s.trials[0].tensions.antagonist_peak_n, 30.0);
     assert_eq!(s.trials[1].tensions.agonist_mean_n, 23.0 / 8.0);
@@ -390,7 +391,15 @@ fn badminton_analysis_takes_hits_from_the_run_report() {
     // Centre the figure window on the synthetic trial (it is only 4 ms long).
     let mut short = motion.clone();
     short.hit_time_s = Some(0.002);
-    let s = analyse_badminton(&rec, &report, &short, 3, &dir).unwrap();
+    let s = analyse_badminton(
+        &rec,
+        &report,
+        &short,
+        Some(&AntagonistParams::default()),
+        3,
+        &dir,
+    )
+    .unwrap();
     assert_eq!(s.trials.len(), 2);
     assert!(!s.trials[0].hit && s.trials[1].hit);
     assert_eq!(s.trials[0].miss_distance_m, Some(0.125));
@@ -466,4 +475,30 @@ fn zero_iterations_is_an_input_error() {
     let err = antagonist(&opts).unwrap_err();
     assert!(err.downcast_ref::<InputError>().is_some(), "{err}");
     let _ = std::fs::remove_dir_all(&opts.out);
+}
+
+#[test]
+fn the_report_names_the_antagonist_law_the_modifier_stage_ran() {
+    let (robot, _) = robot_and_motion("reach");
+    let shipped = Pipeline::load(&root().join(antagonist::ANTAGONIST_PIPELINE)).unwrap();
+    let p = modifier_antagonist(&shipped, &robot).unwrap().unwrap();
+    assert!(p.pose_hold, "the shipped experiment runs the pose hold");
+    assert!(antagonist_law(Some(&p)).contains("with the pose hold"));
+    let mut eq1_alone = shipped.clone();
+    modifier_of(&mut eq1_alone)
+        .args
+        .extend(["--antagonist-pose-hold".into(), "false".into()]);
+    let p = modifier_antagonist(&eq1_alone, &robot).unwrap().unwrap();
+    assert!(!p.pose_hold);
+    assert!(antagonist_law(Some(&p)).contains("Eq. 1 alone, without the pose hold"));
+    modifier_of(&mut eq1_alone)
+        .args
+        .push("--antagonist-gain=x".into());
+    assert!(modifier_antagonist(&eq1_alone, &robot).is_err());
+    eq1_alone.stages.retain(|s| s.name != "modifier");
+    assert!(modifier_antagonist(&eq1_alone, &robot).unwrap().is_none());
+}
+
+fn modifier_of(p: &mut Pipeline) -> &mut crate::pipeline::StageSpec {
+    p.stages.iter_mut().find(|s| s.name == "modifier").unwrap()
 }
