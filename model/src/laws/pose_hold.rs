@@ -60,7 +60,9 @@ impl PoseHold {
     /// `stiffness_n_per_m`: each muscle's Eq. (2) gain k, N/m; `tensions_n`: the tensions
     /// measured at this cycle of the last motion, N; `roles`: the cycle's roles;
     /// `correction_m`: the antagonist correction of this cycle (Eq. 1, smoothed), m.
-    /// Does not allocate, except once should the solve fail (then `out` is all 0).
+    /// Does not allocate, except to replace the workspace when the solve fails, which only
+    /// a non-finite stiffness or moment arm can cause (then `out` is all 0 and the error
+    /// says so).
     #[allow(clippy::too_many_arguments)]
     pub fn compensate(
         &mut self,
