@@ -7,11 +7,11 @@ use super::{Msg, Schedule};
 use anyhow::{Context, Result};
 use clap::Parser;
 use myoflow_camera::{CaptureStatus, FrameLayout, FrameSource, open};
-use myoflow_converter::{Converter, ConverterParams};
+use myoflow_converter::Converter;
 use myoflow_fake_hardware::FakeHardware;
 use myoflow_model::{Motion, Robot};
 use myoflow_modifier::Modifier;
-use myoflow_motor_driver::{MotorDriver, MotorDriverParams};
+use myoflow_motor_driver::MotorDriver;
 use myoflow_runtime::{Keep, Qos, Schedule as RtSchedule, zeroed};
 use myoflow_schema::{
     CorrectionsHeader, FrameHeader, Header, MotionEvent, MotorCommand, MuscleRef, MuscleState,
@@ -147,16 +147,7 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
             let a: myoflow_converter::Args = parse(base, args)?;
             let robot = Robot::load(&a.robot)?;
             let motion = Motion::load(&a.motion, &robot)?;
-            let converter = Converter::new(
-                &robot,
-                &motion,
-                ConverterParams {
-                    trials: a.trials,
-                    lead_in_cycles: a.lead_in_ms,
-                    pause_cycles: a.pause_ms,
-                    ..ConverterParams::default()
-                },
-            )?;
+            let converter = Converter::new(&robot, &motion, a.params())?;
             Box::new(ConverterNode {
                 schedule: schedule(&a.stage, name, ms(1))?,
                 converter,
@@ -169,13 +160,7 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
         "myoflow-motor-driver" => {
             let a: myoflow_motor_driver::Args = parse(base, args)?;
             let robot = Robot::load(&a.robot)?;
-            let driver = MotorDriver::new(
-                &robot,
-                MotorDriverParams {
-                    watchdog_ns: a.watchdog_ms * 1_000_000,
-                    ..MotorDriverParams::default()
-                },
-            )?;
+            let driver = MotorDriver::new(&robot, a.params())?;
             Box::new(Driver {
                 schedule: schedule(&a.stage, name, ms(1))?,
                 driver,

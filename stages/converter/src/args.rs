@@ -24,3 +24,19 @@ pub struct Args {
     #[arg(long, default_value_t = 1000)]
     pub pause_ms: u64,
 }
+
+impl Args {
+    /// The converter's parameters these arguments give, for the process and the
+    /// supervisor's in-process mode alike. The lead-in and the pause are given in ms and
+    /// counted in cycles of the default 1 ms period.
+    pub fn params(&self) -> crate::ConverterParams {
+        let p = crate::ConverterParams::default();
+        let cycles = |ms: u64| ms.saturating_mul(1_000_000) / p.period_ns.max(1);
+        crate::ConverterParams {
+            trials: self.trials,
+            lead_in_cycles: cycles(self.lead_in_ms),
+            pause_cycles: cycles(self.pause_ms),
+            ..p
+        }
+    }
+}

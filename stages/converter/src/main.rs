@@ -4,7 +4,7 @@
 use anyhow::{Context, Result};
 use clap::Parser;
 use myoflow_converter::Args;
-use myoflow_converter::{Converter, ConverterParams};
+use myoflow_converter::Converter;
 use myoflow_model::{Motion, Robot};
 use myoflow_runtime::{Keep, Schedule, Stage, print_summary};
 use myoflow_schema::{CorrectionsHeader, MotionEvent, MuscleRef, MuscleState, Service};
@@ -14,16 +14,7 @@ fn main() -> Result<()> {
     let args = Args::parse();
     let robot = Robot::load(&args.robot)?;
     let motion = Motion::load(&args.motion, &robot)?;
-    let mut converter = Converter::new(
-        &robot,
-        &motion,
-        ConverterParams {
-            trials: args.trials,
-            lead_in_cycles: args.lead_in_ms,
-            pause_cycles: args.pause_ms,
-            ..ConverterParams::default()
-        },
-    )?;
+    let mut converter = Converter::new(&robot, &motion, args.params())?;
     let config = args.stage.config(
         "converter",
         Schedule::Periodic {

@@ -24,3 +24,14 @@ pub struct Args {
     #[arg(long, default_value_t = 20)]
     pub watchdog_ms: u64,
 }
+
+impl Args {
+    /// The driver's parameters these arguments give, for the process and the supervisor's
+    /// in-process mode alike.
+    pub fn params(&self) -> crate::MotorDriverParams {
+        crate::MotorDriverParams {
+            watchdog_ns: self.watchdog_ms.saturating_mul(1_000_000),
+            ..crate::MotorDriverParams::default()
+        }
+    }
+}

@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use myoflow_model::Robot;
 use myoflow_motor_driver::{Args, Backend};
-use myoflow_motor_driver::{BackendError, MotorBackend, MotorDriver, MotorDriverParams};
+use myoflow_motor_driver::{BackendError, MotorBackend, MotorDriver};
 use myoflow_runtime::{Keep, Publisher, Schedule, Stage, Subscriber, print_summary};
 use myoflow_schema::{Header, MotorCommand, MuscleRef, MuscleState, SensorReading, Service};
 use std::time::Duration;
@@ -47,13 +47,7 @@ impl MotorBackend for FakeBackend {
 fn main() -> Result<()> {
     let args = Args::parse();
     let robot = Robot::load(&args.robot)?;
-    let mut driver = MotorDriver::new(
-        &robot,
-        MotorDriverParams {
-            watchdog_ns: args.watchdog_ms * 1_000_000,
-            ..MotorDriverParams::default()
-        },
-    )?;
+    let mut driver = MotorDriver::new(&robot, args.params())?;
     let config = args.stage.config(
         "motor-driver",
         Schedule::Periodic {
