@@ -19,7 +19,6 @@ use myoflow_schema::{
 };
 use myoflow_triangulation::{Triangulator, TriangulatorParams};
 use serde_json::{Value, json};
-use std::time::Duration;
 
 /// One stage in the in-process run.
 pub trait Node {
@@ -77,9 +76,6 @@ pub fn outputs_of(binary: &str) -> &'static [Service] {
 /// Builds the node for a stage binary, from the arguments the pipeline file gives it.
 pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>> {
     let base = base_name(binary);
-    let ms = |n| RtSchedule::Periodic {
-        period: Duration::from_millis(n),
-    };
     Ok(match base {
         "myoflow-fake-hardware" => {
             let a: myoflow_fake_hardware::Args = parse(base, args)?;
@@ -91,7 +87,7 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
             motion.sample(0.0, &mut q0);
             hw.settle_at(&q0)?;
             Box::new(Hardware {
-                schedule: schedule(&a.stage, name, ms(1))?,
+                schedule: schedule(&a.stage, name, myoflow_fake_hardware::DEFAULT_SCHEDULE)?,
                 hw,
                 commands: inbox(Service::MotorCommand, Keep::Latest),
                 events: inbox(Service::MotionEvent, Keep::All(16)),
@@ -103,13 +99,7 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
             let source = open(&a.source_config()?)?;
             let layout = source.layout();
             Box::new(Camera {
-                schedule: schedule(
-                    &a.stage,
-                    name,
-                    RtSchedule::Periodic {
-                        period: Duration::from_nanos(33_333_333),
-                    },
-                )?,
+                schedule: schedule(&a.stage, name, myoflow_camera::DEFAULT_SCHEDULE)?,
                 wants_world: source.wants_world(),
                 source,
                 layout,
@@ -124,7 +114,7 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
             let tri =
                 Triangulator::from_files(&a.calibration, &a.robot, TriangulatorParams::default())?;
             Box::new(Triangulation {
-                schedule: schedule(&a.stage, name, RtSchedule::Event)?,
+                schedule: schedule(&a.stage, name, myoflow_triangulation::DEFAULT_SCHEDULE)?,
                 tri,
                 frames: inbox(Service::StereoFrame, Keep::Latest),
                 seq: 0,
@@ -135,7 +125,7 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
             let robot = Robot::load(&a.robot)?;
             let motion = Motion::load(&a.motion, &robot)?;
             Box::new(ModifierNode {
-                schedule: schedule(&a.stage, name, ms(10))?,
+                schedule: schedule(&a.stage, name, myoflow_modifier::DEFAULT_SCHEDULE)?,
                 modifier: Modifier::new(&robot, &motion, a.params(&robot)?)?,
                 states: inbox(Service::MuscleState, Keep::All(64)),
                 targets: inbox(Service::Targets, Keep::All(16)),
@@ -149,7 +139,7 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
             let motion = Motion::load(&a.motion, &robot)?;
             let converter = Converter::new(&robot, &motion, a.params())?;
             Box::new(ConverterNode {
-                schedule: schedule(&a.stage, name, ms(1))?,
+                schedule: schedule(&a.stage, name, myoflow_converter::DEFAULT_SCHEDULE)?,
                 converter,
                 states: inbox(Service::MuscleState, Keep::Latest),
                 corrections: inbox(Service::Corrections, Keep::All(4)),
@@ -162,7 +152,7 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
             let robot = Robot::load(&a.robot)?;
             let driver = MotorDriver::new(&robot, a.params())?;
             Box::new(Driver {
-                schedule: schedule(&a.stage, name, ms(1))?,
+                schedule: schedule(&a.stage, name, myoflow_motor_driver::DEFAULT_SCHEDULE)?,
                 driver,
                 refs: inbox(Service::MuscleRef, Keep::Latest),
                 readings_in: inbox(Service::SensorReading, Keep::Latest),

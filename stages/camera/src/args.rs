@@ -3,8 +3,15 @@
 
 use crate::{Device, SourceConfig};
 use clap::{Parser, ValueEnum};
-use myoflow_runtime::StageArgs;
+use myoflow_runtime::{Schedule, StageArgs};
 use std::path::PathBuf;
+use std::time::Duration;
+
+/// The stage's schedule unless its arguments set one: 30 Hz, the head cameras'
+/// frame rate.
+pub const DEFAULT_SCHEDULE: Schedule = Schedule::Periodic {
+    period: Duration::from_nanos(33_333_333),
+};
 
 #[derive(Clone, Copy, ValueEnum)]
 pub enum Source {

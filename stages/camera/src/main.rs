@@ -5,9 +5,8 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 use myoflow_camera::Args;
 use myoflow_camera::{CaptureStatus, open};
-use myoflow_runtime::{Keep, Schedule, Stage, print_summary};
+use myoflow_runtime::{Keep, Stage, print_summary};
 use myoflow_schema::{FrameHeader, Service, WorldState};
-use std::time::Duration;
 
 fn main() -> Result<()> {
     let args = Args::parse();
@@ -16,12 +15,9 @@ fn main() -> Result<()> {
         // Opening the source reads and validates its files (calibration, robot, recordings).
         open(&source_config)?;
     }
-    let config = args.stage.config(
-        "camera",
-        Schedule::Periodic {
-            period: Duration::from_nanos(33_333_333),
-        },
-    )?;
+    let config = args
+        .stage
+        .config("camera", myoflow_camera::DEFAULT_SCHEDULE)?;
     // The stage first: it installs the SIGTERM handling before the slow start-up.
     let mut stage = Stage::new(config).context("starting the stage")?;
     let mut source = open(&source_config)?;

@@ -2,8 +2,14 @@
 //! mode parses a pipeline file's arguments exactly as the process would.
 
 use clap::Parser;
-use myoflow_runtime::StageArgs;
+use myoflow_runtime::{Schedule, StageArgs};
 use std::path::PathBuf;
+use std::time::Duration;
+
+/// The stage's schedule unless its arguments set one: 1 kHz, the paper's muscle loop.
+pub const DEFAULT_SCHEDULE: Schedule = Schedule::Periodic {
+    period: Duration::from_millis(1),
+};
 
 #[derive(Parser)]
 #[command(about = "Joint-muscle converter: motion -> reference muscle lengths")]

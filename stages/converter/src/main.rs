@@ -6,21 +6,17 @@ use clap::Parser;
 use myoflow_converter::Args;
 use myoflow_converter::Converter;
 use myoflow_model::{Motion, Robot};
-use myoflow_runtime::{Keep, Schedule, Stage, print_summary};
+use myoflow_runtime::{Keep, Stage, print_summary};
 use myoflow_schema::{CorrectionsHeader, MotionEvent, MuscleRef, MuscleState, Service};
-use std::time::Duration;
 
 fn main() -> Result<()> {
     let args = Args::parse();
     let robot = Robot::load(&args.robot)?;
     let motion = Motion::load(&args.motion, &robot)?;
     let mut converter = Converter::new(&robot, &motion, args.params())?;
-    let config = args.stage.config(
-        "converter",
-        Schedule::Periodic {
-            period: Duration::from_millis(1),
-        },
-    )?;
+    let config = args
+        .stage
+        .config("converter", myoflow_converter::DEFAULT_SCHEDULE)?;
     let mut stage = Stage::new(config).context("starting the stage")?;
     let mut states = stage.subscriber::<MuscleState>(Service::MuscleState, Keep::Latest)?;
     let corrections =

@@ -7,9 +7,8 @@ use clap::Parser;
 use myoflow_fake_hardware::Args;
 use myoflow_fake_hardware::{FakeHardware, SceneFile};
 use myoflow_model::{Motion, Robot};
-use myoflow_runtime::{Keep, Schedule, Stage, print_summary};
+use myoflow_runtime::{Keep, Stage, print_summary};
 use myoflow_schema::{Header, MotionEvent, MotorCommand, SensorReading, Service, WorldState};
-use std::time::Duration;
 
 fn main() -> Result<()> {
     let args = Args::parse();
@@ -18,12 +17,9 @@ fn main() -> Result<()> {
     let scene = SceneFile::load(&args.scene)?;
     // Builds (and so validates) the plant and the world before `--check` returns.
     let mut hw = FakeHardware::new(robot.clone(), scene, args.seed)?;
-    let config = args.stage.config(
-        "fake-hardware",
-        Schedule::Periodic {
-            period: Duration::from_millis(1),
-        },
-    )?;
+    let config = args
+        .stage
+        .config("fake-hardware", myoflow_fake_hardware::DEFAULT_SCHEDULE)?;
     // The stage before the slow settling: it installs the SIGTERM handling.
     let mut stage = Stage::new(config).context("starting the stage")?;
     let mut q0 = vec![0.0; robot.dof()];

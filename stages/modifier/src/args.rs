@@ -2,8 +2,15 @@
 //! mode parses a pipeline file's arguments exactly as the process would.
 
 use clap::Parser;
-use myoflow_runtime::StageArgs;
+use myoflow_runtime::{Schedule, StageArgs};
 use std::path::PathBuf;
+use std::time::Duration;
+
+/// The stage's schedule unless its arguments set one: every 10 ms besides waking on
+/// its inputs, so that a trial that ended without its last state is still noticed.
+pub const DEFAULT_SCHEDULE: Schedule = Schedule::Periodic {
+    period: Duration::from_millis(10),
+};
 
 #[derive(Parser)]
 #[command(about = "Antagonist and agonist modifier")]

@@ -6,9 +6,8 @@ use clap::Parser;
 use myoflow_model::{Motion, Robot};
 use myoflow_modifier::Args;
 use myoflow_modifier::{Modifier, TrialReport};
-use myoflow_runtime::{Keep, Schedule, SlicePublisher, Stage, print_summary};
+use myoflow_runtime::{Keep, SlicePublisher, Stage, print_summary};
 use myoflow_schema::{CorrectionsHeader, MotionEvent, MuscleState, Service, Targets};
-use std::time::Duration;
 
 fn publish(
     robot: &Robot,
@@ -43,12 +42,9 @@ fn main() -> Result<()> {
     let robot = Robot::load(&args.robot)?;
     let motion = Motion::load(&args.motion, &robot)?;
     let mut modifier = Modifier::new(&robot, &motion, args.params(&robot)?)?;
-    let config = args.stage.config(
-        "modifier",
-        Schedule::Periodic {
-            period: Duration::from_millis(10),
-        },
-    )?;
+    let config = args
+        .stage
+        .config("modifier", myoflow_modifier::DEFAULT_SCHEDULE)?;
     let mut stage = Stage::new(config).context("starting the stage")?;
     let states = stage.subscriber::<MuscleState>(Service::MuscleState, Keep::All(64))?;
     let targets = stage.subscriber::<Targets>(Service::Targets, Keep::All(16))?;

@@ -7,9 +7,8 @@ use clap::Parser;
 use myoflow_model::Robot;
 use myoflow_motor_driver::{Args, Backend};
 use myoflow_motor_driver::{BackendError, MotorBackend, MotorDriver};
-use myoflow_runtime::{Keep, Publisher, Schedule, Stage, Subscriber, print_summary};
+use myoflow_runtime::{Keep, Publisher, Stage, Subscriber, print_summary};
 use myoflow_schema::{Header, MotorCommand, MuscleRef, MuscleState, SensorReading, Service};
-use std::time::Duration;
 
 /// The fake motor boards: commands out and readings in over the pipeline's services.
 struct FakeBackend {
@@ -48,12 +47,9 @@ fn main() -> Result<()> {
     let args = Args::parse();
     let robot = Robot::load(&args.robot)?;
     let mut driver = MotorDriver::new(&robot, args.params())?;
-    let config = args.stage.config(
-        "motor-driver",
-        Schedule::Periodic {
-            period: Duration::from_millis(1),
-        },
-    )?;
+    let config = args
+        .stage
+        .config("motor-driver", myoflow_motor_driver::DEFAULT_SCHEDULE)?;
     let mut stage = Stage::new(config).context("starting the stage")?;
     let mut refs = stage.subscriber::<MuscleRef>(Service::MuscleRef, Keep::Latest)?;
     let states = stage.publisher::<MuscleState>(Service::MuscleState)?;

@@ -2,8 +2,11 @@
 //! mode parses a pipeline file's arguments exactly as the process would.
 
 use clap::Parser;
-use myoflow_runtime::StageArgs;
+use myoflow_runtime::{Schedule, StageArgs};
 use std::path::PathBuf;
+
+/// The stage's schedule unless its arguments set one: woken by each stereo frame.
+pub const DEFAULT_SCHEDULE: Schedule = Schedule::Event;
 
 #[derive(Parser)]
 #[command(about = "Triangulation: ArUco racket and shuttle in 3D from the stereo frames")]

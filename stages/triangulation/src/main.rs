@@ -3,7 +3,7 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use myoflow_runtime::{Keep, Schedule, Stage, print_summary};
+use myoflow_runtime::{Keep, Stage, print_summary};
 use myoflow_schema::{FrameHeader, Service, Targets};
 use myoflow_triangulation::Args;
 use myoflow_triangulation::{Triangulator, TriangulatorParams};
@@ -15,7 +15,9 @@ fn main() -> Result<()> {
         &args.robot,
         TriangulatorParams::default(),
     )?;
-    let config = args.stage.config("triangulation", Schedule::Event)?;
+    let config = args
+        .stage
+        .config("triangulation", myoflow_triangulation::DEFAULT_SCHEDULE)?;
     let mut stage = Stage::new(config).context("starting the stage")?;
     let frames = stage.slice_subscriber::<u8, FrameHeader>(Service::StereoFrame, Keep::Latest)?;
     stage.wake_on(&frames)?;
