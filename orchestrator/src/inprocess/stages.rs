@@ -83,9 +83,7 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
             let motion = Motion::load(&a.motion, &robot)?;
             let scene = myoflow_fake_hardware::SceneFile::load(&a.scene)?;
             let mut hw = FakeHardware::new(robot.clone(), scene, a.seed)?;
-            let mut q0 = vec![0.0; robot.dof()];
-            motion.sample(0.0, &mut q0);
-            hw.settle_at(&q0)?;
+            hw.settle_at_start_of(&motion)?;
             Box::new(Hardware {
                 schedule: schedule(&a.stage, name, myoflow_fake_hardware::DEFAULT_SCHEDULE)?,
                 hw,

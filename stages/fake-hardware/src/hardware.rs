@@ -4,7 +4,7 @@ use crate::{FakeHardwareError, SceneFile, TrialOutcome};
 use glam::{DQuat, DVec2};
 use myoflow_fakehw::plant::{CONTROL_PERIOD_S, Plant};
 use myoflow_fakehw::world::{RacketFace, World};
-use myoflow_model::Robot;
+use myoflow_model::{Motion, Robot};
 use myoflow_schema::{
     MAX_JOINTS, MAX_MUSCLES, MotionEvent, MotionEventKind, MotorCommand, SensorReading, Trace,
     WorldState,
@@ -91,6 +91,14 @@ impl FakeHardware {
     /// taken for a racket swing through it. Allocates: call before the run.
     pub fn settle_at(&mut self, q: &[f64]) -> Result<(), FakeHardwareError> {
         self.settle_at_for(q, SETTLE_S)
+    }
+
+    /// [`FakeHardware::settle_at`] the first pose of `motion`: where the converter holds
+    /// the arm before the first trial, so that the run starts without a jump.
+    pub fn settle_at_start_of(&mut self, motion: &Motion) -> Result<(), FakeHardwareError> {
+        let mut q0 = vec![0.0; self.model.dof()];
+        motion.sample(0.0, &mut q0);
+        self.settle_at(&q0)
     }
 
     /// [`FakeHardware::settle_at`] with `duration_s` (s, 0..=600) of settling: longer

@@ -22,9 +22,7 @@ fn main() -> Result<()> {
         .config("fake-hardware", myoflow_fake_hardware::DEFAULT_SCHEDULE)?;
     // The stage before the slow settling: it installs the SIGTERM handling.
     let mut stage = Stage::new(config).context("starting the stage")?;
-    let mut q0 = vec![0.0; robot.dof()];
-    motion.sample(0.0, &mut q0);
-    hw.settle_at(&q0)?;
+    hw.settle_at_start_of(&motion)?;
     let mut commands = stage.subscriber::<MotorCommand>(Service::MotorCommand, Keep::Latest)?;
     let events = stage.subscriber::<MotionEvent>(Service::MotionEvent, Keep::All(16))?;
     let sensors = stage.publisher::<SensorReading>(Service::SensorReading)?;
