@@ -44,4 +44,7 @@ pub use antagonist::{
 pub use error::LawError;
 pub use motor::{clamp_tension, clamp_tensions, target_tension, target_tensions};
 pub use pose_hold::PoseHold;
-pub use roles::{DEFAULT_DEAD_BAND_M_PER_S, Role, classify, classify_trajectory};
+pub use roles::{
+    DEFAULT_DEAD_BAND_M_PER_S, Role, classify, classify_trajectory, mask_from_roles,
+    roles_from_mask,
+};

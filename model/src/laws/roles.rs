@@ -53,6 +53,30 @@ impl Role {
     }
 }
 
+/// The roles an antagonist mask gives: bit i set = muscle i is an antagonist. This is how
+/// the converter publishes each cycle's roles (`antagonist_mask` on the wire, up to 32
+/// muscles), so that every stage uses the same ones.
+pub fn roles_from_mask(mask: u32, roles: &mut [Role]) {
+    for (i, r) in roles.iter_mut().enumerate() {
+        *r = if i < 32 && mask & (1 << i) != 0 {
+            Role::Antagonist
+        } else {
+            Role::Agonist
+        };
+    }
+}
+
+/// The antagonist mask of `roles` (the inverse of [`roles_from_mask`]; muscles past the
+/// 32nd are not representable and left out).
+pub fn mask_from_roles(roles: &[Role]) -> u32 {
+    roles
+        .iter()
+        .take(32)
+        .enumerate()
+        .filter(|(_, r)| r.is_antagonist())
+        .fold(0, |mask, (i, _)| mask | (1 << i))
+}
+
 fn check_dt(item: &'static str, dt_s: f64) -> Result<(), LawError> {
     if dt_s.is_finite() && dt_s > 0.0 {
         Ok(())
@@ -239,5 +263,19 @@ mod tests {
         }
         let w: W = toml::from_str("r = \"antagonist\"").unwrap();
         assert_eq!(w.r, Role::Antagonist);
+    }
+
+    #[test]
+    fn masks_and_roles_convert_both_ways() {
+        use Role::{Agonist as G, Antagonist as A};
+        let roles = [A, G, G, A, A];
+        let mask = mask_from_roles(&roles);
+        assert_eq!(mask, 0b11001);
+        let mut back = [G; 5];
+        roles_from_mask(mask, &mut back);
+        assert_eq!(back, roles);
+        let mut wide = [A; 34];
+        roles_from_mask(u32::MAX, &mut wide);
+        assert_eq!(&wide[32..], &[G, G], "no bit for muscles past 32");
     }
 }

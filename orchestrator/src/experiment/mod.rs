@@ -30,11 +30,12 @@ pub use antagonist::{MotionResult, antagonist};
 pub use badminton::{SwingResult, badminton};
 
 use crate::InputError;
+use crate::inprocess::stages;
 use crate::pipeline::Pipeline;
 use crate::record::{self, FrameRecording, Recording};
 use crate::run_cmd::{self, RunArgs};
 use anyhow::{Context, Result, anyhow, bail};
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, Subcommand};
 use figures::{Figure, Trend, TrialTensions};
 pub use metrics::RoleTensions;
 use metrics::TrialData;
@@ -356,14 +357,15 @@ fn execute(opts: &Options, pipeline: &Path, trials: u32) -> Result<Run> {
 /// stage parses them (`None` without a modifier stage), so that the report says which law
 /// ran.
 fn modifier_antagonist(spec: &Pipeline, robot: &Robot) -> Result<Option<AntagonistParams>> {
-    let Some(stage) = spec.stages.iter().find(|s| {
-        Path::new(&s.binary).file_name().and_then(|f| f.to_str()) == Some("myoflow-modifier")
-    }) else {
+    let modifier = "myoflow-modifier";
+    let Some(stage) = spec
+        .stages
+        .iter()
+        .find(|s| stages::base_name(&s.binary) == modifier)
+    else {
         return Ok(None);
     };
-    let args = myoflow_modifier::Args::try_parse_from(
-        std::iter::once(stage.binary.clone()).chain(stage.args.iter().cloned()),
-    )?;
+    let args: myoflow_modifier::Args = stages::parse(modifier, &stage.args)?;
     Ok(Some(args.params(robot)?.antagonist))
 }
 

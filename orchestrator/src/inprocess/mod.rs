@@ -5,7 +5,7 @@
 //! shells over their libraries.
 
 mod inbox;
-mod stages;
+pub(crate) mod stages;
 
 use crate::lockstep::{StopRule, TICK_NS};
 use crate::record::RecordedMessage;

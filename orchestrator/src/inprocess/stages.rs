@@ -38,7 +38,8 @@ fn inbox<T: super::inbox::Stamped + Clone>(service: Service, keep: Keep) -> Inbo
     Inbox::new(Qos::of(service).lockstep_buffer_for(keep))
 }
 
-fn parse<A: Parser>(binary: &str, args: &[String]) -> Result<A> {
+/// A stage's arguments parsed as its binary parses them.
+pub(crate) fn parse<A: Parser>(binary: &str, args: &[String]) -> Result<A> {
     A::try_parse_from(std::iter::once(binary.to_owned()).chain(args.iter().cloned()))
         .with_context(|| format!("{binary}: arguments {args:?}"))
 }
@@ -53,7 +54,7 @@ fn schedule(
 }
 
 /// The binary's file name (pipeline files may give a path).
-fn base_name(binary: &str) -> &str {
+pub(crate) fn base_name(binary: &str) -> &str {
     std::path::Path::new(binary)
         .file_name()
         .and_then(|f| f.to_str())

@@ -1,6 +1,8 @@
 //! The converter's schedule (lead-in, trials, pauses) and its per-cycle reference.
 
-use myoflow_model::laws::{Role, agonist_length_corrections, classify};
+use myoflow_model::laws::{
+    Role, agonist_length_corrections, classify, mask_from_roles, roles_from_mask,
+};
 use myoflow_model::{EstimateReport, JointEstimator, Kinematics, Motion, Robot, wire_fit};
 use myoflow_schema::{
     CorrectionsHeader, Header, MotionEvent, MotionEventKind, MuscleRef, MuscleState, Trace,
@@ -109,7 +111,7 @@ impl Converter {
                 params.dead_band_m_per_s,
                 &mut roles,
             )?;
-            masks[c] = mask_of(&roles);
+            masks[c] = mask_from_roles(&roles);
         }
         roles.fill(Role::Agonist);
 
@@ -439,13 +441,7 @@ fn add_corrections(
     if !set.agonist_valid {
         return;
     }
-    for (i, r) in s.roles.iter_mut().enumerate() {
-        *r = if mask & (1 << i) != 0 {
-            Role::Antagonist
-        } else {
-            Role::Agonist
-        };
-    }
+    roles_from_mask(mask, &mut s.roles);
     s.kin_hat.update(robot, theta_hat);
     s.kin_hat.muscle_jacobian(robot, &mut s.g);
     match agonist_length_corrections(&s.g, &set.theta_diff_rad, &s.roles, &mut s.agonist_m) {
@@ -461,12 +457,4 @@ fn add_corrections(
 /// Time of `cycle` from the motion start, s, from integer nanoseconds (one rounding).
 fn motion_time_s(cycle: u64, period_ns: u64) -> f64 {
     (cycle * period_ns) as f64 / 1e9
-}
-
-fn mask_of(roles: &[Role]) -> u32 {
-    roles
-        .iter()
-        .enumerate()
-        .filter(|(_, r)| r.is_antagonist())
-        .fold(0, |mask, (i, _)| mask | (1 << i))
 }

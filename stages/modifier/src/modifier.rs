@@ -3,7 +3,7 @@
 use glam::DVec3;
 use myoflow_model::laws::{
     AntagonistRecorder, CorrectionTrajectory, LawError, PoseHold, Role, moving_average,
-    position_error, theta_diff,
+    position_error, roles_from_mask, theta_diff,
 };
 use myoflow_model::{Kinematics, Motion, Robot, wire_fit};
 use myoflow_schema::{
@@ -473,7 +473,7 @@ impl Modifier {
             } else {
                 filled += 1;
             }
-            roles_of(self.rec.masks[source], &mut self.roles);
+            roles_from_mask(self.rec.masks[source], &mut self.roles);
             self.hold.source[c] = source;
             let t = &self.rec.tension_n[source * m..(source + 1) * m];
             if let Err(e) = self.recorder.record(&self.roles, t) {
@@ -513,7 +513,7 @@ impl Modifier {
         let h = &mut self.hold;
         for c in 0..self.cycles {
             let source = h.source[c];
-            roles_of(self.rec.masks[source], &mut self.roles);
+            roles_from_mask(self.rec.masks[source], &mut self.roles);
             h.kin.update(&h.robot, &h.q_plan[c * n..(c + 1) * n]);
             h.kin.muscle_jacobian(&h.robot, &mut h.g);
             let correction = trajectory.cycle(c).ok_or(LawError::LengthMismatch {
@@ -624,16 +624,5 @@ impl Modifier {
             },
             racket.trace,
         ))
-    }
-}
-
-/// The roles a cycle's `antagonist_mask` gives (bit i set: muscle i is an antagonist).
-fn roles_of(mask: u32, roles: &mut [Role]) {
-    for (i, r) in roles.iter_mut().enumerate() {
-        *r = if mask & (1 << i) != 0 {
-            Role::Antagonist
-        } else {
-            Role::Agonist
-        };
     }
 }
