@@ -7,5 +7,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
-cargo build --release --locked --workspace --bins
+# The same build as scripts/test.sh (binaries and tests, one feature resolution), so that the
+# test suite afterwards compiles nothing again.
+cargo build --release --locked --workspace --bins --tests
 target/release/myoflow experiment badminton --seed "${SEED:-1}" --out out/experiment-badminton

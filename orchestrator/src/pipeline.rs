@@ -6,6 +6,7 @@
 //! namespace = "fake"        # iceoryx2 services live under myoflow/<namespace>/
 //! clock = "realtime"        # or "lockstep": the supervisor is the clock (no restarts)
 //! heartbeat_timeout_ms = 300   # no heartbeat for this long = hung (SIGKILL, restart)
+//! require_realtime = false  # true: a cpu, priority or lock_memory not applied is an error
 //!
 //! [[stage]]
 //! name = "motor-driver"
@@ -14,14 +15,16 @@
 //! stop_order = 9                    # stopped after lower numbers (motor driver last)
 //! cpu = 1                           # optional affinity
 //! priority = 80                     # optional SCHED_FIFO priority
+//! lock_memory = true                # optional: mlockall when its loop starts
 //! restart = "on-failure"            # "never" | "on-failure" (default) | "always"
 //! max_restarts = 3                  # then the run fails
 //! backoff_ms = 100                  # before restart n: backoff_ms * 2^(n-1), at most 5 s
 //! ```
 //!
 //! The supervisor appends `--namespace <ns> --stage-name <name> --restarts <n>` (and
-//! `--cpu`, `--priority` when given, `--lockstep-index <i>` in lockstep mode, i = the
-//! stage's position in the file) to each stage's arguments.
+//! `--cpu`, `--priority`, `--lock-memory`, `--require-realtime` when given,
+//! `--lockstep-index <i>` in lockstep mode, i = the stage's position in the file) to each
+//! stage's arguments.
 
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -100,6 +103,11 @@ pub struct PipelineSection {
     /// 100 ms heartbeat periods).
     #[serde(default = "heartbeat_timeout_ms")]
     pub heartbeat_timeout_ms: u64,
+    /// Every stage must get the CPU, priority and memory lock the file gives it: one that
+    /// cannot is refused before the pipeline starts (its `--check`), not run without them.
+    /// What the robot's pipeline sets; `myoflow run --require-realtime` does the same.
+    #[serde(default)]
+    pub require_realtime: bool,
 }
 
 fn heartbeat_timeout_ms() -> u64 {
@@ -135,6 +143,10 @@ pub struct StageSpec {
     pub stop_order: i32,
     pub cpu: Option<usize>,
     pub priority: Option<i32>,
+    /// Lock the stage's memory (`mlockall`) when its loop starts: no page faults on the
+    /// 1 kHz path.
+    #[serde(default)]
+    pub lock_memory: bool,
     #[serde(default)]
     pub restart: RestartPolicy,
     /// Restarts allowed before the run fails.
@@ -307,6 +319,7 @@ mod tests {
             stop_order: 0,
             cpu: None,
             priority: None,
+            lock_memory: false,
             restart: RestartPolicy::OnFailure,
             max_restarts: 3,
             backoff_ms,

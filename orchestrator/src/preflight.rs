@@ -17,6 +17,14 @@ use std::time::{Duration, Instant};
 /// A `--check` that takes longer is reported as hanging (a stage opening a device?).
 pub const CHECK_TIMEOUT: Duration = Duration::from_secs(60);
 
+/// Why a pipeline with fake parts is refused by a robot build, and how to build them in.
+pub const FAKE_NOT_BUILT: &str = "needs the fake hardware, which this build of myoflow leaves \
+     out (built without the cargo feature `fake`): build with default features, \
+     `cargo build --release`, to run simulated pipelines";
+
+/// The stage binary that is the simulator itself.
+const FAKE_HARDWARE_BINARY: &str = "myoflow-fake-hardware";
+
 /// Every problem of `plan` found before starting, all of them in one [`InputError`].
 pub fn check(pipeline: &Pipeline, plan: &Plan) -> anyhow::Result<()> {
     let file = pipeline.file.display().to_string();
@@ -39,6 +47,12 @@ pub fn check(pipeline: &Pipeline, plan: &Plan) -> anyhow::Result<()> {
                 "{file}: stage '{name}': cpu: {c} does not exist on this machine (CPUs 0..{})",
                 cpus - 1
             ));
+        }
+        if !cfg!(feature = "fake")
+            && s.binary.file_name().and_then(|f| f.to_str()) == Some(FAKE_HARDWARE_BINARY)
+        {
+            problems.push(format!("{file}: stage '{name}': {FAKE_NOT_BUILT}"));
+            continue;
         }
         match locate(&s.binary) {
             Some(_) => runnable.push(s),

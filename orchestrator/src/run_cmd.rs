@@ -51,6 +51,11 @@ pub struct RunArgs {
     /// the same log_hash as the multi-process lockstep run).
     #[arg(long)]
     pub in_process: bool,
+    /// Refuse to start (exit 2) when a stage's CPU, SCHED_FIFO priority or memory lock
+    /// cannot be applied, instead of warning and running without them (as the pipeline
+    /// key `require_realtime = true`). For the robot.
+    #[arg(long)]
+    pub require_realtime: bool,
 }
 
 /// A checked pipeline, ready to start: everything `run` needs after the input checks.
@@ -64,7 +69,8 @@ pub struct Prepared {
 /// Loads and checks everything the user gave (input errors, exit code 2) and clears the
 /// namespace of a killed earlier run; nothing of the pipeline is started yet.
 pub fn prepare(args: &RunArgs) -> Result<Prepared> {
-    let pipeline = Pipeline::load(&args.pipeline).map_err(|e| InputError(anyhow!(e)))?;
+    let mut pipeline = Pipeline::load(&args.pipeline).map_err(|e| InputError(anyhow!(e)))?;
+    pipeline.section.require_realtime |= args.require_realtime;
     let ns = args
         .namespace
         .clone()

@@ -406,6 +406,7 @@ fn run_pipeline(
         record: Some(record.to_owned()),
         record_frames: FrameRecording::Off,
         in_process: false,
+        require_realtime: false,
     })
 }
 

@@ -8,6 +8,7 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use myoflow_camera::{CaptureStatus, FrameLayout, FrameSource, open};
 use myoflow_converter::Converter;
+#[cfg(feature = "fake")]
 use myoflow_fake_hardware::FakeHardware;
 use myoflow_model::{Motion, Robot};
 use myoflow_modifier::Modifier;
@@ -78,6 +79,9 @@ pub fn outputs_of(binary: &str) -> &'static [Service] {
 pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>> {
     let base = base_name(binary);
     Ok(match base {
+        #[cfg(not(feature = "fake"))]
+        "myoflow-fake-hardware" => anyhow::bail!("{}", crate::preflight::FAKE_NOT_BUILT),
+        #[cfg(feature = "fake")]
         "myoflow-fake-hardware" => {
             let a: myoflow_fake_hardware::Args = parse(base, args)?;
             let robot = Robot::load(&a.robot)?;
@@ -169,6 +173,7 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
     })
 }
 
+#[cfg(feature = "fake")]
 struct Hardware {
     schedule: Schedule,
     hw: FakeHardware,
@@ -177,6 +182,7 @@ struct Hardware {
     seq: u64,
 }
 
+#[cfg(feature = "fake")]
 impl Node for Hardware {
     fn due(&mut self, _tick: u64, sim_ns: u64) -> bool {
         self.schedule.periodic_due(sim_ns)

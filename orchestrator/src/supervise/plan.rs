@@ -12,7 +12,8 @@ pub struct StagePlan {
     pub index: u32,
     pub binary: PathBuf,
     /// The file's arguments with `{trials}`/`{seed}` replaced, then `--namespace`,
-    /// `--stage-name`, `--cpu`, `--priority` and (lockstep) `--lockstep-index`.
+    /// `--stage-name`, `--cpu`, `--priority`, `--lock-memory`, `--require-realtime` and
+    /// (lockstep) `--lockstep-index`.
     pub args: Vec<String>,
     /// The restart policy as the clock allows (never in lockstep).
     pub policy: RestartPolicy,
@@ -67,6 +68,12 @@ impl Plan {
                 }
                 if let Some(p) = spec.priority {
                     args.extend(["--priority".to_owned(), p.to_string()]);
+                }
+                if spec.lock_memory {
+                    args.push("--lock-memory".to_owned());
+                }
+                if pipeline.section.require_realtime {
+                    args.push("--require-realtime".to_owned());
                 }
                 if lockstep {
                     args.extend(["--lockstep-index".to_owned(), i.to_string()]);

@@ -80,6 +80,7 @@ mod tests {
             stop_order: 0,
             cpu: None,
             priority: None,
+            lock_memory: false,
             restart: RestartPolicy::OnFailure,
             max_restarts,
             backoff_ms: 100,

@@ -1,18 +1,30 @@
 //! Why a source could not be built or a frame could not be captured.
 
+#[cfg(feature = "fake")]
 use myoflow_fakehw::camera::{CalibrationError, RenderError};
+#[cfg(feature = "fake")]
 use myoflow_model::DescriptionError;
 
 /// Every message names the camera (`left`/`right`) and its device or file where one is
 /// involved.
 #[derive(Debug, thiserror::Error)]
 pub enum CameraError {
+    #[cfg(feature = "fake")]
     #[error("fake camera: {0}")]
     Calibration(#[from] CalibrationError),
+    #[cfg(feature = "fake")]
     #[error("fake camera: {0}")]
     Robot(#[from] DescriptionError),
+    #[cfg(feature = "fake")]
     #[error("fake camera: rendering failed: {0}")]
     Render(#[from] RenderError),
+    /// The robot build leaves the simulator out; a pipeline that asks for it is refused
+    /// with the way to build it in, rather than with a missing-binary error.
+    #[error(
+        "the fake camera source is not in this build (built without the cargo feature `fake`): \
+         build with default features, e.g. `cargo build --release`, to render the fake world"
+    )]
+    FakeNotBuilt,
     #[error("fake camera: world state rejected: {problem}")]
     World { problem: String },
     #[error(

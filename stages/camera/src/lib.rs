@@ -6,9 +6,9 @@
 //! `height` rows of `stride` bytes, BGR8 ([`FrameLayout::EYES`]: 960x540, stride 2880).
 //!
 //! Sources ([`SourceConfig`], [`open`]):
-//! - [`FakeSource`]: renders the latest fake [`WorldState`] with the fake hardware's
-//!   [`StereoRenderer`](myoflow_fakehw::camera::StereoRenderer) directly into the two halves
-//!   of the buffer; no copy at all.
+//! - `FakeSource` (cargo feature `fake`, on by default): renders the latest fake
+//!   [`WorldState`] with the fake hardware's `StereoRenderer` directly into the two halves
+//!   of the buffer; no copy at all. The robot build leaves it out, and with it the simulator.
 //! - [`V4l2Source`]: the two eye cameras through OpenCV at 1920x1080 MJPG 30 fps, each image
 //!   thinned to 960x540 by taking every other pixel of every other row, as the paper does.
 //! - [`FileSource`]: a pair of recorded videos or image sequences through the same
@@ -20,6 +20,7 @@
 mod args;
 mod config;
 mod error;
+#[cfg(feature = "fake")]
 mod fake;
 mod file;
 mod frame;
@@ -30,6 +31,7 @@ mod video;
 pub use args::*;
 pub use config::{Device, SourceConfig};
 pub use error::CameraError;
+#[cfg(feature = "fake")]
 pub use fake::{FakeSource, scene_from_world};
 pub use file::FileSource;
 pub use frame::{EYE_HEIGHT, EYE_STRIDE, EYE_WIDTH, FrameLayout, SENSOR_HEIGHT, SENSOR_WIDTH};
@@ -83,12 +85,15 @@ pub trait FrameSource: Send {
 /// is unplugged at start-up is reported per frame and retried like one that disappears later.
 pub fn open(config: &SourceConfig) -> Result<Box<dyn FrameSource>, CameraError> {
     Ok(match config {
+        #[cfg(feature = "fake")]
         SourceConfig::Fake {
             calibration,
             robot,
             seed,
             motion_blur,
         } => Box::new(FakeSource::load(calibration, robot, *seed, *motion_blur)?),
+        #[cfg(not(feature = "fake"))]
+        SourceConfig::Fake { .. } => return Err(CameraError::FakeNotBuilt),
         SourceConfig::V4l2 { left, right } => {
             Box::new(V4l2Source::new(left.clone(), right.clone())?)
         }

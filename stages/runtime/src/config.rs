@@ -46,6 +46,10 @@ pub struct StageConfig {
     pub cpu: Option<usize>,
     /// SCHED_FIFO priority (1..=99) for the stage's thread.
     pub priority: Option<i32>,
+    /// Lock the process's memory (`mlockall`) when the loop starts.
+    pub lock_memory: bool,
+    /// A pinning, priority or memory lock that cannot be applied is an error, not a warning.
+    pub require_realtime: bool,
     /// Time between two heartbeats.
     pub heartbeat_period: Duration,
 }
@@ -62,6 +66,8 @@ impl StageConfig {
             busy_poll: false,
             cpu: None,
             priority: None,
+            lock_memory: false,
+            require_realtime: false,
             heartbeat_period: Duration::from_millis(100),
         }
     }
@@ -103,9 +109,18 @@ pub struct StageArgs {
     #[arg(long)]
     pub cpu: Option<usize>,
     /// SCHED_FIFO priority 1..=99 (needs CAP_SYS_NICE or an rtprio limit; warns and runs
-    /// normally otherwise).
+    /// normally otherwise, unless --require-realtime).
     #[arg(long)]
     pub priority: Option<i32>,
+    /// Lock all memory (mlockall) when the loop starts, so no page fault on the loop waits
+    /// for the disk (needs CAP_IPC_LOCK or an unlimited RLIMIT_MEMLOCK; warns otherwise,
+    /// unless --require-realtime).
+    #[arg(long)]
+    pub lock_memory: bool,
+    /// Fail (and fail --check) when --cpu, --priority or --lock-memory cannot be applied,
+    /// instead of warning and running without them: for the robot.
+    #[arg(long)]
+    pub require_realtime: bool,
     /// Heartbeat period, ms.
     #[arg(long, default_value_t = 100)]
     pub heartbeat_ms: u64,
@@ -163,8 +178,19 @@ impl StageArgs {
             busy_poll: self.busy_poll,
             cpu: self.cpu,
             priority: self.priority,
+            lock_memory: self.lock_memory,
+            require_realtime: self.require_realtime,
             heartbeat_period: Duration::from_millis(self.heartbeat_ms),
         };
+        if self.check && self.require_realtime {
+            let problems = crate::realtime::probe(self.cpu, self.priority, self.lock_memory);
+            if !problems.is_empty() {
+                return Err(Error::Realtime {
+                    stage: config.name,
+                    problems: problems.join("; "),
+                });
+            }
+        }
         if self.check {
             // Every stage binary loads and validates its files before it asks for its
             // configuration, so reaching this point means they are good.

@@ -22,6 +22,12 @@ pub enum Error {
         /// iceoryx2's error, formatted.
         detail: String,
     },
+    /// A real-time setting the stage was required to have (`--require-realtime`) could not
+    /// be applied: on the robot, running unpinned or at normal priority must not go unnoticed.
+    #[error(
+        "stage {stage:?}: real-time settings required (--require-realtime) but not applied: {problems}"
+    )]
+    Realtime { stage: String, problems: String },
     /// A system call failed.
     #[error("stage {stage:?}: {action}: {source}")]
     Os {

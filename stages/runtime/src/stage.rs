@@ -217,7 +217,8 @@ impl Stage {
         // its loop (the fake hardware settles its plant for ~0.1 s) must not run at real-time
         // priority, where it starved the other 1 kHz stages on the same CPU (a 120 ms stall,
         // ~120 skipped deadlines each, measured on the development VM).
-        let realtime = realtime::apply(&config.name, config.cpu, None);
+        let realtime = realtime::apply(config.cpu, None);
+        realtime::settle(&config.name, config.require_realtime, &realtime)?;
 
         let iox_config = iceoryx_config(&config.namespace)?;
         let node_name = NodeName::new(&format!("myoflow/{}/{}", config.namespace, config.name))
@@ -588,9 +589,18 @@ impl Stage {
         self.started = true;
         self.health = StageHealth::RUNNING;
         if self.config.priority.is_some() {
-            let fifo = realtime::apply(&self.config.name, None, self.config.priority);
+            let fifo = realtime::apply(None, self.config.priority);
+            realtime::settle(&self.config.name, self.config.require_realtime, &fifo)?;
             self.realtime.fifo_priority = fifo.fifo_priority;
             self.realtime.problems.extend(fifo.problems);
+        }
+        if self.config.lock_memory {
+            // After start-up: every port, buffer and histogram exists, so the lock covers
+            // what the loop touches (MCL_FUTURE the rest).
+            let lock = realtime::lock_memory();
+            realtime::settle(&self.config.name, self.config.require_realtime, &lock)?;
+            self.realtime.memory_locked = lock.memory_locked;
+            self.realtime.problems.extend(lock.problems);
         }
         let now = monotonic_ns();
         if let Some(ls) = &self.lockstep {

@@ -49,7 +49,8 @@ pub fn summary_json(stage: &Stage, extra_json: &str) -> String {
     )
 }
 
-/// `{"steps":…,"deadlines":…,"overruns":…,"late_half_period":…,"wake_late_ns":[…],"hops":{…}}`.
+/// `{"steps":…,"deadlines":…,"overruns":…,"late_half_period":…,"wake_late_ns":[…],"hops":{…},
+/// "realtime":{"pinned_cpu":…,"fifo_priority":…,"memory_locked":…}}`.
 fn runtime_json(stage: &Stage) -> String {
     let (hist, shared, steps, deadlines, late) = stage.summary_stats();
     let mut s = format!(
@@ -68,7 +69,16 @@ fn runtime_json(stage: &Stage) -> String {
             Histograms::percentiles_json(h)
         );
     }
-    s.push_str("}}");
+    // What of the configured real-time settings is in force (null: not asked for, or refused).
+    let rt = stage.realtime();
+    let opt = |v: Option<i64>| v.map_or_else(|| "null".to_owned(), |v| v.to_string());
+    let _ = write!(
+        s,
+        "}},\"realtime\":{{\"pinned_cpu\":{},\"fifo_priority\":{},\"memory_locked\":{}}}}}",
+        opt(rt.pinned_cpu.map(|c| c as i64)),
+        opt(rt.fifo_priority.map(i64::from)),
+        rt.memory_locked
+    );
     s
 }
 
