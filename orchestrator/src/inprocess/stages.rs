@@ -19,7 +19,7 @@ use myoflow_schema::{
     SensorReading, Service, Targets, WorldState,
 };
 use myoflow_triangulation::{Triangulator, TriangulatorParams};
-use serde_json::{Value, json};
+use serde_json::Value;
 
 /// One stage in the in-process run.
 pub trait Node {
@@ -221,7 +221,7 @@ impl Node for Hardware {
     }
 
     fn summary(&self) -> Value {
-        json!({ "trials": self.hw.outcomes() })
+        serde_json::json!({ "trials": self.hw.outcomes() })
     }
 }
 
