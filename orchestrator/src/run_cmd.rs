@@ -108,6 +108,29 @@ pub fn prepare(args: &RunArgs) -> Result<Prepared> {
     })
 }
 
+/// Samples lost to queue overflow, from each stage's own count per input service
+/// (`extra.runtime.dropped`): per stage (`dropped`, the total) and per service (summed over
+/// the stages that read it), so that a loss shows where it happened.
+fn add_dropped(stages: &mut [Value], services: &mut Value) {
+    for s in stages.iter_mut() {
+        let per_service = s["extra"]["runtime"]["dropped"].as_object().cloned();
+        let total: u64 = per_service
+            .iter()
+            .flatten()
+            .filter_map(|(_, n)| n.as_u64())
+            .sum();
+        s["dropped"] = json!(total);
+        for (service, n) in per_service.into_iter().flatten() {
+            let Some(all) = services.as_object_mut() else {
+                return;
+            };
+            let entry = all.entry(service).or_insert_with(|| json!({}));
+            let before = entry["dropped"].as_u64().unwrap_or(0);
+            entry["dropped"] = json!(before + n.as_u64().unwrap_or(0));
+        }
+    }
+}
+
 pub fn run(args: RunArgs) -> Result<()> {
     let report = execute(&args)?;
     if args.json {
@@ -220,7 +243,8 @@ pub fn execute(args: &RunArgs) -> Result<Value> {
     let wall_s = started.elapsed().as_secs_f64();
     sup.stop_all();
     let mut stages = sup.report();
-    let services = monitor.report();
+    let mut services = monitor.report();
+    add_dropped(&mut stages, &mut services);
     let recording = match recorder.take() {
         Some(r) => {
             let s = r.finish()?;

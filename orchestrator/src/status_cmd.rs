@@ -118,6 +118,7 @@ impl StageView {
             "messages_in": hb.map(|h| h.messages_in),
             "messages_out": hb.map(|h| h.messages_out),
             "deadline_misses": hb.map(|h| h.deadline_misses),
+            "dropped": hb.map(|h| h.dropped),
             "processing_us": hb.map(|h| us(h.processing_ns)),
             "input_age_us": hb.map(|h| us(h.input_age_ns)),
             "restarts": hb.map(restarts),
@@ -199,7 +200,7 @@ fn table(board: &Board, namespace: &str, now_mono_ns: u64, stale_after_ns: u64) 
     );
     let _ = writeln!(
         s,
-        "{:<16} {:>8} {:<13} {:>3} {:>9} {:>10} {:>10} {:>6} {:>26} {:>26} {:>4} {:>8}",
+        "{:<16} {:>8} {:<13} {:>3} {:>9} {:>10} {:>10} {:>6} {:>7} {:>26} {:>26} {:>4} {:>8}",
         "stage",
         "pid",
         "health",
@@ -208,6 +209,7 @@ fn table(board: &Board, namespace: &str, now_mono_ns: u64, stale_after_ns: u64) 
         "in",
         "out",
         "missed",
+        "dropped",
         "proc p50/p99/max us",
         "input age p50/p99/max us",
         "rst",
@@ -226,7 +228,7 @@ fn table(board: &Board, namespace: &str, now_mono_ns: u64, stale_after_ns: u64) 
         let hb = v.last.as_ref();
         let _ = writeln!(
             s,
-            "{:<16} {:>8} {:<13} {:>3} {:>9} {:>10} {:>10} {:>6} {:>26} {:>26} {:>4} {:>8}",
+            "{:<16} {:>8} {:<13} {:>3} {:>9} {:>10} {:>10} {:>6} {:>7} {:>26} {:>26} {:>4} {:>8}",
             name,
             opt(v.pid().map(|p| p.to_string())),
             v.shown_health(now_mono_ns, stale_after_ns),
@@ -235,6 +237,7 @@ fn table(board: &Board, namespace: &str, now_mono_ns: u64, stale_after_ns: u64) 
             opt(hb.map(|h| h.messages_in.to_string())),
             opt(hb.map(|h| h.messages_out.to_string())),
             opt(hb.map(|h| h.deadline_misses.to_string())),
+            opt(hb.map(|h| h.dropped.to_string())),
             opt(hb.map(|h| triple(h.processing_ns))),
             opt(hb.map(|h| triple(h.input_age_ns))),
             opt(hb.map(|h| restarts(h).to_string())),

@@ -225,11 +225,11 @@ fn check_round_trip(frames: FrameRecording) {
         .collect();
     assert_eq!(
         topics["/muscle_ref"],
-        ("myoflow::MuscleRef@v1", "myoflow/raw")
+        ("myoflow::MuscleRef@v2", "myoflow/raw")
     );
     assert_eq!(
         topics["/corrections"],
-        ("myoflow::CorrectionsHeader@v1", "myoflow/raw")
+        ("myoflow::CorrectionsHeader@v2", "myoflow/raw")
     );
     match frames {
         FrameRecording::Png => {
@@ -244,7 +244,7 @@ fn check_round_trip(frames: FrameRecording) {
             assert!(!topics.contains_key("/stereo_frame"));
         }
         FrameRecording::Raw => {
-            assert_eq!(topics["/stereo_frame"].0, "myoflow::FrameHeader@v1");
+            assert_eq!(topics["/stereo_frame"].0, "myoflow::FrameHeader@v2");
         }
         FrameRecording::Off => assert!(!topics.keys().any(|t| t.starts_with("/stereo"))),
     }

@@ -7,7 +7,7 @@ use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 /// What happened to a motion.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("myoflow::MotionEventKind@v1")]
+#[type_name("myoflow::MotionEventKind@v2")]
 pub struct MotionEventKind(pub u32);
 
 impl MotionEventKind {
@@ -20,7 +20,7 @@ impl MotionEventKind {
 /// Motion start/end (converter -> modifier, fake hardware).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("myoflow::MotionEvent@v1")]
+#[type_name("myoflow::MotionEvent@v2")]
 pub struct MotionEvent {
     pub header: Header,
     pub kind: MotionEventKind,
@@ -37,7 +37,7 @@ pub struct MotionEvent {
 /// `payload[cycle * muscles + i]` is Δl_antagonist of muscle i at that cycle, m.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("myoflow::CorrectionsHeader@v1")]
+#[type_name("myoflow::CorrectionsHeader@v2")]
 pub struct CorrectionsHeader {
     pub header: Header,
     /// The trial these corrections are for (the next one to play).
@@ -57,7 +57,7 @@ pub struct CorrectionsHeader {
 /// Lockstep clock tick (supervisor -> every stage).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("myoflow::LockstepTick@v1")]
+#[type_name("myoflow::LockstepTick@v2")]
 pub struct LockstepTick {
     /// Tick to execute, starting at 1.
     pub tick: u64,
@@ -68,7 +68,7 @@ pub struct LockstepTick {
 /// A stage's report that it finished a tick (every stage -> supervisor).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("myoflow::LockstepDone@v1")]
+#[type_name("myoflow::LockstepDone@v2")]
 pub struct LockstepDone {
     /// The tick finished.
     pub tick: u64,

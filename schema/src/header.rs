@@ -7,7 +7,7 @@ use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 /// pipeline, so that any stage can tell how old the originating sensor sample is.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("myoflow::Trace@v1")]
+#[type_name("myoflow::Trace@v2")]
 pub struct Trace {
     /// Sequence number of the originating frame or sensor sample (0 = none).
     pub origin_seq: u64,
@@ -19,12 +19,13 @@ pub struct Trace {
 /// Common header of every message.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("myoflow::Header@v1")]
+#[type_name("myoflow::Header@v2")]
 pub struct Header {
     /// Lockstep tick this message was produced at (real-time mode: the publisher's cycle
     /// counter).
     pub tick: u64,
-    /// Publisher's own sequence number for this service, starting at 1.
+    /// Publisher's own sequence number for this service, starting at 1 and growing by one
+    /// per sample it publishes on the service: subscribers count a gap as samples lost.
     pub seq: u64,
     /// Publish time, ns on the pipeline clock; with the previous hop's stamp this gives the
     /// hop latency.

@@ -31,8 +31,8 @@ pub use vision::{FrameHeader, Observation, PixelFormat, Targets};
 pub use world::WorldState;
 
 /// Version of the wire format. Bump on any change to a type in this crate; it is baked into
-/// every iceoryx2 type name (`…@v1`) so that mismatched builds fail to connect.
-pub const SCHEMA_VERSION: u32 = 1;
+/// every iceoryx2 type name (`…@v2`) so that mismatched builds fail to connect.
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// Capacity of every per-muscle array on the wire.
 pub const MAX_MUSCLES: usize = 32;

@@ -7,7 +7,7 @@ use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 /// Reference muscle lengths for one control cycle (converter -> motor driver).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("myoflow::MuscleRef@v1")]
+#[type_name("myoflow::MuscleRef@v2")]
 pub struct MuscleRef {
     pub header: Header,
     /// Trial (motion execution) number, starting at 1; 0 while no motion plays.
@@ -28,7 +28,7 @@ pub struct MuscleRef {
 /// Target tensions for the motors (motor driver -> hardware backend).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("myoflow::MotorCommand@v1")]
+#[type_name("myoflow::MotorCommand@v2")]
 pub struct MotorCommand {
     pub header: Header,
     /// Number of valid entries in the arrays.
@@ -42,7 +42,7 @@ pub struct MotorCommand {
 /// What the motor boards measure (hardware -> motor driver).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("myoflow::SensorReading@v1")]
+#[type_name("myoflow::SensorReading@v2")]
 pub struct SensorReading {
     pub header: Header,
     /// Number of valid entries in the arrays.
@@ -58,7 +58,7 @@ pub struct SensorReading {
 /// Muscle state as the motor driver sees it (motor driver -> converter, modifier).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("myoflow::MuscleState@v1")]
+#[type_name("myoflow::MuscleState@v2")]
 pub struct MuscleState {
     pub header: Header,
     /// Trial the reference in use belonged to (0 = none).

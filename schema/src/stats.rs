@@ -10,7 +10,7 @@ pub const STAGE_NAME_LEN: usize = 32;
 /// Coarse health of a stage.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("myoflow::StageHealth@v1")]
+#[type_name("myoflow::StageHealth@v2")]
 pub struct StageHealth(pub u32);
 
 impl StageHealth {
@@ -26,7 +26,7 @@ impl StageHealth {
 /// Periodic heartbeat with the stage's statistics (every stage -> supervisor, status).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("myoflow::Heartbeat@v1")]
+#[type_name("myoflow::Heartbeat@v2")]
 pub struct Heartbeat {
     pub header: Header,
     /// Stage name, UTF-8, zero padded.
@@ -44,6 +44,9 @@ pub struct Heartbeat {
     pub messages_out: u64,
     /// Periodic deadlines missed since start.
     pub deadline_misses: u64,
+    /// Samples lost on the stage's inputs since start, count: gaps in the publishers'
+    /// `header.seq` (a full subscriber queue drops its oldest sample for a new one).
+    pub dropped: u64,
     /// Processing time per step, ns: p50, p99, max.
     pub processing_ns: [u64; 3],
     /// Age of the newest input when the step ran, ns: p50, p99, max.
@@ -69,6 +72,7 @@ impl Heartbeat {
             messages_in: 0,
             messages_out: 0,
             deadline_misses: 0,
+            dropped: 0,
             processing_ns: [0; 3],
             input_age_ns: [0; 3],
         }

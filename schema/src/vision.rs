@@ -7,7 +7,7 @@ use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 /// Pixel layout of a frame payload.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("myoflow::PixelFormat@v1")]
+#[type_name("myoflow::PixelFormat@v2")]
 pub struct PixelFormat(pub u32);
 
 impl PixelFormat {
@@ -30,7 +30,7 @@ impl PixelFormat {
 /// left image followed by the right image, each `height * stride` bytes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("myoflow::FrameHeader@v1")]
+#[type_name("myoflow::FrameHeader@v2")]
 pub struct FrameHeader {
     pub header: Header,
     /// Frame sequence number, starting at 1 (also `header.trace.origin_seq`).
@@ -62,7 +62,7 @@ impl FrameHeader {
 /// One tracked object's 3D position as vision saw it.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("myoflow::Observation@v1")]
+#[type_name("myoflow::Observation@v2")]
 pub struct Observation {
     /// Position in the robot's base (torso) frame, m. Meaningless when `valid == 0`.
     pub position_m: [f64; 3],
@@ -77,7 +77,7 @@ pub struct Observation {
 /// Racket and shuttle positions from one stereo frame (triangulation -> modifier).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("myoflow::Targets@v1")]
+#[type_name("myoflow::Targets@v2")]
 pub struct Targets {
     pub header: Header,
     /// Sequence number of the stereo frame these come from.

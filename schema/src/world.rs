@@ -8,7 +8,7 @@ use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 /// path may read it: the controller must see the world only through the cameras.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("myoflow::WorldState@v1")]
+#[type_name("myoflow::WorldState@v2")]
 pub struct WorldState {
     pub header: Header,
     /// Simulated time, ns since the start of the run.

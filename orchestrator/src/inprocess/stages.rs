@@ -12,7 +12,7 @@ use myoflow_converter::Converter;
 use myoflow_fake_hardware::FakeHardware;
 use myoflow_model::{Motion, Robot};
 use myoflow_modifier::Modifier;
-use myoflow_motor_driver::MotorDriver;
+use myoflow_motor_driver::{MotorDriver, Pace, ReadingWatch};
 use myoflow_runtime::{Keep, Qos, Schedule as RtSchedule, zeroed};
 use myoflow_schema::{
     CorrectionsHeader, FrameHeader, Header, MotionEvent, MotorCommand, MuscleRef, MuscleState,
@@ -95,6 +95,7 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
                 commands: inbox(Service::MotorCommand, Keep::Latest),
                 events: inbox(Service::MotionEvent, Keep::All(16)),
                 seq: 0,
+                sample_due: false,
             })
         }
         "myoflow-camera" => {
@@ -153,15 +154,17 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
         "myoflow-motor-driver" => {
             let a: myoflow_motor_driver::Args = parse(base, args)?;
             let robot = Robot::load(&a.robot)?;
-            let driver = MotorDriver::new(&robot, a.params())?;
+            let driver_params = a.params();
+            let driver = MotorDriver::new(&robot, driver_params)?;
             Box::new(Driver {
                 schedule: schedule(&a.stage, name, myoflow_motor_driver::DEFAULT_SCHEDULE)?,
                 driver,
                 refs: inbox(Service::MuscleRef, Keep::Latest),
                 readings_in: inbox(Service::SensorReading, Keep::Latest),
                 readings: SensorReading::zeroed(),
+                no_reading: SensorReading::zeroed(),
                 cmd: MotorCommand::zeroed(),
-                have_readings: false,
+                watch: ReadingWatch::new(driver_params.reading_timeout_ns),
                 seq: 0,
             })
         }
@@ -180,15 +183,28 @@ struct Hardware {
     commands: Inbox<MotorCommand>,
     events: Inbox<MotionEvent>,
     seq: u64,
+    /// Whether the step `due` granted is a sample (a deadline), not only a command.
+    sample_due: bool,
 }
 
 #[cfg(feature = "fake")]
 impl Node for Hardware {
-    fn due(&mut self, _tick: u64, sim_ns: u64) -> bool {
-        self.schedule.periodic_due(sim_ns)
+    fn due(&mut self, tick: u64, sim_ns: u64) -> bool {
+        // As the binary: a sample at each deadline, and a wake-up on each command.
+        self.sample_due = self.schedule.periodic_due(sim_ns);
+        self.sample_due | self.commands.pending(tick)
     }
 
     fn step(&mut self, tick: u64, now_ns: u64, out: &mut Vec<Msg>) -> Result<()> {
+        if !self.sample_due {
+            if self.commands.refresh(tick)
+                && let Some(c) = self.commands.last()
+                && let Err(e) = self.hw.latch(c)
+            {
+                eprintln!("fake hardware: {e}");
+            }
+            return Ok(());
+        }
         while let Some(e) = self.events.take(tick) {
             self.hw.on_motion_event(&e);
         }
@@ -221,7 +237,7 @@ impl Node for Hardware {
     }
 
     fn summary(&self) -> Value {
-        serde_json::json!({ "trials": self.hw.outcomes() })
+        serde_json::json!({ "trials": self.hw.outcomes(), "last_command": self.hw.last_command() })
     }
 }
 
@@ -422,35 +438,34 @@ struct Driver {
     refs: Inbox<MuscleRef>,
     readings_in: Inbox<SensorReading>,
     readings: SensorReading,
+    no_reading: SensorReading,
     cmd: MotorCommand,
-    have_readings: bool,
+    watch: ReadingWatch,
     seq: u64,
 }
 
 impl Node for Driver {
-    fn due(&mut self, _tick: u64, sim_ns: u64) -> bool {
-        self.schedule.periodic_due(sim_ns)
+    fn due(&mut self, tick: u64, sim_ns: u64) -> bool {
+        // The binary wakes on every sensor reading, its timer only watches for a gap.
+        self.schedule.periodic_due(sim_ns) | self.readings_in.pending(tick)
     }
 
     fn step(&mut self, tick: u64, now_ns: u64, out: &mut Vec<Msg>) -> Result<()> {
         // The fake backend: the newest reading, kept when none is new.
-        self.readings_in.refresh(tick);
+        let fresh = self.readings_in.refresh(tick);
         if let Some(r) = self.readings_in.last() {
             self.readings = *r;
         }
-        self.have_readings |= self.readings.count > 0;
-        if !self.have_readings {
-            return Ok(());
-        }
+        let fresh = fresh && self.readings.count > 0;
+        let reading = match self.watch.on_wake(now_ns, fresh) {
+            Pace::Wait => return Ok(()),
+            Pace::Control => &self.readings,
+            Pace::SensorTimeout => &self.no_reading,
+        };
         self.refs.refresh(tick);
         let mut state: MuscleState = zeroed();
-        self.driver.step(
-            now_ns,
-            self.refs.last(),
-            &self.readings,
-            &mut self.cmd,
-            &mut state,
-        );
+        self.driver
+            .step(now_ns, self.refs.last(), reading, &mut self.cmd, &mut state);
         self.seq += 1;
         self.cmd.header.tick = tick;
         self.cmd.header.seq = self.seq;

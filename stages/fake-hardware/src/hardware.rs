@@ -35,6 +35,20 @@ impl TrialRun {
     }
 }
 
+/// What the boards last took from the driver, in the stage's summary.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct LastCommand {
+    /// The command's `header.seq`.
+    pub seq: u64,
+    /// The driver's mode code (non-zero: a safe state; shutdown after a safe stop).
+    pub safe_state: u32,
+    /// Largest target tension of the command, N.
+    pub max_tension_n: f64,
+    /// Sum of the target tensions, N (equals the robot's summed offset tensions after a
+    /// safe stop).
+    pub tension_sum_n: f64,
+}
+
 /// Plant and world, stepped by the motor driver's commands. See the crate documentation.
 pub struct FakeHardware {
     model: Robot,
@@ -48,6 +62,9 @@ pub struct FakeHardware {
     cycle: u64,
     /// `header.seq` of the last command applied (0: none yet or unsequenced).
     last_command_seq: u64,
+    /// The last command the boards took, for the summary: whether the driver's last word
+    /// was its safe stop.
+    last_command: Option<LastCommand>,
     trial: Option<TrialRun>,
     outcomes: Vec<TrialOutcome>,
 }
@@ -80,6 +97,7 @@ impl FakeHardware {
             world,
             cycle: 0,
             last_command_seq: 0,
+            last_command: None,
             trial: None,
             outcomes: Vec::with_capacity(64),
         })
@@ -167,7 +185,28 @@ impl FakeHardware {
         }
         self.plant.set_targets(&cmd.target_tension_n[..n])?;
         self.last_command_seq = seq;
+        self.last_command = Some(LastCommand {
+            seq,
+            safe_state: cmd.safe_state,
+            max_tension_n: cmd.target_tension_n[..n]
+                .iter()
+                .copied()
+                .fold(0.0, f64::max),
+            tension_sum_n: cmd.target_tension_n[..n].iter().sum(),
+        });
         Ok(())
+    }
+
+    /// The boards take `cmd` now, as real boards latch a target on arrival; the plant runs
+    /// on it from its next step (each 1 ms period is integrated at its tick, with the
+    /// command latched by then). A command already taken (same `seq`) changes nothing.
+    pub fn latch(&mut self, cmd: &MotorCommand) -> Result<(), FakeHardwareError> {
+        self.apply(cmd)
+    }
+
+    /// The last command the boards took (None before the first).
+    pub fn last_command(&self) -> Option<LastCommand> {
+        self.last_command
     }
 
     fn read_sensors(

@@ -16,6 +16,6 @@ mod scene;
 
 pub use args::*;
 pub use error::FakeHardwareError;
-pub use hardware::{FakeHardware, SETTLE_S};
+pub use hardware::{FakeHardware, LastCommand, SETTLE_S};
 pub use outcome::TrialOutcome;
 pub use scene::SceneFile;

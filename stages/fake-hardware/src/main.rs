@@ -1,6 +1,8 @@
 //! The fake-hardware process: the plant and the world at 1 kHz, driven by the motor
 //! driver's commands over iceoryx2; sensor readings back to the driver, world state to the
-//! fake camera. On exit it prints the trial outcomes in its summary line.
+//! fake camera. Like real motor boards it latches each command when it arrives (it wakes on
+//! them) and samples on its own 1 kHz clock. On exit it prints the trial outcomes and the
+//! last command it took (the driver's safe stop, normally) in its summary line.
 
 use anyhow::{Context, Result};
 use clap::Parser;
@@ -27,9 +29,21 @@ fn main() -> Result<()> {
     let events = stage.subscriber::<MotionEvent>(Service::MotionEvent, Keep::All(16))?;
     let sensors = stage.publisher::<SensorReading>(Service::SensorReading)?;
     let world = stage.publisher::<WorldState>(Service::WorldState)?;
+    stage.wake_on(&commands)?;
     let mut seq = 0u64;
+    let mut rejected = 0u64;
     while let Some(wake) = stage.wait()? {
-        let Some(tick) = wake.tick else { continue };
+        let Some(tick) = wake.tick else {
+            // A command between two samples: the boards take it now.
+            if commands.refresh()?
+                && let Some(c) = commands.last()
+                && let Err(e) = hw.latch(c)
+            {
+                rejected += 1;
+                eprintln!("fake hardware: {e}");
+            }
+            continue;
+        };
         while let Some(e) = events.take()? {
             hw.on_motion_event(&e);
         }
@@ -51,7 +65,20 @@ fn main() -> Result<()> {
         s.send()?;
         w.send()?;
     }
+    // The motor driver's safe stop may have come after the last sample.
+    if commands.refresh()?
+        && let Some(c) = commands.last()
+        && hw.latch(c).is_err()
+    {
+        rejected += 1;
+    }
     let outcomes = serde_json::to_string(hw.outcomes())?;
-    print_summary(&stage, &format!("{{\"trials\":{outcomes}}}"));
+    let last = serde_json::to_string(&hw.last_command())?;
+    print_summary(
+        &stage,
+        &format!(
+            "{{\"trials\":{outcomes},\"last_command\":{last},\"rejected_commands\":{rejected}}}"
+        ),
+    );
     Ok(())
 }

@@ -16,9 +16,13 @@
 mod args;
 mod backend;
 mod driver;
+mod fault;
+mod pace;
 mod params;
 
 pub use args::*;
 pub use backend::{BackendError, MotorBackend};
 pub use driver::{DriverError, DriverMode, MotorDriver, StepReport};
+pub use fault::{Fault, FaultKind};
+pub use pace::{Pace, ReadingWatch};
 pub use params::MotorDriverParams;

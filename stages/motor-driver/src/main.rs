@@ -1,19 +1,24 @@
-//! The motor-driver process: Eq. (2) at 1 kHz on the newest reference, through a hardware
-//! backend; muscle state to the converter and modifier. On SIGINT/SIGTERM it commands the
-//! offset tensions before it exits.
+//! The motor-driver process: Eq. (2) on each sensor reading as it arrives, through a hardware
+//! backend; muscle state to the converter and modifier. Its loop runs under the runtime's
+//! guard, so the offset tensions are commanded on every way out: a stop signal, an error, a
+//! panic, a backend that stays broken.
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::Parser;
 use myoflow_model::Robot;
-use myoflow_motor_driver::{Args, Backend};
+use myoflow_motor_driver::{Args, Backend, Fault, FaultKind, Pace, ReadingWatch};
 use myoflow_motor_driver::{BackendError, MotorBackend, MotorDriver};
-use myoflow_runtime::{Keep, Publisher, Stage, Subscriber, print_summary};
+use myoflow_runtime::{
+    ErrorThrottle, ExitCause, Keep, Publisher, Stage, Subscriber, Wake, print_summary, run_guarded,
+};
 use myoflow_schema::{Header, MotorCommand, MuscleRef, MuscleState, SensorReading, Service};
 
 /// The fake motor boards: commands out and readings in over the pipeline's services.
 struct FakeBackend {
     commands: Publisher<MotorCommand>,
     readings: Subscriber<SensorReading>,
+    /// `--inject-fault backend@N`: receiving fails from then on.
+    broken: bool,
 }
 
 impl MotorBackend for FakeBackend {
@@ -28,6 +33,12 @@ impl MotorBackend for FakeBackend {
     }
 
     fn receive(&mut self, out: &mut SensorReading) -> Result<bool, BackendError> {
+        if self.broken {
+            return Err(BackendError::Disconnected {
+                backend: "fake",
+                detail: "injected fault: no readings".into(),
+            });
+        }
         let fresh = self
             .readings
             .refresh()
@@ -43,69 +54,169 @@ impl MotorBackend for FakeBackend {
     }
 }
 
+/// Everything the loop and its safe stop share.
+struct DriverLoop {
+    stage: Stage,
+    driver: MotorDriver,
+    backend: FakeBackend,
+    refs: Subscriber<MuscleRef>,
+    states: Publisher<MuscleState>,
+    readings: SensorReading,
+    /// What the driver steps on when the readings stopped: no muscle (offset tensions).
+    no_reading: SensorReading,
+    cmd: MotorCommand,
+    watch: ReadingWatch,
+    seq: u64,
+    backend_errors: ErrorThrottle,
+    /// Since when (pipeline clock, ns) every backend call failed; None while it works.
+    failing_since_ns: Option<u64>,
+    backend_failure_ns: u64,
+    fault: Option<Fault>,
+}
+
+impl DriverLoop {
+    fn run(&mut self) -> Result<()> {
+        while let Some(wake) = self.stage.wait()? {
+            self.cycle(&wake)?;
+        }
+        Ok(())
+    }
+
+    fn cycle(&mut self, wake: &Wake) -> Result<()> {
+        let fresh = match self.backend.receive(&mut self.readings) {
+            Ok(fresh) => {
+                self.failing_since_ns = None;
+                fresh && self.readings.count > 0
+            }
+            Err(e) => {
+                self.backend_failed(&e, wake.now_ns)?;
+                false
+            }
+        };
+        let pace = self.watch.on_wake(wake.now_ns, fresh);
+        if pace == Pace::Wait {
+            return Ok(());
+        }
+        self.seq += 1;
+        self.inject(self.seq)?;
+        let reading = match pace {
+            Pace::SensorTimeout => &self.no_reading,
+            _ => &self.readings,
+        };
+        self.refs.refresh()?;
+        let mut state = self.states.loan()?;
+        let report = self.driver.step(
+            wake.now_ns,
+            self.refs.last(),
+            reading,
+            &mut self.cmd,
+            &mut state,
+        );
+        let tick = self.stage.lockstep_tick().unwrap_or(self.seq);
+        self.cmd.header.tick = tick;
+        self.cmd.header.seq = self.seq;
+        state.header = Header {
+            tick,
+            seq: self.seq,
+            publish_ns: wake.now_ns,
+            trace: state.header.trace,
+        };
+        let sent = self.backend.send(&self.cmd);
+        self.stage.set_health(report.mode.health());
+        state.send()?;
+        match sent {
+            Ok(()) => Ok(()),
+            Err(e) => self.backend_failed(&e, wake.now_ns),
+        }
+    }
+
+    /// Counts and (throttled) prints a backend failure; one that lasts longer than
+    /// `--backend-failure-ms` ends the loop with an error (and so in the safe stop).
+    fn backend_failed(&mut self, e: &BackendError, now_ns: u64) -> Result<()> {
+        self.backend_errors.report(e);
+        let since = *self.failing_since_ns.get_or_insert(now_ns);
+        if now_ns.saturating_sub(since) > self.backend_failure_ns {
+            bail!(
+                "the motor backend failed on every cycle for {} ms: {e}",
+                (now_ns - since) / 1_000_000
+            );
+        }
+        Ok(())
+    }
+
+    fn inject(&mut self, step: u64) -> Result<()> {
+        match self.fault {
+            Some(f) if f.at_step == step => match f.kind {
+                FaultKind::Panic => panic!("motor driver: injected panic at step {step}"),
+                FaultKind::Error => bail!("motor driver: injected error at step {step}"),
+                FaultKind::Backend => self.backend.broken = true,
+            },
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// Offset tensions for every muscle, whatever ended the loop, then the summary.
+    fn safe_stop(&mut self, cause: ExitCause) {
+        self.driver.shutdown(&mut self.cmd);
+        self.cmd.header.seq = self.seq + 1;
+        self.cmd.header.publish_ns = self.stage.now_ns();
+        let sent = match self.backend.send(&self.cmd) {
+            Ok(()) => true,
+            Err(e) => {
+                eprintln!("motor driver: safe stop not delivered: {e}");
+                false
+            }
+        };
+        print_summary(
+            &self.stage,
+            &format!(
+                "{{\"rejected_references\":{},\"backend_errors\":{},\"reading_timeouts\":{},\
+                 \"safe_stop\":{{\"cause\":\"{}\",\"sent\":{sent}}}}}",
+                self.driver.rejected_references(),
+                self.backend_errors.count(),
+                self.watch.timeouts(),
+                cause.as_str(),
+            ),
+        );
+    }
+}
+
 fn main() -> Result<()> {
     let args = Args::parse();
     let robot = Robot::load(&args.robot)?;
-    let mut driver = MotorDriver::new(&robot, args.params())?;
+    let params = args.params();
+    let driver = MotorDriver::new(&robot, params)?;
     let config = args
         .stage
         .config("motor-driver", myoflow_motor_driver::DEFAULT_SCHEDULE)?;
     let mut stage = Stage::new(config).context("starting the stage")?;
-    let mut refs = stage.subscriber::<MuscleRef>(Service::MuscleRef, Keep::Latest)?;
+    let refs = stage.subscriber::<MuscleRef>(Service::MuscleRef, Keep::Latest)?;
     let states = stage.publisher::<MuscleState>(Service::MuscleState)?;
-    let mut backend: Box<dyn MotorBackend> = match args.backend {
-        Backend::Fake => Box::new(FakeBackend {
+    let backend = match args.backend {
+        Backend::Fake => FakeBackend {
             commands: stage.publisher::<MotorCommand>(Service::MotorCommand)?,
             readings: stage.subscriber::<SensorReading>(Service::SensorReading, Keep::Latest)?,
-        }),
+            broken: false,
+        },
     };
-    let mut readings = SensorReading::zeroed();
-    let mut cmd = MotorCommand::zeroed();
-    let mut have_readings = false;
-    let mut seq = 0u64;
-    let mut backend_errors = 0u64;
-    while let Some(wake) = stage.wait()? {
-        let Some(tick) = wake.tick else { continue };
-        match backend.receive(&mut readings) {
-            Ok(_) => have_readings |= readings.count > 0,
-            Err(e) => {
-                backend_errors += 1;
-                eprintln!("motor driver: {e}");
-            }
-        }
-        if !have_readings {
-            continue; // nothing to control yet: the boards have not reported
-        }
-        refs.refresh()?;
-        let mut state = states.loan()?;
-        let report = driver.step(wake.now_ns, refs.last(), &readings, &mut cmd, &mut state);
-        seq += 1;
-        cmd.header.tick = tick.index;
-        cmd.header.seq = seq;
-        state.header = Header {
-            tick: tick.index,
-            seq,
-            publish_ns: wake.now_ns,
-            trace: state.header.trace,
-        };
-        if let Err(e) = backend.send(&cmd) {
-            backend_errors += 1;
-            eprintln!("motor driver: {e}");
-        }
-        stage.set_health(report.mode.health());
-        state.send()?;
-    }
-    // Safe stop: every muscle at its offset tension.
-    driver.shutdown(&mut cmd);
-    cmd.header.seq = seq + 1;
-    cmd.header.publish_ns = stage.now_ns();
-    let _ = backend.send(&cmd);
-    print_summary(
-        &stage,
-        &format!(
-            "{{\"rejected_references\":{},\"backend_errors\":{backend_errors}}}",
-            driver.rejected_references()
-        ),
-    );
-    Ok(())
+    // The boards' sample clock drives the loop: wake on every reading.
+    stage.wake_on(&backend.readings)?;
+    let mut l = DriverLoop {
+        stage,
+        driver,
+        backend,
+        refs,
+        states,
+        readings: SensorReading::zeroed(),
+        no_reading: SensorReading::zeroed(),
+        cmd: MotorCommand::zeroed(),
+        watch: ReadingWatch::new(params.reading_timeout_ns),
+        seq: 0,
+        backend_errors: ErrorThrottle::new("motor driver", 1000),
+        failing_since_ns: None,
+        backend_failure_ns: args.backend_failure_ms.saturating_mul(1_000_000),
+        fault: args.inject_fault,
+    };
+    run_guarded(&mut l, DriverLoop::run, DriverLoop::safe_stop)
 }

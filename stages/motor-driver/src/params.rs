@@ -25,6 +25,10 @@ pub struct MotorDriverParams {
     /// pose the arm can reach, while Eq. (2) saturates at T_max after about 17 mm anyway, so
     /// a plausible length never comes near the bound.
     pub max_length_error_m: f64,
+    /// No new sensor reading for longer than this trips the driver to offset tensions at
+    /// that deadline ([`crate::ReadingWatch`]), ns. Default 5 ms: five board samples, well
+    /// past a late wake-up, and far too short for the arm to move on stale lengths.
+    pub reading_timeout_ns: u64,
 }
 
 impl Default for MotorDriverParams {
@@ -33,6 +37,7 @@ impl Default for MotorDriverParams {
             watchdog_ns: 20_000_000,
             hold_ns: 100_000_000,
             ramp_ns: 500_000_000,
+            reading_timeout_ns: 5_000_000,
             max_length_error_m: 0.1,
         }
     }

@@ -48,6 +48,7 @@
 mod cleanup;
 mod config;
 mod error;
+mod guard;
 mod log_hash;
 mod ports;
 mod qos;
@@ -56,6 +57,7 @@ mod signals;
 mod stage;
 mod stats;
 mod summary;
+mod throttle;
 mod waker;
 mod wire;
 
@@ -65,6 +67,7 @@ pub use cleanup::{
 };
 pub use config::{CHECK_PREFIX, Clock, Schedule, StageArgs, StageConfig};
 pub use error::Error;
+pub use guard::{ExitCause, run_guarded};
 pub use log_hash::{LogHash, bytes_of, slice_bytes};
 pub use ports::{
     Input, Loan, PendingProbe, Publisher, Received, ReceivedSlice, SliceLoan, SliceLoanUninit,
@@ -77,5 +80,6 @@ pub use stage::{
     InputId, Inputs, MAX_INPUTS, Stage, Tick, Wake, file_prefix, iceoryx_config, sim_deadline,
 };
 pub use summary::{SUMMARY_PREFIX, print_summary};
+pub use throttle::ErrorThrottle;
 pub use waker::{StopHandle, monotonic_ns};
 pub use wire::{Element, Message, UserHeader, zeroed};

@@ -24,6 +24,7 @@ use iceoryx2::sample::Sample as IoxSample;
 use iceoryx2::sample_mut::SampleMut;
 use iceoryx2::sample_mut_uninit::SampleMutUninit;
 use myoflow_schema::Service;
+use std::cell::Cell;
 use std::cell::RefCell;
 use std::rc::{Rc, Weak};
 
@@ -36,6 +37,9 @@ pub(crate) struct PortCtx {
     pub(crate) service: Service,
     /// Counted in the heartbeat's messages in/out (the runtime's own ports are not).
     pub(crate) counted: bool,
+    /// Subscribers: `header.seq` of the last sample taken (0: none yet), to count the
+    /// samples lost between two (see [`crate::Stage::dropped`]).
+    pub(crate) last_seq: Cell<u64>,
 }
 
 impl PortCtx {
@@ -67,6 +71,7 @@ impl PortCtx {
         if self.counted {
             if let Some(h) = header {
                 self.shared.record_hop(self.service, h);
+                self.count_gap(h.seq);
             }
             self.shared.count_in(
                 header
@@ -74,6 +79,23 @@ impl PortCtx {
                     .filter(|&o| o != 0),
             );
         }
+    }
+}
+
+impl PortCtx {
+    /// Every publisher numbers its samples of a service 1, 2, 3, … (`header.seq`), so a gap
+    /// between two samples this subscriber took is samples its queue dropped (safe overflow:
+    /// the oldest goes when a full queue gets a new one). A seq that does not grow is a new
+    /// publisher (a restarted stage): a new count, no loss.
+    fn count_gap(&self, seq: u64) {
+        let last = self.last_seq.get();
+        if seq == 0 {
+            return;
+        }
+        if last != 0 && seq > last + 1 {
+            self.shared.count_dropped(self.service, seq - last - 1);
+        }
+        self.last_seq.set(seq);
     }
 }
 

@@ -26,6 +26,7 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFac
 use myoflow_schema::{
     Header, Heartbeat, LockstepDone, LockstepTick, Service, ServiceName, StageHealth, Trace,
 };
+use std::cell::Cell;
 use std::fmt::Debug;
 use std::mem::ManuallyDrop;
 use std::rc::Rc;
@@ -243,6 +244,7 @@ impl Stage {
                 stage: stage.clone(),
                 service: Service::Heartbeat,
                 counted: false,
+                last_seq: Cell::new(0),
             },
         )?;
         let lockstep = match config.clock {
@@ -253,6 +255,7 @@ impl Stage {
                     stage: stage.clone(),
                     service,
                     counted: false,
+                    last_seq: Cell::new(0),
                 };
                 let ticks = make_subscriber::<LockstepTick>(
                     &node,
@@ -330,6 +333,7 @@ impl Stage {
             stage: self.stage.clone(),
             service,
             counted: true,
+            last_seq: Cell::new(0),
         }
     }
 
@@ -375,6 +379,7 @@ impl Stage {
     }
 
     fn prepare_hop(&self, service: Service) -> Result<(), Error> {
+        self.shared.prepare_dropped(service);
         self.shared.prepare_hop(service).map_err(|e| {
             Error::Config(format!(
                 "stage {:?}: hop histogram of {service:?}: {e}",
@@ -748,6 +753,7 @@ impl Stage {
         hb.messages_in = self.shared.messages_in.get();
         hb.messages_out = self.shared.messages_out.get();
         hb.deadline_misses = self.deadline_misses;
+        hb.dropped = self.shared.dropped_total();
         hb.processing_ns = Histograms::summary(&self.hist.processing);
         hb.input_age_ns = Histograms::summary(&self.hist.input_age);
     }
@@ -784,6 +790,14 @@ impl Stage {
         let mut hb = self.template;
         self.fill_heartbeat(&mut hb);
         hb
+    }
+
+    /// Samples lost on this stage's inputs, per service, since start: gaps in the
+    /// publishers' `header.seq` between two samples taken (queue overflow, never silent).
+    /// A latest-value input (`Keep::Latest`) loses what a newer sample replaced by design;
+    /// the count says how much.
+    pub fn dropped(&self) -> Vec<(Service, u64)> {
+        self.shared.dropped.borrow().clone()
     }
 
     /// Reported in every following heartbeat (e.g. the motor driver's watchdog state).

@@ -30,6 +30,9 @@ pub(crate) struct Shared {
     /// the sample's `header.publish_ns` (one clock across processes), ns. Allocated when the
     /// subscriber is created (a linear search over a handful of services on the data path).
     pub(crate) hops: RefCell<Vec<(Service, Histogram<u64>)>>,
+    /// Per input service, samples lost between two taken (publisher seq gaps). Every input
+    /// service gets its entry when its subscriber is created, so the data path never grows it.
+    pub(crate) dropped: RefCell<Vec<(Service, u64)>>,
 }
 
 impl Shared {
@@ -40,6 +43,18 @@ impl Shared {
         {
             self.newest_origin_ns.set(origin);
         }
+    }
+
+    pub(crate) fn count_dropped(&self, service: Service, n: u64) {
+        let mut d = self.dropped.borrow_mut();
+        match d.iter_mut().find(|(s, _)| *s == service) {
+            Some((_, c)) => *c += n,
+            None => d.push((service, n)),
+        }
+    }
+
+    pub(crate) fn dropped_total(&self) -> u64 {
+        self.dropped.borrow().iter().map(|(_, n)| n).sum()
     }
 
     pub(crate) fn count_out(&self) {
@@ -57,6 +72,14 @@ impl Shared {
             hops.push((service, latency_histogram()?));
         }
         Ok(())
+    }
+
+    /// The drop count of `service`, created with its subscriber (real time and lockstep).
+    pub(crate) fn prepare_dropped(&self, service: Service) {
+        let mut d = self.dropped.borrow_mut();
+        if d.iter().all(|(s, _)| *s != service) {
+            d.push((service, 0));
+        }
     }
 
     /// Records the hop latency of a sample of `service` being taken now.

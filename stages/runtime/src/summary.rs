@@ -50,7 +50,8 @@ pub fn summary_json(stage: &Stage, extra_json: &str) -> String {
 }
 
 /// `{"steps":…,"deadlines":…,"overruns":…,"late_half_period":…,"wake_late_ns":[…],"hops":{…},
-/// "realtime":{"pinned_cpu":…,"fifo_priority":…,"memory_locked":…}}`.
+/// "dropped":{service: samples lost},"realtime":{"pinned_cpu":…,"fifo_priority":…,
+/// "memory_locked":…}}`.
 fn runtime_json(stage: &Stage) -> String {
     let (hist, shared, steps, deadlines, late) = stage.summary_stats();
     let mut s = format!(
@@ -67,6 +68,16 @@ fn runtime_json(stage: &Stage) -> String {
             if i == 0 { "" } else { "," },
             service.suffix(),
             Histograms::percentiles_json(h)
+        );
+    }
+    // Samples lost per input service (publisher seq gaps): loss is counted, never silent.
+    s.push_str("},\"dropped\":{");
+    for (i, (service, n)) in shared.dropped.borrow().iter().enumerate() {
+        let _ = write!(
+            s,
+            "{}\"{}\":{n}",
+            if i == 0 { "" } else { "," },
+            service.suffix()
         );
     }
     // What of the configured real-time settings is in force (null: not asked for, or refused).
