@@ -10,6 +10,7 @@
 //! floor under the robot), m. Camera frames follow OpenCV (x right, y down, z forward); the
 //! left camera is the robot's left eye.
 
+pub mod calibrate;
 mod calibration;
 mod error;
 mod file;

@@ -1,5 +1,6 @@
 //! `myoflow`: the command line of the pipeline (and, in later issues, its supervisor).
 
+mod calibrate_cmd;
 mod error_text;
 mod experiment;
 mod inprocess;
@@ -30,6 +31,9 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Calibrate the eye cameras from chessboard images.
+    #[command(subcommand)]
+    Calibrate(calibrate_cmd::CalibrateCommand),
     /// Inspect and export a robot description.
     #[command(subcommand)]
     Model(model_cmd::ModelCommand),
@@ -62,6 +66,7 @@ impl std::error::Error for InputError {}
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Calibrate(cmd) => calibrate_cmd::run(cmd),
         Command::Model(cmd) => model_cmd::run(cmd),
         Command::Sim(cmd) => sim_cmd::run(cmd),
         Command::Run(args) => run_cmd::run(args),

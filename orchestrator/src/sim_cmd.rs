@@ -2,9 +2,11 @@
 //! tracked under Eq. (2) without modifiers.
 
 use crate::InputError;
+use crate::calibrate_cmd::BoardArgs;
 use crate::model_cmd::load;
 use anyhow::{Context, Result, anyhow};
 use clap::{Args, Subcommand};
+use myoflow_fakehw::camera::board::{BoardRenderer, random_shots};
 use myoflow_fakehw::camera::{RenderOptions, StereoCalibration, StereoRenderer, write_png};
 use myoflow_fakehw::plant::PlantConfig;
 use myoflow_fakehw::track::Tracker;
@@ -31,6 +33,27 @@ pub enum SimCommand {
         calibration: PathBuf,
         #[command(flatten)]
         files: SimFiles,
+    },
+    /// Render chessboard image pairs through the stereo rig, for `myoflow calibrate stereo`.
+    ///
+    /// Writes left-NNN.png / right-NNN.png (the naming `calibrate stereo` reads) and
+    /// rig.yaml, the calibration they were rendered with. The board is placed at seeded
+    /// random distances (0.35-1.2 m), positions and tilts (10-40 degrees), fully in both
+    /// images, with the rig's distortion, a little motion blur, lighting changes and the
+    /// fake cameras' sensor noise: the same seed writes the same images.
+    CalibrationImages {
+        #[arg(long)]
+        out: PathBuf,
+        /// Image pairs to render.
+        #[arg(long, default_value_t = 20)]
+        pairs: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// The rig to render with.
+        #[arg(long, default_value = "config/cameras/kengoro-head.yaml")]
+        calibration: PathBuf,
+        #[command(flatten)]
+        board: BoardArgs,
     },
     /// Track a motion's model reference lengths with Eq. (2) on the plant; no modifiers.
     Track {
@@ -92,8 +115,58 @@ fn positive_time(name: &str, v: f64) -> Result<f64> {
     }
 }
 
+fn calibration_images(
+    out: &Path,
+    pairs: usize,
+    seed: u64,
+    calibration: &Path,
+    board: &BoardArgs,
+) -> Result<()> {
+    if pairs == 0 {
+        return Err(input(anyhow!("--pairs: must be at least 1")));
+    }
+    let board = board.board()?;
+    let calib = StereoCalibration::load(calibration).map_err(input)?;
+    let shots = random_shots(&calib, &board, pairs, seed).map_err(input)?;
+    let mut renderer = BoardRenderer::new(
+        &calib,
+        RenderOptions {
+            seed,
+            ..RenderOptions::default()
+        },
+    )?;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let n = renderer.image_bytes();
+    let (mut left, mut right) = (vec![0u8; n], vec![0u8; n]);
+    let digits = pairs.to_string().len().max(3);
+    let (w, h) = (calib.image_width, calib.image_height);
+    for (i, shot) in shots.iter().enumerate() {
+        renderer.render(&board, shot, &mut left, &mut right)?;
+        let id = format!("{:0digits$}", i + 1);
+        write_png(&out.join(format!("left-{id}.png")), &left, w, h)?;
+        write_png(&out.join(format!("right-{id}.png")), &right, w, h)?;
+    }
+    calib.save(&out.join("rig.yaml"))?;
+    println!(
+        "wrote {pairs} pairs (left-*.png, right-*.png) and rig.yaml to {} \
+         (board {}x{} inner corners of {} m, seed {seed})",
+        out.display(),
+        board.inner_cols,
+        board.inner_rows,
+        board.square_m
+    );
+    Ok(())
+}
+
 pub fn run(cmd: SimCommand) -> Result<()> {
     match cmd {
+        SimCommand::CalibrationImages {
+            out,
+            pairs,
+            seed,
+            calibration,
+            board,
+        } => calibration_images(&out, pairs, seed, &calibration, &board),
         SimCommand::Track {
             motion,
             duration,

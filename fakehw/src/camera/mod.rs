@@ -11,6 +11,7 @@
 //! the ground truth up to pixel noise.
 
 mod background;
+pub mod board;
 mod blur;
 mod noise;
 mod png;
