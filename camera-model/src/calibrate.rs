@@ -1,5 +1,6 @@
 //! Stereo calibration from chessboard image pairs: pair discovery, corner detection and
-//! OpenCV's `calibrateCamera` per camera followed by `stereoCalibrate`, producing the
+//! OpenCV's `calibrateCamera` per camera followed by `stereoCalibrate` refining both
+//! cameras and the pair together, producing the
 //! [`StereoCalibration`] the triangulation stage reads.
 //!
 //! It depends on nothing but OpenCV and this crate, so the robot build (without the fake
@@ -176,11 +177,13 @@ pub struct Detections {
 #[derive(Debug, Clone, PartialEq)]
 pub struct StereoFit {
     pub calibration: StereoCalibration,
-    /// RMS reprojection error of `stereoCalibrate` over both cameras, px.
+    /// RMS reprojection error of the final joint fit (`stereoCalibrate`) over both cameras,
+    /// px.
     pub rms_px: f64,
-    /// RMS reprojection error of the left camera's own calibration, px.
+    /// RMS reprojection error of the left camera's own `calibrateCamera` fit (the start of
+    /// the joint fit), px.
     pub left_rms_px: f64,
-    /// RMS reprojection error of the right camera's own calibration, px.
+    /// The same for the right camera, px.
     pub right_rms_px: f64,
     /// Ids of the pairs the calibration used.
     pub used: Vec<String>,
@@ -578,8 +581,11 @@ fn fit(pairs: &[PairCorners], board: &ChessBoard, size: Size) -> Result<Fit, Cal
         Mat::default(),
         Mat::default(),
     );
-    // Intrinsics fixed: each camera's own fit already uses every view, and a joint refinement
-    // of 2 x 9 intrinsics plus the pair would trade focal length against baseline.
+    // Intrinsics refined together with the pair, starting from each camera's own fit: the
+    // joint fit sees each board through both cameras at once, tied by one rigid transform.
+    // Fitted apart, each camera's principal point errs on its own (about a pixel), and
+    // the difference, which the fixed intrinsics could not absorb, comes out as a rotation
+    // between the cameras and a millimetre-scale error along the optical axis in T.
     let stereo_rms = calib3d::stereo_calibrate_extended(
         &objects,
         &images[0],
@@ -594,7 +600,7 @@ fn fit(pairs: &[PairCorners], board: &ChessBoard, size: Size) -> Result<Fit, Cal
         &mut e,
         &mut f,
         &mut per_view,
-        calib3d::CALIB_FIX_INTRINSIC,
+        calib3d::CALIB_USE_INTRINSIC_GUESS,
         term(100, 1e-9)?,
     )
     .map_err(cv("calibrating the pair (stereoCalibrate)"))?;

@@ -17,8 +17,8 @@ pub enum CalibrateCommand {
     ///
     /// DIR holds pairs named left-<digits>.<ext> and right-<digits>.<ext> (png, jpg, bmp,
     /// tif or pgm); the two images of a pair share the digits, other files are ignored.
-    /// Each camera is calibrated on its own (cv::calibrateCamera), then the pair
-    /// (cv::stereoCalibrate, intrinsics fixed). Pairs where the board is not found whole in
+    /// Each camera is calibrated on its own (cv::calibrateCamera), then both together with
+    /// the pair (cv::stereoCalibrate, refining the intrinsics). Pairs where the board is not found whole in
     /// both images are skipped; so, once, are pairs whose error is far above the others'.
     ///
     /// Board images cannot tell where the cameras sit on the robot: the left camera's pose
