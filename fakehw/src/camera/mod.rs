@@ -11,8 +11,8 @@
 //! the ground truth up to pixel noise.
 
 mod background;
-pub mod board;
 mod blur;
+pub mod board;
 mod noise;
 mod png;
 mod render;
