@@ -531,37 +531,54 @@ fn distortion(m: &Mat, what: &'static str) -> Result<[f64; 5], CalibrateError> {
 struct Fit {
     k: [Mat; 2],
     d: [Mat; 2],
+    /// Each camera's own `calibrateCamera` RMS error, px.
     rms: [f64; 2],
     stereo_rms: f64,
     r: Mat,
     t: Mat,
+    /// RMS error of each pair over its two images, px.
     per_pair_px: Vec<f64>,
 }
 
-fn fit(pairs: &[PairCorners], board: &ChessBoard, size: Size) -> Result<Fit, CalibrateError> {
-    let object: Vector<Point3f> = board
-        .corners_m()
-        .into_iter()
-        .map(|p| Point3f::new(p.x as f32, p.y as f32, 0.0))
-        .collect();
-    let objects: Vector<Vector<Point3f>> = pairs.iter().map(|_| object.clone()).collect();
-    let to_cv = |pts: &[DVec2]| -> Vector<Point2f> {
-        pts.iter()
-            .map(|p| Point2f::new(p.x as f32, p.y as f32))
-            .collect()
-    };
-    let images: [Vector<Vector<Point2f>>; 2] = [
-        pairs.iter().map(|p| to_cv(&p.left)).collect(),
-        pairs.iter().map(|p| to_cv(&p.right)).collect(),
-    ];
+/// The corners as OpenCV takes them: board points per view, image points per camera.
+struct Views {
+    objects: Vector<Vector<Point3f>>,
+    images: [Vector<Vector<Point2f>>; 2],
+}
+
+impl Views {
+    fn new(pairs: &[PairCorners], board: &ChessBoard) -> Self {
+        let object: Vector<Point3f> = board
+            .corners_m()
+            .into_iter()
+            .map(|p| Point3f::new(p.x as f32, p.y as f32, 0.0))
+            .collect();
+        let to_cv = |pts: &[DVec2]| -> Vector<Point2f> {
+            pts.iter()
+                .map(|p| Point2f::new(p.x as f32, p.y as f32))
+                .collect()
+        };
+        Self {
+            objects: pairs.iter().map(|_| object.clone()).collect(),
+            images: [
+                pairs.iter().map(|p| to_cv(&p.left)).collect(),
+                pairs.iter().map(|p| to_cv(&p.right)).collect(),
+            ],
+        }
+    }
+}
+
+/// Each camera on its own, then the pair with those intrinsics fixed: robust (a bad pair
+/// cannot pull the intrinsics), so its per-pair errors are what outliers are judged by.
+fn fit_fixed(views: &Views, size: Size) -> Result<Fit, CalibrateError> {
     let mut k = [Mat::default(), Mat::default()];
     let mut d = [Mat::default(), Mat::default()];
     let mut rms = [0.0; 2];
     for cam in 0..2 {
         let (mut rvecs, mut tvecs) = (Vector::<Mat>::new(), Vector::<Mat>::new());
         rms[cam] = calib3d::calibrate_camera(
-            &objects,
-            &images[cam],
+            &views.objects,
+            &views.images[cam],
             size,
             &mut k[cam],
             &mut d[cam],
@@ -572,6 +589,18 @@ fn fit(pairs: &[PairCorners], board: &ChessBoard, size: Size) -> Result<Fit, Cal
         )
         .map_err(cv("calibrating one camera (calibrateCamera)"))?;
     }
+    stereo(views, size, k, d, rms, calib3d::CALIB_FIX_INTRINSIC)
+}
+
+/// `stereoCalibrate` from the intrinsics `k`, `d` (fixed or refined, per `flags`).
+fn stereo(
+    views: &Views,
+    size: Size,
+    mut k: [Mat; 2],
+    mut d: [Mat; 2],
+    rms: [f64; 2],
+    flags: i32,
+) -> Result<Fit, CalibrateError> {
     let [k1, k2] = &mut k;
     let [d1, d2] = &mut d;
     let (mut r, mut t, mut e, mut f, mut per_view) = (
@@ -581,15 +610,10 @@ fn fit(pairs: &[PairCorners], board: &ChessBoard, size: Size) -> Result<Fit, Cal
         Mat::default(),
         Mat::default(),
     );
-    // Intrinsics refined together with the pair, starting from each camera's own fit: the
-    // joint fit sees each board through both cameras at once, tied by one rigid transform.
-    // Fitted apart, each camera's principal point errs on its own (about a pixel), and
-    // the difference, which the fixed intrinsics could not absorb, comes out as a rotation
-    // between the cameras and a millimetre-scale error along the optical axis in T.
     let stereo_rms = calib3d::stereo_calibrate_extended(
-        &objects,
-        &images[0],
-        &images[1],
+        &views.objects,
+        &views.images[0],
+        &views.images[1],
         k1,
         d1,
         k2,
@@ -600,7 +624,7 @@ fn fit(pairs: &[PairCorners], board: &ChessBoard, size: Size) -> Result<Fit, Cal
         &mut e,
         &mut f,
         &mut per_view,
-        calib3d::CALIB_USE_INTRINSIC_GUESS,
+        flags,
         term(100, 1e-9)?,
     )
     .map_err(cv("calibrating the pair (stereoCalibrate)"))?;
@@ -619,6 +643,31 @@ fn fit(pairs: &[PairCorners], board: &ChessBoard, size: Size) -> Result<Fit, Cal
         t,
         per_pair_px,
     })
+}
+
+/// The fixed-intrinsics fit refined jointly: the joint fit sees each board through both
+/// cameras at once, tied by one rigid transform. Fitted apart, each camera's principal
+/// point errs on its own (about a pixel on 20 views), and the difference, which fixed
+/// intrinsics cannot absorb, comes out as a rotation between the cameras and a
+/// millimetre-scale error of T along the optical axis. Kept only if it explains the
+/// corners about as well as the fixed fit: a joint fit that wandered off is not used.
+fn refine(views: &Views, size: Size, fixed: Fit) -> Result<Fit, CalibrateError> {
+    let copy = |m: &Mat| m.try_clone().map_err(cv("copying the intrinsics"));
+    let k = [copy(&fixed.k[0])?, copy(&fixed.k[1])?];
+    let d = [copy(&fixed.d[0])?, copy(&fixed.d[1])?];
+    let joint = stereo(
+        views,
+        size,
+        k,
+        d,
+        fixed.rms,
+        calib3d::CALIB_USE_INTRINSIC_GUESS,
+    )?;
+    if joint.stereo_rms.is_finite() && joint.stereo_rms <= fixed.stereo_rms * 1.05 + 0.01 {
+        Ok(joint)
+    } else {
+        Ok(fixed)
+    }
 }
 
 /// Calibrates both cameras and the pair from the detected corners; the left camera's pose on
@@ -652,16 +701,17 @@ pub fn calibrate_stereo(
     };
     let size = Size::new(w, h);
     let mut pairs = detections.usable.clone();
-    let mut result = fit(&pairs, board, size)?;
+    let mut views = Views::new(&pairs, board);
+    let mut fixed = fit_fixed(&views, size)?;
     // One round of outlier removal: a misdetected or mismatched pair drags every parameter.
-    let mut sorted = result.per_pair_px.clone();
+    let mut sorted = fixed.per_pair_px.clone();
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];
     let limit = (OUTLIER_FACTOR * median).max(OUTLIER_FLOOR_PX);
     let mut outliers = Vec::new();
-    if result.per_pair_px.iter().any(|&e| e > limit) {
+    if fixed.per_pair_px.iter().any(|&e| e > limit) {
         let mut kept = Vec::new();
-        for (p, &e) in pairs.into_iter().zip(&result.per_pair_px) {
+        for (p, &e) in pairs.into_iter().zip(&fixed.per_pair_px) {
             if e > limit {
                 outliers.push(RejectedPair {
                     id: p.id.clone(),
@@ -677,8 +727,10 @@ pub fn calibrate_stereo(
             return Err(too_few(kept.len(), &outliers));
         }
         pairs = kept;
-        result = fit(&pairs, board, size)?;
+        views = Views::new(&pairs, board);
+        fixed = fit_fixed(&views, size)?;
     }
+    let result = refine(&views, size, fixed)?;
     let t = mat_values(&result.t, "reading T")?;
     if t.len() != 3 {
         return Err(CalibrateError::Degenerate(format!(

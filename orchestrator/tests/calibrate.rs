@@ -113,6 +113,32 @@ fn calibration_recovers_the_rig_that_rendered_the_images() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// A pair whose right image belongs to another view still shows the board in both images,
+/// so only its reprojection error can give it away; it must not spoil the rest.
+#[test]
+fn a_mismatched_pair_is_dropped_as_an_outlier() {
+    let dir = temp_dir("outlier");
+    let images = dir.join("pairs");
+    render(&images, 12, 2);
+    std::fs::copy(images.join("right-005.png"), images.join("right-006.png")).unwrap();
+    let cal_path = dir.join("cal.yaml");
+    let out = calibrate(&images, &cal_path);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["pairs_used"], 11, "{report}");
+    assert_eq!(report["pairs_rejected"], 1, "{report}");
+    assert_eq!(report["rejected"][0]["id"], "006", "{report}");
+    let truth = StereoCalibration::load(&root().join("config/cameras/kengoro-head.yaml")).unwrap();
+    let cal = StereoCalibration::load(&cal_path).unwrap();
+    assert!((cal.t - truth.t).length() <= 1e-3, "T {:?} m", cal.t);
+    assert!(report["rms_px"].as_f64().unwrap() <= 0.5, "{report}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn the_same_seed_renders_the_same_images() {
     let dir = temp_dir("determinism");
