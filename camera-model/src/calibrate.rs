@@ -72,8 +72,8 @@ impl Default for ChessBoard {
 }
 
 impl ChessBoard {
-    /// Checks the board can be detected at all (OpenCV needs at least 2 x 2... in practice
-    /// 3 x 3 inner corners) and has a real size.
+    /// Checks the board is one OpenCV can detect and match between the cameras (at least
+    /// 3 x 3 inner corners, not square) and has a real size.
     pub fn validate(&self) -> Result<(), CalibrateError> {
         if self.inner_cols < 3
             || self.inner_rows < 3
@@ -143,22 +143,30 @@ impl LeftPose {
 pub struct ImagePair {
     /// The digits shared by both names.
     pub id: String,
+    /// The left camera's image.
     pub left: PathBuf,
+    /// The right camera's image.
     pub right: PathBuf,
 }
 
 /// Inner corners found in both images of a pair, in the same board order, raw pixels.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PairCorners {
+    /// The pair's id (see [`ImagePair`]).
     pub id: String,
+    /// Corners in the left image, raw (distorted) pixels, px, in [`ChessBoard::corners_m`]
+    /// order.
     pub left: Vec<DVec2>,
+    /// The same corners in the right image, px.
     pub right: Vec<DVec2>,
 }
 
 /// A pair left out of the calibration, and why.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RejectedPair {
+    /// The pair's id (see [`ImagePair`]).
     pub id: String,
+    /// Why, for people.
     pub reason: String,
 }
 
@@ -169,13 +177,16 @@ pub struct Detections {
     pub width: u32,
     /// Image height shared by every image, px.
     pub height: u32,
+    /// Pairs with the whole board found in both images, in id order.
     pub usable: Vec<PairCorners>,
+    /// Pairs without, and why.
     pub rejected: Vec<RejectedPair>,
 }
 
 /// The calibration and how well it explains the corners.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StereoFit {
+    /// The result, with the left camera's pose on the robot as given.
     pub calibration: StereoCalibration,
     /// RMS reprojection error of the final joint fit (`stereoCalibrate`) over both cameras,
     /// px.
@@ -232,8 +243,8 @@ pub enum CalibrateError {
     },
     #[error("board: {0}")]
     Board(String),
-    #[error("the calibration did not converge to a usable result: {0}")]
-    Degenerate(String),
+    #[error("{}: the images do not give a usable calibration: {reason}", .path.display())]
+    Degenerate { path: PathBuf, reason: String },
     #[error("OpenCV failed while {what}: {source}")]
     OpenCv {
         what: &'static str,
@@ -517,13 +528,16 @@ fn mat_values(m: &Mat, what: &'static str) -> Result<Vec<f64>, CalibrateError> {
     Ok(m64.data_typed::<f64>().map_err(cv(what))?.to_vec())
 }
 
-fn distortion(m: &Mat, what: &'static str) -> Result<[f64; 5], CalibrateError> {
+fn distortion(m: &Mat, what: &'static str, dir: &Path) -> Result<[f64; 5], CalibrateError> {
     let v = mat_values(m, what)?;
     if v.len() < 5 {
-        return Err(CalibrateError::Degenerate(format!(
-            "{what}: OpenCV returned {} distortion coefficients, expected 5",
-            v.len()
-        )));
+        return Err(CalibrateError::Degenerate {
+            path: dir.to_path_buf(),
+            reason: format!(
+                "{what}: OpenCV returned {} distortion coefficients, expected 5",
+                v.len()
+            ),
+        });
     }
     Ok([v[0], v[1], v[2], v[3], v[4]])
 }
@@ -691,13 +705,15 @@ pub fn calibrate_stereo(
     if detections.usable.len() < required {
         return Err(too_few(detections.usable.len(), &[]));
     }
+    let degenerate = |reason: String| CalibrateError::Degenerate {
+        path: dir.to_path_buf(),
+        reason,
+    };
     let (Ok(w), Ok(h)) = (
         i32::try_from(detections.width),
         i32::try_from(detections.height),
     ) else {
-        return Err(CalibrateError::Degenerate(
-            "image size does not fit OpenCV".to_string(),
-        ));
+        return Err(degenerate("image size does not fit OpenCV".to_string()));
     };
     let size = Size::new(w, h);
     let mut pairs = detections.usable.clone();
@@ -733,18 +749,15 @@ pub fn calibrate_stereo(
     let result = refine(&views, size, fixed)?;
     let t = mat_values(&result.t, "reading T")?;
     if t.len() != 3 {
-        return Err(CalibrateError::Degenerate(format!(
-            "T has {} elements",
-            t.len()
-        )));
+        return Err(degenerate(format!("T has {} elements", t.len())));
     }
     let calibration = StereoCalibration {
         image_width: detections.width,
         image_height: detections.height,
         k1: mat_to_dmat3(&result.k[0], "reading K1")?,
-        d1: distortion(&result.d[0], "reading D1")?,
+        d1: distortion(&result.d[0], "reading D1", dir)?,
         k2: mat_to_dmat3(&result.k[1], "reading K2")?,
-        d2: distortion(&result.d[1], "reading D2")?,
+        d2: distortion(&result.d[1], "reading D2", dir)?,
         r: mat_to_dmat3(&result.r, "reading R")?,
         t: DVec3::new(t[0], t[1], t[2]),
         r_base_left: left_pose.r_base_left,
@@ -763,13 +776,13 @@ pub fn calibrate_stereo(
             .iter()
             .all(|v| v.is_finite());
     if !finite {
-        return Err(CalibrateError::Degenerate(
+        return Err(degenerate(
             "OpenCV returned non-finite parameters".to_string(),
         ));
     }
     calibration
         .validate(dir)
-        .map_err(|e| CalibrateError::Degenerate(e.to_string()))?;
+        .map_err(|e| degenerate(e.to_string()))?;
     Ok(StereoFit {
         calibration,
         rms_px: result.stereo_rms,

@@ -6,6 +6,8 @@
 //! what the fake hardware draws, triangulation recovers up to pixel noise, and a real
 //! robot's `cv::stereoCalibrate` output goes through the same reader.
 //!
+//! [`calibrate`] makes that file from chessboard image pairs (`myoflow calibrate stereo`).
+//!
 //! Frames: everything is in the robot's base frame (x forward, y left, z up, origin on the
 //! floor under the robot), m. Camera frames follow OpenCV (x right, y down, z forward); the
 //! left camera is the robot's left eye.

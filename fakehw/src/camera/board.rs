@@ -74,6 +74,7 @@ impl BoardPose {
 /// One calibration view: where the board is and how it was recorded.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BoardShot {
+    /// Where the board is.
     pub pose: BoardPose,
     /// Image displacement of the board during the exposure, px (same for both eyes).
     pub blur_px: DVec2,

@@ -2,6 +2,9 @@
 //! see them. The calibration and the camera model are `myoflow_camera_model`'s, re-exported
 //! here because the renderer's API takes them.
 //!
+//! [`board`] draws chessboard calibration images through the same cameras, for checking the
+//! stereo calibration tool against the rig that drew them.
+//!
 //! Frames: everything is in the robot's base frame (x forward, y left, z up, origin on the
 //! floor under the robot), m. Camera frames follow OpenCV (x right, y down, z forward); the
 //! left camera is the robot's left eye.
