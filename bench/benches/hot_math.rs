@@ -5,8 +5,8 @@
 //! * G(θ): forward kinematics + muscle Jacobian (converter, modifier, motor driver).
 //! * θ̂: joint estimation from muscle lengths, default parameters (motor driver, 1 kHz).
 //! * Eq. (2) over all muscles, then the tension clamp (motor driver, 1 kHz).
-//! * Triangulation of one rendered stereo pair, tracking (windowed search, the steady state)
-//!   and from scratch (whole-image search, after a loss).
+//! * Triangulation of one rendered stereo pair: its own bench, `benches/triangulate.rs`
+//!   (`cargo bench -p myoflow-bench -- triangulate`).
 //! * Rendering one stereo pair (fake camera, 30 Hz).
 //! * The plant step: 1 ms of simulated arm (fake hardware, 1 kHz).
 //!
@@ -19,8 +19,6 @@ use myoflow_fakehw::plant::{Plant, PlantConfig};
 use myoflow_fakehw::truth::scene_from_kinematics;
 use myoflow_model::laws::motor::{clamp_tensions, target_tensions};
 use myoflow_model::{EstimatorParams, JointEstimator, Kinematics, Robot};
-use myoflow_schema::{FrameHeader, Header, PixelFormat, Targets, Trace};
-use myoflow_triangulation::{Triangulator, TriangulatorParams};
 use nalgebra::DMatrix;
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -130,28 +128,6 @@ fn hit_scene(robot: &Robot) -> Scene {
     scene_from_kinematics(robot, &kin, Shuttle::hanging(CORK))
 }
 
-/// The camera stage's header of frame 1.
-fn frame_header(width: u32, height: u32) -> FrameHeader {
-    let capture = 1_000_000_000;
-    FrameHeader {
-        header: Header {
-            tick: 1,
-            seq: 1,
-            publish_ns: capture + 2_000_000,
-            trace: Trace {
-                origin_seq: 1,
-                origin_capture_ns: capture,
-            },
-        },
-        sequence: 1,
-        capture_ns: [capture, capture + 200_001],
-        width,
-        height,
-        stride: width * 3,
-        pixel_format: PixelFormat::BGR8,
-    }
-}
-
 fn vision(c: &mut Criterion) {
     opencv::core::set_num_threads(1).expect("setting OpenCV to one thread");
     let robot = robot();
@@ -177,34 +153,6 @@ fn vision(c: &mut Criterion) {
             renderer
                 .render(black_box(&scene), &mut left, &mut right)
                 .expect("render")
-        })
-    });
-
-    let header = frame_header(calib.image_width, calib.image_height);
-    let mut tri = Triangulator::from_files(
-        &calibration_file(),
-        &workspace("config/robots/kengoro-right-arm.toml"),
-        TriangulatorParams::default(),
-    )
-    .expect("the triangulator from the shipped files");
-    let mut out = Targets::default();
-    tri.step(&header, &left, &right, &mut out)
-        .expect("triangulating the rendered pair");
-    assert!(
-        out.racket.detections == 2,
-        "the rendered marker must be seen by both eyes for the benchmark to mean anything"
-    );
-    c.bench_function("triangulate one stereo pair, tracking", |b| {
-        b.iter(|| {
-            tri.step(&header, black_box(&left), &right, &mut out)
-                .expect("triangulate")
-        })
-    });
-    c.bench_function("triangulate one stereo pair, from scratch", |b| {
-        b.iter(|| {
-            tri.reset();
-            tri.step(&header, black_box(&left), &right, &mut out)
-                .expect("triangulate")
         })
     });
 }

@@ -182,6 +182,67 @@ pub struct ChainSum {
     pub transport_share_p99: f64,
 }
 
+/// The triangulation stage's parts in the order a frame runs them (its `PartCosts::NAMES`).
+const VISION_PARTS: [&str; 4] = ["detection", "refinement", "triangulation", "cork"];
+
+/// The triangulation stage's cost per part of its step, from its summary's `extra` (stage
+/// binaries that report it; see stages/triangulation/src/main.rs).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct VisionParts {
+    /// The stage that reported it.
+    pub stage: String,
+    /// The library step per stereo pair (all parts), p50, p99, max, ns.
+    pub step_ns: [u64; 3],
+    /// Per part (detection, refinement, triangulation, cork, as the stage names them):
+    /// p50, p99, max, ns. Percentiles of parts do not add up to the step's.
+    pub parts: Vec<(String, [u64; 3])>,
+    /// Times the marker was found again after being lost in both images.
+    pub marker_reacquisitions: u64,
+    /// The same for the cork.
+    pub shuttle_reacquisitions: u64,
+    /// Frames triangulated, and those with the racket and the shuttle seen.
+    pub frames: u64,
+    pub racket_seen: u64,
+    pub shuttle_seen: u64,
+}
+
+impl VisionParts {
+    /// From a stage entry whose `extra` carries `parts_ns_p50_p99_max`; `None` otherwise.
+    fn from_stage(name: &str, stage: &Value) -> Option<VisionParts> {
+        let extra = stage.get("extra")?;
+        let triple = |v: &Value| -> Option<[u64; 3]> {
+            let a = v.as_array()?;
+            let at = |i: usize| a.get(i).and_then(Value::as_u64);
+            Some([at(0)?, at(1)?, at(2)?])
+        };
+        let mut parts: Vec<(String, [u64; 3])> = extra
+            .get("parts_ns_p50_p99_max")?
+            .as_object()?
+            .iter()
+            .filter_map(|(k, v)| Some((k.clone(), triple(v)?)))
+            .collect();
+        // In the order a frame runs them; parts this list does not know last, by name.
+        let rank = |name: &str| {
+            VISION_PARTS
+                .iter()
+                .position(|p| *p == name)
+                .unwrap_or(VISION_PARTS.len())
+        };
+        parts.sort_by(|a, b| (rank(&a.0), &a.0).cmp(&(rank(&b.0), &b.0)));
+        let count = |v: &Value| v.as_u64().unwrap_or(0);
+        Some(VisionParts {
+            stage: name.to_owned(),
+            step_ns: triple(&extra["step_ns_p50_p99_max"]).unwrap_or_default(),
+            parts,
+            marker_reacquisitions: count(&extra["reacquisitions"]["marker"]),
+            shuttle_reacquisitions: count(&extra["reacquisitions"]["shuttle"]),
+            frames: count(&extra["frames"]),
+            racket_seen: count(&extra["racket_seen"]),
+            shuttle_seen: count(&extra["shuttle_seen"]),
+        })
+    }
+}
+
 /// Everything the benchmark derives from one run.
 #[derive(Debug, Clone, Serialize)]
 pub struct Analysis {
@@ -193,6 +254,8 @@ pub struct Analysis {
     pub control_loop: ChainSum,
     /// Stages of the 1 kHz loop (periodic above 500 Hz).
     pub fast_loop: Vec<String>,
+    /// The vision stage's cost per part, when its summary reports one.
+    pub vision: Option<VisionParts>,
     pub notes: Vec<&'static str>,
 }
 
@@ -236,10 +299,14 @@ pub fn analyse(report: &Value) -> Result<Analysis, Error> {
         .ok_or_else(|| bad("no \"stages\" array".into()))?;
     let mut stages = Vec::new();
     let mut hops = Vec::new();
+    let mut vision = None;
     for s in entries {
         let name = s["name"]
             .as_str()
             .ok_or_else(|| bad(format!("a stage without a name: {s}")))?;
+        if vision.is_none() {
+            vision = VisionParts::from_stage(name, s);
+        }
         let rt = runtime_of(s).ok_or_else(|| {
             bad(format!(
                 "stage {name}: no runtime statistics (\"hops\" or \"extra\".\"runtime\"): \
@@ -313,6 +380,7 @@ pub fn analyse(report: &Value) -> Result<Analysis, Error> {
         end_to_end,
         control_loop,
         fast_loop,
+        vision,
         notes: NOTES.to_vec(),
     })
 }
@@ -463,6 +531,34 @@ mod tests {
             .find(|s| s.stage == "triangulation")
             .unwrap();
         assert!(tri.wake_late.is_none(), "event-driven: no lateness");
+    }
+
+    #[test]
+    fn vision_parts_come_from_the_triangulation_summary() {
+        let mut r = hand_made();
+        assert_eq!(
+            analyse(&r).unwrap().vision,
+            None,
+            "no parts reported: none shown"
+        );
+        r["stages"][1]["extra"]["frames"] = json!(60);
+        r["stages"][1]["extra"]["racket_seen"] = json!(50);
+        r["stages"][1]["extra"]["reacquisitions"] = json!({"marker": 3, "shuttle": 1});
+        r["stages"][1]["extra"]["step_ns_p50_p99_max"] = json!([900, 2000, 3000]);
+        r["stages"][1]["extra"]["parts_ns_p50_p99_max"] =
+            json!({"detection": [500, 1500, 2500], "cork": [200, 300, 400]});
+        let v = analyse(&r).unwrap().vision.unwrap();
+        assert_eq!(v.stage, "triangulation");
+        assert_eq!(v.step_ns, [900, 2000, 3000]);
+        assert_eq!(
+            v.parts,
+            vec![
+                ("detection".to_owned(), [500, 1500, 2500]),
+                ("cork".to_owned(), [200, 300, 400])
+            ]
+        );
+        assert_eq!((v.marker_reacquisitions, v.shuttle_reacquisitions), (3, 1));
+        assert_eq!((v.frames, v.racket_seen, v.shuttle_seen), (60, 50, 0));
     }
 
     #[test]

@@ -138,6 +138,33 @@ impl PipelineReport {
                 }
             );
         }
+        if let Some(v) = &a.vision {
+            let _ = writeln!(
+                t,
+                "\n{} per stereo pair (its own clock, the library step only), us: step p50 {} \
+                 p99 {} max {}; {} frames, racket seen {}, shuttle seen {}, reacquisitions \
+                 marker {} shuttle {}",
+                v.stage,
+                us(v.step_ns[0]),
+                us(v.step_ns[1]),
+                us(v.step_ns[2]),
+                v.frames,
+                v.racket_seen,
+                v.shuttle_seen,
+                v.marker_reacquisitions,
+                v.shuttle_reacquisitions
+            );
+            for (name, [p50, p99, max]) in &v.parts {
+                let _ = writeln!(
+                    t,
+                    "  {:<14} p50 {:>8}  p99 {:>8}  max {:>8}",
+                    name,
+                    us(*p50),
+                    us(*p99),
+                    us(*max)
+                );
+            }
+        }
         let _ = writeln!(
             t,
             "\ninput age at the step (now - trace.origin_capture_ns of the newest input: the \

@@ -1,6 +1,8 @@
 //! The camera process: a stereo pair per tick (30 Hz) from the fake renderer, the eye
 //! cameras (V4L2) or recordings, written straight into a loaned iceoryx2 slice.
 
+use std::mem::MaybeUninit;
+
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use myoflow_camera::Args;
@@ -40,10 +42,22 @@ fn main() -> Result<()> {
                 None => continue,
             }
         }
-        let mut loan = frames.loan(layout.frame_bytes())?;
+        // Uninitialised: a source writes the whole frame, so zeroing 3.1 MB first (what
+        // `loan` does) would be a memset per frame for nothing.
+        let mut loan = frames.loan_uninit(layout.frame_bytes())?;
         let (header, payload) = loan.parts_mut();
-        match source.capture(wake.now_ns, payload, header) {
+        let payload: *mut [MaybeUninit<u8>] = payload;
+        // SAFETY: the loaned bytes live in a shared-memory mapping that the kernel zero-filled
+        // when iceoryx2 created it and that only ever holds bytes written since, so every byte
+        // is initialised and `u8` has no invalid values (as in bench/src/transport/raw.rs).
+        // The borrow ends with this statement, before the loan is used again.
+        let status = source.capture(wake.now_ns, unsafe { &mut *(payload as *mut [u8]) }, header);
+        match status {
             Ok(CaptureStatus::Frame) => {
+                // SAFETY: as above, every byte of the payload is initialised (and a source that
+                // returns `Frame` has written all of it).
+                let mut loan = unsafe { loan.assume_init() };
+                let header = loan.header_mut();
                 seq += 1;
                 header.header.tick = tick.index;
                 header.header.seq = seq;

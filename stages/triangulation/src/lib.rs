@@ -22,6 +22,7 @@
 //! small. Otherwise it is "not seen" rather than a confident wrong position.
 
 mod args;
+mod cost;
 pub mod geometry;
 mod marker;
 mod racket;
@@ -30,7 +31,10 @@ mod shuttle;
 mod triangulator;
 
 pub use args::*;
+pub use cost::{Clock, PartCosts};
 pub use myoflow_camera_model::{CalibrationError, PinholeCamera, StereoCalibration};
 pub use racket::{RacketError, RacketGeometry};
 pub use search::Search;
-pub use triangulator::{StepReport, TriangulationError, Triangulator, TriangulatorParams};
+pub use triangulator::{
+    StepReport, TrackCounts, TriangulationError, Triangulator, TriangulatorParams,
+};

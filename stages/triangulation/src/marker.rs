@@ -2,13 +2,16 @@
 //! candidates and the id, then sub-pixel corners by `cornerSubPix` with a window scaled to
 //! the marker (see `refine_corners`), and the sharpness of its edges as a motion-blur gauge.
 //! Searched in a window around the prediction first, then along the epipolar band of the
-//! other image, the whole image only when lost in both.
+//! other image, the whole image only when lost in both; that whole-image search runs on a
+//! copy downscaled as far as the marker's last seen size allows (see [`MarkerDetector`]) and
+//! is refined in a full-resolution window.
 
 use glam::DVec2;
 use opencv::core::{self, Mat, Point2f, Ptr, Rect, Scalar, Size, TermCriteria, Vector};
 use opencv::prelude::*;
 use opencv::{aruco, imgproc};
 
+use crate::cost::Clock;
 use crate::search::{Search, Track, epipolar_band, is_most_of, window};
 use myoflow_camera_model::PinholeCamera;
 
@@ -24,6 +27,66 @@ const RELATIVE_CORNER_WINDOW: f64 = 0.3;
 const MAX_CORNER_WINDOW_PX: i32 = 5;
 /// Smallest window side worth searching, px: a marker the detector can decode is larger.
 const MIN_WINDOW_PX: i32 = 24;
+/// Pixels per marker module the detector needs to decode the bits reliably: what bounds
+/// how far a whole image may be shrunk before searching it.
+const MIN_MODULE_PX: f64 = 2.0;
+/// How much smaller than last seen (smallest edge) the marker may come back and still be
+/// found by the downscaled whole-image search.
+const REAPPEAR_SHRINK: f64 = 0.5;
+/// Every this many whole-image searches while lost, one runs at full resolution: the bound
+/// (at 30 Hz, half a second per camera) on how long a marker that comes back smaller than
+/// [`REAPPEAR_SHRINK`] of its last size stays unfound.
+const FULL_RESOLUTION_EVERY: u64 = 16;
+/// Largest downscaling of the whole-image search: beyond it the image resampling itself
+/// stops being the cheap part.
+pub const MAX_FULL_FRAME_SCALE: i32 = 4;
+/// Adaptive-threshold window of the whole-image search, px: the marker's size is unknown
+/// there, and this finds the black border's inner edge from the smallest decodable marker
+/// (2-3 px modules) up (a window smaller than a module still marks the dark side of its
+/// edges); one window instead of OpenCV's three (3, 13, 23) costs a third.
+const FULL_FRAME_THRESHOLD_WINDOW_PX: i32 = 7;
+/// Smallest marker side, as a fraction of the expected one, a window search accepts: the
+/// marker may shrink between frames (moving away, turning edge-on) by up to this much.
+const MIN_SIDE_RATIO: f64 = 0.5;
+/// OpenCV's `minMarkerPerimeterRate` default: for whole-image searches (size unknown).
+const DEFAULT_MIN_PERIMETER_RATE: f64 = 0.03;
+/// Adaptive-threshold window of a window search, in marker modules: wide enough that the
+/// one-module black border thresholds solid, so that the contour (where the sub-pixel
+/// refinement starts) lies on its outer edge; a narrower window marks only the border's
+/// inner side and starts the refinement up to half a window off.
+const THRESHOLD_WINDOW_MODULES: f64 = 2.5;
+/// Largest adaptive-threshold window (OpenCV's default maximum), px.
+const MAX_THRESHOLD_WINDOW_PX: i32 = 23;
+
+/// How far a whole image may be shrunk for the lost-marker search when the marker was last
+/// seen with smallest edge `min_edge_px` (px) over `modules` (bits and border): it may come
+/// back [`REAPPEAR_SHRINK`] that size and must keep [`MIN_MODULE_PX`] per module.
+/// 1 = full resolution (also when the size is unknown).
+pub fn full_frame_scale(min_edge_px: f64, modules: f64) -> i32 {
+    let s = (min_edge_px * REAPPEAR_SHRINK / (modules * MIN_MODULE_PX)).floor();
+    if s.is_finite() {
+        (s as i32).clamp(1, MAX_FULL_FRAME_SCALE)
+    } else {
+        1
+    }
+}
+
+/// The adaptive-threshold window for a marker of mean side `side_px` over `modules`:
+/// [`THRESHOLD_WINDOW_MODULES`] modules, odd, within OpenCV's usual range.
+fn threshold_window_px(side_px: f64, modules: f64) -> i32 {
+    let w = (THRESHOLD_WINDOW_MODULES * side_px / modules).round();
+    let w = if w.is_finite() { w as i32 } else { 3 };
+    let w = w.clamp(3, MAX_THRESHOLD_WINDOW_PX);
+    if w % 2 == 0 { w + 1 } else { w }
+}
+
+/// Half size of the window around a marker of mean side `side_px` moving `velocity` px per
+/// frame: its half-diagonal (0.71 side), the quiet zone and the detector's border distance
+/// (half a side more), the frame's motion again for a prediction that overshoots or
+/// undershoots (an acceleration of up to the velocity itself per frame), and `margin_px`.
+pub fn window_half(side_px: f64, velocity: DVec2, margin_px: f64) -> DVec2 {
+    DVec2::splat(side_px * 1.25 + margin_px) + velocity.abs()
+}
 
 /// The marker as found in one image.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -54,6 +117,23 @@ pub struct MarkerDetector {
     quad: Vector<Point2f>,
     /// Data bits per marker side (4 for DICT_4X4_*), without the one-bit black border.
     marker_bits: i32,
+    /// The whole image shrunk by 2, 3, .. [`MAX_FULL_FRAME_SCALE`], BGR and grey,
+    /// preallocated (index: scale - 2).
+    small_bgr: [Mat; MAX_FULL_FRAME_SCALE as usize - 1],
+    small_grey: [Mat; MAX_FULL_FRAME_SCALE as usize - 1],
+    /// Smallest edge of the marker when last found in either image, px (NaN: never).
+    last_min_edge_px: f64,
+    /// Whole-image searches since the marker was last found.
+    lost_searches: u64,
+    /// Downscaling of the last whole-image search (0: none ran yet).
+    last_scale: i32,
+    /// Whether the marker has been found at least once (a later find from lost is a
+    /// reacquisition).
+    ever_found: bool,
+    /// Finds from lost in both images after the first, since start-up.
+    reacquisitions: u64,
+    /// Time spent in sub-pixel refinement and the blur gauge in the current frame, ns.
+    refine_ns: u64,
 }
 
 impl MarkerDetector {
@@ -71,7 +151,25 @@ impl MarkerDetector {
         let marker_bits = dictionary.marker_size();
         let grey =
             || Mat::new_rows_cols_with_default(height, width, core::CV_8UC1, Scalar::all(0.0));
+        let small =
+            |s: i32, t| Mat::new_rows_cols_with_default(height / s, width / s, t, Scalar::all(0.0));
         Ok(Self {
+            small_bgr: [
+                small(2, core::CV_8UC3)?,
+                small(3, core::CV_8UC3)?,
+                small(4, core::CV_8UC3)?,
+            ],
+            small_grey: [
+                small(2, core::CV_8UC1)?,
+                small(3, core::CV_8UC1)?,
+                small(4, core::CV_8UC1)?,
+            ],
+            last_min_edge_px: f64::NAN,
+            lost_searches: 0,
+            last_scale: 0,
+            ever_found: false,
+            reacquisitions: 0,
+            refine_ns: 0,
             dictionary,
             params,
             id,
@@ -92,6 +190,23 @@ impl MarkerDetector {
     /// Forgets the tracks: the next frame searches whole images.
     pub fn reset(&mut self) {
         self.tracks = [Track::default(); 2];
+        self.next_full_frame = 0;
+    }
+
+    /// Finds from lost in both images after the first find, since start-up.
+    pub fn reacquisitions(&self) -> u64 {
+        self.reacquisitions
+    }
+
+    /// Time the last [`MarkerDetector::detect_pair`] spent refining corners, ns (0 without
+    /// a clock).
+    pub fn refine_ns(&self) -> u64 {
+        self.refine_ns
+    }
+
+    /// Downscaling of the last whole-image search (1 = none, 0 = none ran yet).
+    pub fn last_scale(&self) -> i32 {
+        self.last_scale
     }
 
     /// The configured marker's corners in both BGR images (raw pixels, OpenCV's corner
@@ -102,34 +217,43 @@ impl MarkerDetector {
     /// corners. Lost in both, one whole image is searched per frame (alternating), and the
     /// other along its band if that found it: a full-frame search is the expensive case, and
     /// one per frame halves the cost of the frames where the marker faces away.
+    /// The `clock` times the corner refinement ([`MarkerDetector::refine_ns`]).
     pub fn detect_pair(
         &mut self,
         images: [&impl MatTraitConst; 2],
         cameras: &[PinholeCamera; 2],
         depth_m: (f64, f64),
+        clock: Clock,
     ) -> opencv::Result<[(Option<Found>, Search); 2]> {
+        self.refine_ns = 0;
         let mut found: [Option<Found>; 2] = [None, None];
         let mut search = [Search::NotRun; 2];
+        let was_lost = self.tracks.iter().all(|t| t.predict().is_none());
         for cam in 0..2 {
             let Some((centre, velocity)) = self.tracks[cam].predict() else {
                 continue;
             };
-            // The marker's half-diagonal, its expected motion and a margin for acceleration.
-            let half = DVec2::splat(self.side_px[cam] * 0.75 + self.margin_px) + velocity.abs();
+            let half = window_half(self.side_px[cam], velocity, self.margin_px);
             if let Some(rect) = window(centre, half, self.width, self.height, MIN_WINDOW_PX)
                 && !is_most_of(rect, self.width, self.height)
             {
                 search[cam] = Search::Window;
-                found[cam] = self.detect_in(cam, images[cam], rect, Some(centre))?;
+                found[cam] = self.detect_in(
+                    cam,
+                    images[cam],
+                    rect,
+                    Some(centre),
+                    Some(self.side_px[cam]),
+                    clock,
+                )?;
             }
         }
         if found[0].is_none() && found[1].is_none() {
             let cam = self.next_full_frame;
             self.next_full_frame = 1 - cam;
-            let full = Rect::new(0, 0, self.width, self.height);
             let near = self.tracks[cam].predict().map(|p| p.0);
             search[cam] = Search::FullFrame;
-            found[cam] = self.detect_in(cam, images[cam], full, near)?;
+            found[cam] = self.full_frame(cam, images[cam], near, clock)?;
         }
         for cam in 0..2 {
             let other = 1 - cam;
@@ -148,7 +272,7 @@ impl MarkerDetector {
             ) {
                 search[cam] = Search::Band;
                 let near = self.tracks[cam].predict().map(|p| p.0);
-                found[cam] = self.detect_in(cam, images[cam], rect, near)?;
+                found[cam] = self.detect_in(cam, images[cam], rect, near, Some(side), clock)?;
             }
         }
         for (cam, result) in found.iter().enumerate() {
@@ -161,7 +285,132 @@ impl MarkerDetector {
                 None => self.tracks[cam].update(None),
             }
         }
+        if found.iter().any(Option::is_some) {
+            if was_lost && self.ever_found {
+                self.reacquisitions += 1;
+            }
+            self.ever_found = true;
+            self.lost_searches = 0;
+            self.last_min_edge_px = found
+                .iter()
+                .flatten()
+                .map(|f| min_edge_px(&f.corners))
+                .fold(f64::INFINITY, f64::min);
+        }
         Ok([(found[0], search[0]), (found[1], search[1])])
+    }
+
+    /// The whole image: searched shrunk as far as the marker's last seen size allows
+    /// ([`full_frame_scale`]; full resolution before the first find and every
+    /// [`FULL_RESOLUTION_EVERY`]-th search while lost), then the marker found there detected
+    /// again in a full-resolution window around it, which gives the corners their sub-pixel
+    /// accuracy and re-checks the id.
+    fn full_frame(
+        &mut self,
+        cam: usize,
+        bgr: &impl MatTraitConst,
+        near: Option<DVec2>,
+        clock: Clock,
+    ) -> opencv::Result<Option<Found>> {
+        self.lost_searches += 1;
+        let modules = f64::from(self.marker_bits + 2);
+        let scale = if self.lost_searches % FULL_RESOLUTION_EVERY == 0 {
+            1
+        } else {
+            full_frame_scale(self.last_min_edge_px, modules)
+        };
+        self.last_scale = scale;
+        self.params
+            .set_min_marker_perimeter_rate(DEFAULT_MIN_PERIMETER_RATE);
+        self.params
+            .set_adaptive_thresh_win_size_min(FULL_FRAME_THRESHOLD_WINDOW_PX);
+        self.params
+            .set_adaptive_thresh_win_size_max(FULL_FRAME_THRESHOLD_WINDOW_PX);
+        if scale == 1 {
+            let full = Rect::new(0, 0, self.width, self.height);
+            return self.detect_in(cam, bgr, full, near, None, clock);
+        }
+        let k = (scale - 2) as usize;
+        let size = self.small_bgr[k].size()?;
+        let src = Mat::roi(bgr, Rect::new(0, 0, self.width, self.height))?;
+        imgproc::resize(
+            &src,
+            &mut self.small_bgr[k],
+            size,
+            0.0,
+            0.0,
+            imgproc::INTER_AREA,
+        )?;
+        imgproc::cvt_color(
+            &self.small_bgr[k],
+            &mut self.small_grey[k],
+            imgproc::COLOR_BGR2GRAY,
+            0,
+        )?;
+        aruco::detect_markers(
+            &self.small_grey[k],
+            &self.dictionary,
+            &mut self.corners,
+            &mut self.ids,
+            &self.params,
+            &mut core::no_array(),
+        )?;
+        let s = f64::from(scale);
+        let Some(c) = self.best_quad(DVec2::ZERO, near.map(|n| n / s))? else {
+            return Ok(None);
+        };
+        // A small pixel's centre maps to the middle of the `scale` x `scale` block it averages.
+        let c = c.map(|p| (p + 0.5) * s - 0.5);
+        let centre = (c[0] + c[1] + c[2] + c[3]) / 4.0;
+        // The found quad is good to a small pixel; one more of those covers it.
+        let half = window_half(mean_side_px(&c), DVec2::splat(s), self.margin_px);
+        let Some(rect) = window(centre, half, self.width, self.height, MIN_WINDOW_PX) else {
+            return Ok(None);
+        };
+        self.detect_in(cam, bgr, rect, Some(centre), Some(mean_side_px(&c)), clock)
+    }
+
+    /// Tells the detector how large the marker is expected (mean side `side_px`, px) in the
+    /// region `rect`: contours under half that perimeter are not candidates (in a window
+    /// OpenCV's default, 3 % of the region's larger side, makes every speck of texture a
+    /// candidate whose bits get sampled), and one adaptive-threshold window of about a
+    /// module instead of three sizes. `None` (a whole image): `full_frame`'s settings stand.
+    fn expect_side(&mut self, side_px: Option<f64>, rect: Rect) {
+        let Some(side) = side_px.filter(|s| s.is_finite() && *s > 0.0) else {
+            // A whole image: what `full_frame` set stands.
+            return;
+        };
+        let extent = f64::from(rect.width.max(rect.height).max(1));
+        let rate = (4.0 * side * MIN_SIDE_RATIO / extent).max(DEFAULT_MIN_PERIMETER_RATE);
+        self.params.set_min_marker_perimeter_rate(rate);
+        let w = threshold_window_px(side, f64::from(self.marker_bits + 2));
+        self.params.set_adaptive_thresh_win_size_min(w);
+        self.params.set_adaptive_thresh_win_size_max(w);
+    }
+
+    /// The configured id's quad among the detector's last results (pixels + `offset`): the
+    /// one nearest `near` (a reflection, a second racket), else the largest.
+    fn best_quad(&self, offset: DVec2, near: Option<DVec2>) -> opencv::Result<Option<[DVec2; 4]>> {
+        let mut best: Option<([DVec2; 4], f64)> = None;
+        for (k, id) in self.ids.iter().enumerate() {
+            if id != self.id {
+                continue;
+            }
+            let quad = self.corners.get(k)?;
+            if quad.len() != 4 {
+                continue;
+            }
+            let c = quad_px(&quad, offset);
+            let centre = (c[0] + c[1] + c[2] + c[3]) / 4.0;
+            let score = match near {
+                Some(n) => (centre - n).length(),
+                None => -(c[2] - c[0]).length(),
+            };
+            if best.is_none_or(|(_, s)| score < s) {
+                best = Some((c, score));
+            }
+        }
+        Ok(best.map(|b| b.0))
     }
 
     fn detect_in(
@@ -170,7 +419,10 @@ impl MarkerDetector {
         bgr: &impl MatTraitConst,
         rect: Rect,
         near: Option<DVec2>,
+        side_px: Option<f64>,
+        clock: Clock,
     ) -> opencv::Result<Option<Found>> {
+        self.expect_side(side_px, rect);
         let src = Mat::roi(bgr, rect)?;
         {
             let mut grey = Mat::roi_mut(&mut self.grey[cam], rect)?;
@@ -186,33 +438,15 @@ impl MarkerDetector {
             &mut core::no_array(),
         )?;
         let offset = DVec2::new(f64::from(rect.x), f64::from(rect.y));
-        let mut best: Option<(usize, f64)> = None;
-        for (k, id) in self.ids.iter().enumerate() {
-            if id != self.id {
-                continue;
-            }
-            let quad = self.corners.get(k)?;
-            if quad.len() != 4 {
-                continue;
-            }
-            let c = quad_px(&quad, offset);
-            // Two copies of the id (a reflection, a second racket): take the one nearest the
-            // prediction, else the largest.
-            let centre = (c[0] + c[1] + c[2] + c[3]) / 4.0;
-            let score = match near {
-                Some(n) => (centre - n).length(),
-                None => -(c[2] - c[0]).length(),
-            };
-            if best.is_none_or(|(_, s)| score < s) {
-                best = Some((k, score));
-            }
-        }
-        let Some((k, _)) = best else {
+        // Two copies of the id (a reflection, a second racket): the one nearest the
+        // prediction, else the largest; in window coordinates for the refinement.
+        let Some(c) = self.best_quad(DVec2::ZERO, near.map(|n| n - offset))? else {
             return Ok(None);
         };
+        let t0 = clock.now_ns();
         self.quad.clear();
-        for p in self.corners.get(k)? {
-            self.quad.push(p);
+        for p in c {
+            self.quad.push(Point2f::new(p.x as f32, p.y as f32));
         }
         refine_corners(&grey, &mut self.quad, self.marker_bits)?;
         let corners = quad_px(&self.quad, offset);
@@ -223,6 +457,7 @@ impl MarkerDetector {
             &corners,
             f64::from(self.marker_bits + 2),
         );
+        self.refine_ns += clock.now_ns().saturating_sub(t0);
         Ok(Some(Found {
             corners,
             edge_width_px: width,
@@ -352,6 +587,13 @@ fn quad_px(quad: &Vector<Point2f>, offset: DVec2) -> [DVec2; 4] {
         c[i] = DVec2::new(f64::from(p.x), f64::from(p.y)) + offset;
     }
     c
+}
+
+/// Shortest edge of a quad, px: how small a foreshortened marker gets.
+fn min_edge_px(c: &[DVec2; 4]) -> f64 {
+    (0..4)
+        .map(|i| (c[(i + 1) % 4] - c[i]).length())
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Mean side of a quad, px.

@@ -9,6 +9,7 @@ use nalgebra::{Matrix3, Matrix3x4};
 use opencv::boxed_ref::BoxedRef;
 use opencv::core::{self, Mat};
 
+use crate::cost::{Clock, PartCosts};
 use crate::geometry::{self, Pose};
 use crate::marker::MarkerDetector;
 use crate::racket::{RacketError, RacketGeometry};
@@ -34,7 +35,9 @@ pub struct TriangulatorParams {
     /// Largest reprojection ratio of the best marker pose to the other planar solution when
     /// they place the face apart (`StepReport::marker_ambiguity`).
     pub marker_max_ambiguity: f64,
-    /// Window margin around the predicted marker beyond its own size and motion, px.
+    /// Window margin around the predicted marker beyond what its own size (1.25 sides: the
+    /// half-diagonal, quiet zone and detector border) and its motion (twice the last frame's)
+    /// already give, px: a floor for tiny markers.
     pub marker_window_margin_px: f64,
     /// Half side of the window around the predicted cork, px (grown for large corks and
     /// fast motion).
@@ -66,7 +69,7 @@ impl Default for TriangulatorParams {
             marker_max_reprojection_px: 2.0,
             marker_max_edge_width_px: 3.0,
             marker_max_ambiguity: 0.8,
-            marker_window_margin_px: 40.0,
+            marker_window_margin_px: 8.0,
             shuttle_window_half_px: 60.0,
             // The cork's BGR (60, 140, 230) is H 14, S 188, V 230; the saturation bound sits
             // half-way to the white skirt so anti-aliased edges split evenly.
@@ -142,6 +145,22 @@ pub struct StepReport {
     /// Fitted marker pose in the base frame (columns of the rotation: marker x, y, normal),
     /// whenever one was fitted, also when the checks then refused it.
     pub marker_pose: Option<(glam::DMat3, DVec3)>,
+    /// Whether this frame found the marker again after it was lost in both images.
+    pub marker_reacquired: bool,
+    /// Whether this frame found the cork again after it was lost in both images.
+    pub shuttle_reacquired: bool,
+    /// Time per part, ns (0 without a clock).
+    pub costs: PartCosts,
+}
+
+/// Counts since start-up, for the stage summary.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TrackCounts {
+    /// Times the marker was found again (whole-image search) after being lost in both
+    /// images, the first acquisition not counted.
+    pub marker_reacquisitions: u64,
+    /// The same for the cork.
+    pub shuttle_reacquisitions: u64,
 }
 
 /// A vetted marker pose: the face centre it places, m, and its reprojection error, px.
@@ -163,6 +182,7 @@ pub struct Triangulator {
     markers: MarkerDetector,
     shuttle: ShuttleDetector,
     report: StepReport,
+    clock: Clock,
 }
 
 impl Triangulator {
@@ -177,6 +197,7 @@ impl Triangulator {
             i32::try_from(rig.image_width).map_err(|_| size_err("image_width"))?,
             i32::try_from(rig.image_height).map_err(|_| size_err("image_height"))?,
         );
+        let cameras = rig.cameras();
         let markers = MarkerDetector::new(
             racket.dictionary,
             racket.marker_id,
@@ -197,7 +218,7 @@ impl Triangulator {
         )
         .map_err(cv("allocating the cork detector's images"))?;
         Ok(Self {
-            cameras: rig.cameras(),
+            cameras,
             projections: rig.projection_matrices(),
             fundamental: rig.fundamental(),
             width: rig.image_width,
@@ -207,7 +228,28 @@ impl Triangulator {
             markers,
             shuttle,
             report: StepReport::default(),
+            clock: Clock::NONE,
         })
+    }
+
+    /// Times each frame's parts with `clock` (`StepReport::costs`). Without one (the
+    /// default: lockstep, tests) every cost is 0; the results never depend on it.
+    pub fn set_clock(&mut self, clock: Clock) {
+        self.clock = clock;
+    }
+
+    /// Reacquisition counts since start-up.
+    pub fn counts(&self) -> TrackCounts {
+        TrackCounts {
+            marker_reacquisitions: self.markers.reacquisitions(),
+            shuttle_reacquisitions: self.shuttle.reacquisitions(),
+        }
+    }
+
+    /// The whole-image searches' downscaling, marker (the last one run; 0 = none yet) and
+    /// cork (1 = full resolution).
+    pub fn full_frame_scales(&self) -> [i32; 2] {
+        [self.markers.last_scale(), self.shuttle.scale()]
     }
 
     /// Reads the calibration file and the robot description, then [`Triangulator::new`].
@@ -301,24 +343,46 @@ impl Triangulator {
             wrap_bgr(left, w, h, stride)?,
             wrap_bgr(right, w, h, stride)?,
         ];
+        let clock = self.clock;
+        let t0 = clock.now_ns();
+        let before = self.counts();
         let markers = self
             .markers
-            .detect_pair([&images[0], &images[1]], &self.cameras, self.depth_range())
+            .detect_pair(
+                [&images[0], &images[1]],
+                &self.cameras,
+                self.depth_range(),
+                clock,
+            )
             .map_err(cv("detecting the ArUco marker"))?;
-        for (cam, img) in images.iter().enumerate() {
-            let (s, ss) = self
-                .shuttle
-                .detect(cam, img)
-                .map_err(cv("thresholding the cork"))?;
+        let t1 = clock.now_ns();
+        let shuttles = self
+            .shuttle
+            .detect_pair([&images[0], &images[1]], &self.cameras, self.depth_range())
+            .map_err(cv("thresholding the cork"))?;
+        let t2 = clock.now_ns();
+        for cam in 0..2 {
             self.report.marker_px[cam] = markers[cam].0.map(|f| f.corners);
             self.report.marker_edge_width_px[cam] =
                 markers[cam].0.map_or(f64::NAN, |f| f.edge_width_px);
             self.report.marker_search[cam] = markers[cam].1;
-            self.report.shuttle_px[cam] = s;
-            self.report.shuttle_search[cam] = ss;
+            self.report.shuttle_px[cam] = shuttles[cam].0;
+            self.report.shuttle_search[cam] = shuttles[cam].1;
         }
+        let after = self.counts();
+        self.report.marker_reacquired = after.marker_reacquisitions > before.marker_reacquisitions;
+        self.report.shuttle_reacquired =
+            after.shuttle_reacquisitions > before.shuttle_reacquisitions;
         out.racket = self.racket_observation();
         out.shuttle = self.shuttle_observation();
+        let t3 = clock.now_ns();
+        let refine = self.markers.refine_ns();
+        self.report.costs = PartCosts {
+            detection_ns: t1.saturating_sub(t0).saturating_sub(refine),
+            refinement_ns: refine,
+            triangulation_ns: t3.saturating_sub(t2),
+            cork_ns: t2.saturating_sub(t1),
+        };
         Ok(())
     }
 

@@ -138,7 +138,7 @@ fn first_frame_acquires_then_windows_track() {
     let out = step(&mut tri, &fx, &h);
     let r = *tri.last_report();
     assert_eq!(r.marker_search, [Search::FullFrame, Search::Band]);
-    assert_eq!(r.shuttle_search, [Search::FullFrame, Search::FullFrame]);
+    assert_eq!(r.shuttle_search, [Search::FullFrame, Search::Band]);
     assert_eq!((out.racket.valid, out.shuttle.valid), (1, 1));
     for _ in 0..2 {
         let h = fx.render(&scene);
@@ -152,7 +152,10 @@ fn first_frame_acquires_then_windows_track() {
     tri.reset();
     let h = fx.render(&scene);
     step(&mut tri, &fx, &h);
-    assert_eq!(tri.last_report().shuttle_search, [Search::FullFrame; 2]);
+    assert_eq!(
+        tri.last_report().shuttle_search,
+        [Search::FullFrame, Search::Band]
+    );
 }
 
 /// Only the configured marker counts; with none visible the racket is "not seen", the

@@ -9,7 +9,13 @@ use std::time::{Duration, Instant};
 use common::*;
 use myoflow_model::Motion;
 use myoflow_schema::Targets;
-use myoflow_triangulation::Search;
+use myoflow_triangulation::{Clock, PartCosts, Search};
+
+/// Monotonic ns since the first call: the clock the triangulator's part costs are read with.
+fn now_ns() -> u64 {
+    static START: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
+    START.get_or_init(Instant::now).elapsed().as_nanos() as u64
+}
 
 fn percentile(v: &mut [Duration], p: f64) -> Duration {
     v.sort();
@@ -31,8 +37,10 @@ fn run(threads: i32) {
         })
         .collect();
     let mut tri = fx.triangulator();
+    tri.set_clock(Clock::new(now_ns));
     let mut out = Targets::default();
     let (mut window, mut full, mut first) = (Vec::new(), Vec::new(), None);
+    let mut parts: [[Vec<Duration>; 4]; 2] = Default::default();
     for scene in &frames {
         let h = fx.render(scene);
         let t0 = Instant::now();
@@ -48,6 +56,11 @@ fn run(threads: i32) {
             .iter()
             .chain(&r.shuttle_search)
             .all(|s| *s == Search::Window);
+        let costs = r.costs.as_array().map(Duration::from_nanos);
+        let kind = usize::from(!all_window);
+        for (v, c) in parts[kind].iter_mut().zip(costs) {
+            v.push(c);
+        }
         if all_window {
             window.push(dt);
         } else {
@@ -59,16 +72,25 @@ fn run(threads: i32) {
         "OpenCV threads {threads}: first frame (whole left image, right along the band) {:.2} ms",
         first.as_secs_f64() * 1e3
     );
-    for (name, v) in [
+    for (kind, (name, v)) in [
         ("tracking (marker and cork in windows)", &mut window),
         (
             "a band or full-frame search (marker facing away or lost)",
             &mut full,
         ),
-    ] {
+    ]
+    .into_iter()
+    .enumerate()
+    {
         if v.is_empty() {
             continue;
         }
+        let p50s: Vec<String> = PartCosts::NAMES
+            .iter()
+            .zip(&mut parts[kind])
+            .map(|(n, p)| format!("{n} {:.2}", percentile(p, 0.5).as_secs_f64() * 1e3))
+            .collect();
+        println!("    parts p50, ms: {}", p50s.join(", "));
         let n = v.len();
         println!(
             "  {name}: {n} frames, p50 {:.2} ms, p90 {:.2} ms, max {:.2} ms",

@@ -1,0 +1,125 @@
+//! Losing the track and finding it again, on frames rendered by the fake cameras: the
+//! racket slides out of the view and comes back, then the shuttle does; each return is
+//! found by the whole-image search, counted once, and tracked in windows again.
+
+mod common;
+
+use common::*;
+use glam::DVec3;
+use myoflow_fakehw::camera::{Scene, Shuttle};
+use myoflow_schema::Targets;
+use myoflow_triangulation::{Search, Triangulator};
+
+fn step(tri: &mut Triangulator, fx: &mut Fixture, scene: &Scene) -> Targets {
+    let h = fx.render(scene);
+    let mut out = Targets::default();
+    tri.step(&h, &fx.left, &fx.right, &mut out).expect("step");
+    out
+}
+
+/// The scene with the racket (head, shaft, marker) moved by `d`, m.
+fn racket_moved(scene: &Scene, d: DVec3) -> Scene {
+    let mut s = *scene;
+    s.racket.centre += d;
+    s.racket.shaft = s.racket.shaft.map(|p| p + d);
+    s.marker.corners = s.marker.corners.map(|c| c + d);
+    s
+}
+
+/// The racket leaves the view to the right, 5 cm per frame (~55 px), stays out, and comes
+/// back at once to where it left from: found again (both images), counted as one
+/// reacquisition per return, tracked in windows after it, and as accurate as before.
+#[test]
+fn a_marker_that_leaves_the_view_is_found_again_and_counted() {
+    let mut fx = Fixture::new(21);
+    let mut tri = fx.triangulator();
+    let robot = fx.robot.clone();
+    let (scene, face) = scene_at(&robot, &Q_HIT, CORK);
+    let right = fx.calib.left_camera().rot_cam_base.row(0);
+    let bound = 3.0 * depth_error_m(fx.calib.left_camera().depth(face), 0.5);
+
+    let out = step(&mut tri, &mut fx, &scene);
+    assert_eq!(out.racket.valid, 1);
+    assert_eq!(
+        tri.counts().marker_reacquisitions,
+        0,
+        "the first acquisition is not a reacquisition"
+    );
+    for round in 1..=2u64 {
+        let mut out_of_view = 0;
+        for k in 1..=14 {
+            let out = step(
+                &mut tri,
+                &mut fx,
+                &racket_moved(&scene, right * (0.05 * f64::from(k))),
+            );
+            // 0.7 m to the right is well outside both images (the view is ~0.9 m wide there).
+            if k >= 12 {
+                assert_eq!(
+                    out.racket.detections, 0,
+                    "round {round}, frame {k}: out of view"
+                );
+                assert_eq!(out.racket.valid, 0);
+                out_of_view += 1;
+            }
+            assert_eq!(out.shuttle.valid, 1, "the cork stays tracked meanwhile");
+        }
+        assert_eq!(out_of_view, 3);
+        assert_eq!(tri.counts().marker_reacquisitions, round - 1);
+
+        let out = step(&mut tri, &mut fx, &scene);
+        let r = *tri.last_report();
+        assert_eq!(
+            (out.racket.valid, out.racket.detections),
+            (1, 2),
+            "round {round}"
+        );
+        assert!(r.marker_reacquired, "round {round}");
+        assert!(
+            r.marker_search.contains(&Search::FullFrame),
+            "found by the whole-image search: {:?}",
+            r.marker_search
+        );
+        assert_eq!(tri.counts().marker_reacquisitions, round);
+        let err = (position(&out, true) - face).length();
+        assert!(err < bound, "round {round}: {:.1} mm off", err * 1e3);
+
+        let out = step(&mut tri, &mut fx, &scene);
+        let r = tri.last_report();
+        assert_eq!(r.marker_search, [Search::Window; 2], "tracked again");
+        assert!(!r.marker_reacquired);
+        assert_eq!(out.racket.valid, 1);
+        assert_eq!(tri.counts().marker_reacquisitions, round);
+    }
+    assert_eq!(tri.counts().shuttle_reacquisitions, 0);
+}
+
+/// The shuttle out of view for a few frames (as after a hit) and back: re-found in both
+/// images, counted once, within the cork's bound.
+#[test]
+fn a_cork_that_leaves_the_view_is_found_again_and_counted() {
+    let mut fx = Fixture::new(22);
+    let mut tri = fx.triangulator();
+    let robot = fx.robot.clone();
+    let (scene, _) = scene_at(&robot, &Q_HIT, CORK);
+    let mut gone = scene;
+    // Behind the eyes: not drawn.
+    gone.shuttle = Shuttle::hanging(DVec3::new(-1.0, CORK.y, CORK.z));
+    assert_eq!(step(&mut tri, &mut fx, &scene).shuttle.valid, 1);
+    for _ in 0..3 {
+        let out = step(&mut tri, &mut fx, &gone);
+        assert_eq!((out.shuttle.valid, out.shuttle.detections), (0, 0));
+        assert_eq!(out.racket.valid, 1, "the racket stays tracked meanwhile");
+    }
+    assert_eq!(tri.counts().shuttle_reacquisitions, 0);
+    let out = step(&mut tri, &mut fx, &scene);
+    assert_eq!((out.shuttle.valid, out.shuttle.detections), (1, 2));
+    assert!(tri.last_report().shuttle_reacquired);
+    assert_eq!(tri.counts().shuttle_reacquisitions, 1);
+    let bound = 2.0 * depth_error_m(fx.calib.left_camera().depth(CORK), 0.5);
+    assert!((position(&out, false) - CORK).length() < bound);
+    step(&mut tri, &mut fx, &scene);
+    assert_eq!(tri.last_report().shuttle_search, [Search::Window; 2]);
+    assert_eq!(tri.counts().shuttle_reacquisitions, 1);
+    assert_eq!(tri.counts().marker_reacquisitions, 0);
+}
