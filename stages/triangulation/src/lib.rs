@@ -5,13 +5,18 @@
 //! ([`StereoCalibration`], the camera model shared with the fake cameras' renderer), the
 //! racket geometry of the robot description ([`RacketGeometry`]) and
 //! [`TriangulatorParams`]; then [`Triangulator::step`] turns one stereo frame (the camera's
-//! loaned sample, read in place) into [`myoflow_schema::Targets`]. No clock, no I/O, no
-//! allocation per frame beyond what OpenCV's detector does internally.
+//! loaned sample, read in place) into [`myoflow_schema::Targets`]. No I/O, and no clock of
+//! its own: [`Triangulator::set_clock`] hands it one to time its parts ([`PartCosts`]), which
+//! never changes a result. No allocation per frame beyond what OpenCV's detector does
+//! internally (its candidate contours) and the id's quad it hands back.
 //!
 //! Per frame: the marker (only the configured id) is searched in a window around its
-//! predicted position in each image, else along the epipolar band of where the other image
-//! saw it, else (lost in both) in one whole image; the cork likewise by an HSV threshold and
-//! its centroid. Matched left/right pixels are undistorted, checked against the epipolar
+//! predicted position in each image, sized from the marker's own size in pixels and its
+//! motion, else along the epipolar band of where the other image saw it, else (lost in
+//! both) in one whole image, downscaled as far as the marker's last seen size allows and
+//! refined in a full-resolution window; the cork likewise by an HSV threshold and its
+//! centroid. Finds after a loss in both images are counted ([`TrackCounts`]). Matched
+//! left/right pixels are undistorted, checked against the epipolar
 //! constraint (Sampson distance) and triangulated (DLT). For the racket the marker square
 //! is fitted to its four corners (Kabsch), refined on the stereo reprojection error from
 //! both planar solutions, and the face centre placed at its offset in the marker frame.

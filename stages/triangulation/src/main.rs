@@ -19,12 +19,6 @@ fn main() -> Result<()> {
         &args.robot,
         TriangulatorParams::default(),
     )?;
-    // OpenCV's own thread pool sized to the CPUs this process may run on: pinned to one
-    // (the real-time pipelines pin vision to CPU 0), its worker threads would only queue
-    // behind each other on that CPU.
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    opencv::core::set_num_threads(i32::try_from(threads).unwrap_or(1))
-        .context("setting OpenCV's thread count")?;
     let config = args
         .stage
         .config("triangulation", myoflow_triangulation::DEFAULT_SCHEDULE)?;
@@ -34,6 +28,12 @@ fn main() -> Result<()> {
         tri.set_clock(Clock::new(monotonic_ns));
     }
     let mut stage = Stage::new(config).context("starting the stage")?;
+    // OpenCV's own thread pool sized to the CPUs this process may run on, read after the
+    // stage pinned it: pinned to one (the real-time pipelines pin vision to CPU 0), worker
+    // threads would only queue behind each other on that CPU.
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    opencv::core::set_num_threads(i32::try_from(threads).unwrap_or(1))
+        .context("setting OpenCV's thread count")?;
     let frames = stage.slice_subscriber::<u8, FrameHeader>(Service::StereoFrame, Keep::Latest)?;
     stage.wake_on(&frames)?;
     let targets = stage.publisher::<Targets>(Service::Targets)?;

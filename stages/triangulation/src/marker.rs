@@ -33,9 +33,9 @@ const MIN_MODULE_PX: f64 = 2.0;
 /// How much smaller than last seen (smallest edge) the marker may come back and still be
 /// found by the downscaled whole-image search.
 const REAPPEAR_SHRINK: f64 = 0.5;
-/// Every this many whole-image searches while lost, one runs at full resolution: the bound
-/// (at 30 Hz, half a second per camera) on how long a marker that comes back smaller than
-/// [`REAPPEAR_SHRINK`] of its last size stays unfound.
+/// The first whole-image search of a loss and every this many after it run at full
+/// resolution: the bound (at 30 Hz, half a second) on how long a marker that comes back
+/// smaller than the downscaled search can decode stays unfound.
 const FULL_RESOLUTION_EVERY: u64 = 16;
 /// Largest downscaling of the whole-image search: beyond it the image resampling itself
 /// stops being the cheap part.
@@ -58,12 +58,12 @@ const THRESHOLD_WINDOW_MODULES: f64 = 2.5;
 /// Largest adaptive-threshold window (OpenCV's default maximum), px.
 const MAX_THRESHOLD_WINDOW_PX: i32 = 23;
 
-/// How far a whole image may be shrunk for the lost-marker search when the marker was last
-/// seen with smallest edge `min_edge_px` (px) over `modules` (bits and border): it may come
-/// back [`REAPPEAR_SHRINK`] that size and must keep [`MIN_MODULE_PX`] per module.
-/// 1 = full resolution (also when the size is unknown).
+/// How far a whole image may be shrunk for the lost-marker search when the marker's
+/// smallest edge is expected to be at least `min_edge_px` (px) over `modules` (bits and
+/// border): it must keep [`MIN_MODULE_PX`] per module. 1 = full resolution (also when the
+/// size is unknown).
 pub fn full_frame_scale(min_edge_px: f64, modules: f64) -> i32 {
-    let s = (min_edge_px * REAPPEAR_SHRINK / (modules * MIN_MODULE_PX)).floor();
+    let s = (min_edge_px / (modules * MIN_MODULE_PX)).floor();
     if s.is_finite() {
         (s as i32).clamp(1, MAX_FULL_FRAME_SCALE)
     } else {
@@ -121,8 +121,10 @@ pub struct MarkerDetector {
     /// preallocated (index: scale - 2).
     small_bgr: [Mat; MAX_FULL_FRAME_SCALE as usize - 1],
     small_grey: [Mat; MAX_FULL_FRAME_SCALE as usize - 1],
-    /// Smallest edge of the marker when last found in either image, px (NaN: never).
-    last_min_edge_px: f64,
+    /// Smallest edge the marker is expected to show when it comes back, px: before the
+    /// first find the marker facing the eyes at the arm's reach, after it
+    /// [`REAPPEAR_SHRINK`] of its smallest edge when last found.
+    expected_min_edge_px: f64,
     /// Whole-image searches since the marker was last found.
     lost_searches: u64,
     /// Downscaling of the last whole-image search (0: none ran yet).
@@ -137,12 +139,15 @@ pub struct MarkerDetector {
 }
 
 impl MarkerDetector {
+    /// `farthest_side_px`: the marker's side facing the eyes at the farthest the arm
+    /// reaches, px (what the lost search expects before the first find).
     pub fn new(
         dictionary: i32,
         id: i32,
         margin_px: f64,
         width: i32,
         height: i32,
+        farthest_side_px: f64,
     ) -> opencv::Result<Self> {
         let dictionary = aruco::get_predefined_dictionary_i32(dictionary)?;
         let mut params = aruco::DetectorParameters::create()?;
@@ -164,7 +169,7 @@ impl MarkerDetector {
                 small(3, core::CV_8UC1)?,
                 small(4, core::CV_8UC1)?,
             ],
-            last_min_edge_px: f64::NAN,
+            expected_min_edge_px: farthest_side_px,
             lost_searches: 0,
             last_scale: 0,
             ever_found: false,
@@ -291,18 +296,19 @@ impl MarkerDetector {
             }
             self.ever_found = true;
             self.lost_searches = 0;
-            self.last_min_edge_px = found
-                .iter()
-                .flatten()
-                .map(|f| min_edge_px(&f.corners))
-                .fold(f64::INFINITY, f64::min);
+            self.expected_min_edge_px = REAPPEAR_SHRINK
+                * found
+                    .iter()
+                    .flatten()
+                    .map(|f| min_edge_px(&f.corners))
+                    .fold(f64::INFINITY, f64::min);
         }
         Ok([(found[0], search[0]), (found[1], search[1])])
     }
 
-    /// The whole image: searched shrunk as far as the marker's last seen size allows
-    /// ([`full_frame_scale`]; full resolution before the first find and every
-    /// [`FULL_RESOLUTION_EVERY`]-th search while lost), then the marker found there detected
+    /// The whole image: searched shrunk as far as the marker's expected size allows
+    /// ([`full_frame_scale`]; full resolution for the first search of a loss and every
+    /// [`FULL_RESOLUTION_EVERY`]-th after it), then the marker found there detected
     /// again in a full-resolution window around it, which gives the corners their sub-pixel
     /// accuracy and re-checks the id.
     fn full_frame(
@@ -314,10 +320,10 @@ impl MarkerDetector {
     ) -> opencv::Result<Option<Found>> {
         self.lost_searches += 1;
         let modules = f64::from(self.marker_bits + 2);
-        let scale = if self.lost_searches % FULL_RESOLUTION_EVERY == 0 {
+        let scale = if self.lost_searches % FULL_RESOLUTION_EVERY == 1 {
             1
         } else {
-            full_frame_scale(self.last_min_edge_px, modules)
+            full_frame_scale(self.expected_min_edge_px, modules)
         };
         self.last_scale = scale;
         self.params

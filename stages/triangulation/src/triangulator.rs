@@ -48,6 +48,10 @@ pub struct TriangulatorParams {
     pub shuttle_hsv_upper: [f64; 3],
     /// Fewest pixels a cork may cover, px² (the 13 mm cork covers ~40 px² at 3 m).
     pub shuttle_min_area_px: f64,
+    /// Farthest the racket's marker gets from the eyes, m (the arm's reach): with the marker
+    /// size and the focal length, how small the marker can appear facing the eyes, hence
+    /// how far a whole image may be shrunk for the lost-marker search before the first find.
+    pub racket_max_depth_m: f64,
     /// Nearest depth the racket is searched at along the other image's epipolar band, m.
     pub min_depth_m: f64,
     /// Farthest depth of that band, m.
@@ -78,6 +82,8 @@ impl Default for TriangulatorParams {
             shuttle_min_area_px: 12.0,
             // The racket on the arm is 0.3-1.2 m from the eyes; the band covers more.
             min_depth_m: 0.2,
+            // Shoulder to racket face is under 1 m; the eyes sit 0.23 m above the shoulder.
+            racket_max_depth_m: 1.5,
             max_depth_m: 4.0,
             marker_pose_iterations: 5,
             corner_sigma_px: 0.3,
@@ -198,12 +204,17 @@ impl Triangulator {
             i32::try_from(rig.image_height).map_err(|_| size_err("image_height"))?,
         );
         let cameras = rig.cameras();
+        let focal_px = cameras
+            .iter()
+            .map(|c| c.fx().min(c.fy()))
+            .fold(f64::INFINITY, f64::min);
         let markers = MarkerDetector::new(
             racket.dictionary,
             racket.marker_id,
             params.marker_window_margin_px,
             w,
             h,
+            focal_px * racket.marker_side_m / params.racket_max_depth_m,
         )
         .map_err(cv("setting up the ArUco detector"))?;
         let shuttle = ShuttleDetector::new(
@@ -659,6 +670,7 @@ fn check_params(p: &TriangulatorParams) -> Result<(), TriangulationError> {
     positive("shuttle_window_half_px", p.shuttle_window_half_px)?;
     positive("shuttle_min_area_px", p.shuttle_min_area_px)?;
     positive("min_depth_m", p.min_depth_m)?;
+    positive("racket_max_depth_m", p.racket_max_depth_m)?;
     if !(p.max_depth_m > p.min_depth_m && p.max_depth_m.is_finite()) {
         return Err(TriangulationError::Params {
             name: "max_depth_m",
