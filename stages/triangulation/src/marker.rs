@@ -33,9 +33,9 @@ const MIN_MODULE_PX: f64 = 2.0;
 /// How much smaller than last seen (smallest edge) the marker may come back and still be
 /// found by the downscaled whole-image search.
 const REAPPEAR_SHRINK: f64 = 0.5;
-/// The first whole-image search of a loss and every this many after it run at full
-/// resolution: the bound (at 30 Hz, half a second) on how long a marker that comes back
-/// smaller than the downscaled search can decode stays unfound.
+/// Every this many whole-image searches of a loss (and the very first search) one runs at
+/// full resolution: the bound (at 30 Hz, half a second) on how long a marker that comes
+/// back smaller than the downscaled search can decode stays unfound.
 const FULL_RESOLUTION_EVERY: u64 = 16;
 /// Largest downscaling of the whole-image search: beyond it the image resampling itself
 /// stops being the cheap part.
@@ -307,8 +307,8 @@ impl MarkerDetector {
     }
 
     /// The whole image: searched shrunk as far as the marker's expected size allows
-    /// ([`full_frame_scale`]; full resolution for the first search of a loss and every
-    /// [`FULL_RESOLUTION_EVERY`]-th after it), then the marker found there detected
+    /// ([`full_frame_scale`]; full resolution for the very first search and every
+    /// [`FULL_RESOLUTION_EVERY`]-th of a loss), then the marker found there detected
     /// again in a full-resolution window around it, which gives the corners their sub-pixel
     /// accuracy and re-checks the id.
     fn full_frame(
@@ -320,7 +320,11 @@ impl MarkerDetector {
     ) -> opencv::Result<Option<Found>> {
         self.lost_searches += 1;
         let modules = f64::from(self.marker_bits + 2);
-        let scale = if self.lost_searches % FULL_RESOLUTION_EVERY == 1 {
+        // Full resolution for the very first search (nothing known yet) and every
+        // FULL_RESOLUTION_EVERY-th of a loss; the others expect the marker about as large as
+        // it was when lost.
+        let first_ever = !self.ever_found && self.lost_searches == 1;
+        let scale = if first_ever || self.lost_searches % FULL_RESOLUTION_EVERY == 0 {
             1
         } else {
             full_frame_scale(self.expected_min_edge_px, modules)

@@ -123,3 +123,48 @@ fn a_cork_that_leaves_the_view_is_found_again_and_counted() {
     assert_eq!(tri.counts().shuttle_reacquisitions, 1);
     assert_eq!(tri.counts().marker_reacquisitions, 0);
 }
+
+/// A marker that comes back far smaller than it left (2 m away and turned 0.9 rad: its
+/// smallest edge ~13 px, a quarter of that at the hit) is below what the downscaled
+/// whole-image search decodes; the periodic full-resolution search still finds it within 16
+/// searches (half a second; here on the 16th).
+#[test]
+fn a_marker_that_comes_back_much_smaller_is_found_by_the_full_resolution_search() {
+    let mut fx = Fixture::new(23);
+    let mut tri = fx.triangulator();
+    let robot = fx.robot.clone();
+    let (scene, _) = scene_at(&robot, &Q_HIT, CORK);
+    assert_eq!(step(&mut tri, &mut fx, &scene).racket.detections, 2);
+    let mut hidden = scene;
+    hidden.marker.id = (scene.marker.id + 1) % 50;
+    step(&mut tri, &mut fx, &hidden);
+
+    let cam = fx.calib.left_camera();
+    let (right, down, axis) = (
+        cam.rot_cam_base.row(0),
+        cam.rot_cam_base.row(1),
+        cam.rot_cam_base.row(2),
+    );
+    let base = glam::DQuat::from_mat3(&glam::DMat3::from_cols(right, -down, -axis));
+    let eyes = myoflow_fakehw::camera::KENGORO_EYE_MIDPOINT_M;
+    let far = Scene::new(
+        eyes + axis * 2.0 + right * 0.1 - down * 0.1,
+        glam::DQuat::from_axis_angle(down, 0.9) * base,
+        Shuttle::hanging(CORK),
+    );
+    let mut found_after = None;
+    for k in 1..=16 {
+        let out = step(&mut tri, &mut fx, &far);
+        if out.racket.detections > 0 {
+            found_after = Some(k);
+            break;
+        }
+    }
+    let k = found_after.expect("found within 16 whole-image searches");
+    assert!(tri.last_report().marker_reacquired);
+    assert_eq!(
+        tri.counts().marker_reacquisitions,
+        1,
+        "found after {k} frames"
+    );
+}
