@@ -9,6 +9,7 @@ use nalgebra::{Matrix3, Matrix3x4};
 use opencv::boxed_ref::BoxedRef;
 use opencv::core::{self, Mat};
 
+use crate::cost::{Clock, PartCosts};
 use crate::geometry::{self, Pose};
 use crate::marker::MarkerDetector;
 use crate::racket::{RacketError, RacketGeometry};
@@ -34,7 +35,9 @@ pub struct TriangulatorParams {
     /// Largest reprojection ratio of the best marker pose to the other planar solution when
     /// they place the face apart (`StepReport::marker_ambiguity`).
     pub marker_max_ambiguity: f64,
-    /// Window margin around the predicted marker beyond its own size and motion, px.
+    /// Window margin around the predicted marker beyond what its own size (1.25 sides: the
+    /// half-diagonal, quiet zone and detector border) and its motion (twice the last frame's)
+    /// already give, px: a floor for tiny markers.
     pub marker_window_margin_px: f64,
     /// Half side of the window around the predicted cork, px (grown for large corks and
     /// fast motion).
@@ -45,6 +48,10 @@ pub struct TriangulatorParams {
     pub shuttle_hsv_upper: [f64; 3],
     /// Fewest pixels a cork may cover, px² (the 13 mm cork covers ~40 px² at 3 m).
     pub shuttle_min_area_px: f64,
+    /// Farthest the racket's marker gets from the eyes, m (the arm's reach): with the marker
+    /// size and the focal length, how small the marker can appear facing the eyes, hence
+    /// how far a whole image may be shrunk for the lost-marker search before the first find.
+    pub racket_max_depth_m: f64,
     /// Nearest depth the racket is searched at along the other image's epipolar band, m.
     pub min_depth_m: f64,
     /// Farthest depth of that band, m.
@@ -66,7 +73,7 @@ impl Default for TriangulatorParams {
             marker_max_reprojection_px: 2.0,
             marker_max_edge_width_px: 3.0,
             marker_max_ambiguity: 0.8,
-            marker_window_margin_px: 40.0,
+            marker_window_margin_px: 8.0,
             shuttle_window_half_px: 60.0,
             // The cork's BGR (60, 140, 230) is H 14, S 188, V 230; the saturation bound sits
             // half-way to the white skirt so anti-aliased edges split evenly.
@@ -75,6 +82,8 @@ impl Default for TriangulatorParams {
             shuttle_min_area_px: 12.0,
             // The racket on the arm is 0.3-1.2 m from the eyes; the band covers more.
             min_depth_m: 0.2,
+            // Shoulder to racket face is under 1 m; the eyes sit 0.23 m above the shoulder.
+            racket_max_depth_m: 1.5,
             max_depth_m: 4.0,
             marker_pose_iterations: 5,
             corner_sigma_px: 0.3,
@@ -142,6 +151,22 @@ pub struct StepReport {
     /// Fitted marker pose in the base frame (columns of the rotation: marker x, y, normal),
     /// whenever one was fitted, also when the checks then refused it.
     pub marker_pose: Option<(glam::DMat3, DVec3)>,
+    /// Whether this frame found the marker again after it was lost in both images.
+    pub marker_reacquired: bool,
+    /// Whether this frame found the cork again after it was lost in both images.
+    pub shuttle_reacquired: bool,
+    /// Time per part, ns (0 without a clock).
+    pub costs: PartCosts,
+}
+
+/// Counts since start-up, for the stage summary.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TrackCounts {
+    /// Times the marker was found again (whole-image search) after being lost in both
+    /// images, the first acquisition not counted.
+    pub marker_reacquisitions: u64,
+    /// The same for the cork.
+    pub shuttle_reacquisitions: u64,
 }
 
 /// A vetted marker pose: the face centre it places, m, and its reprojection error, px.
@@ -163,6 +188,7 @@ pub struct Triangulator {
     markers: MarkerDetector,
     shuttle: ShuttleDetector,
     report: StepReport,
+    clock: Clock,
 }
 
 impl Triangulator {
@@ -177,12 +203,18 @@ impl Triangulator {
             i32::try_from(rig.image_width).map_err(|_| size_err("image_width"))?,
             i32::try_from(rig.image_height).map_err(|_| size_err("image_height"))?,
         );
+        let cameras = rig.cameras();
+        let focal_px = cameras
+            .iter()
+            .map(|c| c.fx().min(c.fy()))
+            .fold(f64::INFINITY, f64::min);
         let markers = MarkerDetector::new(
             racket.dictionary,
             racket.marker_id,
             params.marker_window_margin_px,
             w,
             h,
+            focal_px * racket.marker_side_m / params.racket_max_depth_m,
         )
         .map_err(cv("setting up the ArUco detector"))?;
         let shuttle = ShuttleDetector::new(
@@ -197,7 +229,7 @@ impl Triangulator {
         )
         .map_err(cv("allocating the cork detector's images"))?;
         Ok(Self {
-            cameras: rig.cameras(),
+            cameras,
             projections: rig.projection_matrices(),
             fundamental: rig.fundamental(),
             width: rig.image_width,
@@ -207,7 +239,28 @@ impl Triangulator {
             markers,
             shuttle,
             report: StepReport::default(),
+            clock: Clock::NONE,
         })
+    }
+
+    /// Times each frame's parts with `clock` (`StepReport::costs`). Without one (the
+    /// default: lockstep, tests) every cost is 0; the results never depend on it.
+    pub fn set_clock(&mut self, clock: Clock) {
+        self.clock = clock;
+    }
+
+    /// Reacquisition counts since start-up.
+    pub fn counts(&self) -> TrackCounts {
+        TrackCounts {
+            marker_reacquisitions: self.markers.reacquisitions(),
+            shuttle_reacquisitions: self.shuttle.reacquisitions(),
+        }
+    }
+
+    /// The whole-image searches' downscaling, marker (the last one run; 0 = none yet) and
+    /// cork (1 = full resolution).
+    pub fn full_frame_scales(&self) -> [i32; 2] {
+        [self.markers.last_scale(), self.shuttle.scale()]
     }
 
     /// Reads the calibration file and the robot description, then [`Triangulator::new`].
@@ -301,24 +354,46 @@ impl Triangulator {
             wrap_bgr(left, w, h, stride)?,
             wrap_bgr(right, w, h, stride)?,
         ];
+        let clock = self.clock;
+        let t0 = clock.now_ns();
+        let before = self.counts();
         let markers = self
             .markers
-            .detect_pair([&images[0], &images[1]], &self.cameras, self.depth_range())
+            .detect_pair(
+                [&images[0], &images[1]],
+                &self.cameras,
+                self.depth_range(),
+                clock,
+            )
             .map_err(cv("detecting the ArUco marker"))?;
-        for (cam, img) in images.iter().enumerate() {
-            let (s, ss) = self
-                .shuttle
-                .detect(cam, img)
-                .map_err(cv("thresholding the cork"))?;
+        let t1 = clock.now_ns();
+        let shuttles = self
+            .shuttle
+            .detect_pair([&images[0], &images[1]], &self.cameras, self.depth_range())
+            .map_err(cv("thresholding the cork"))?;
+        let t2 = clock.now_ns();
+        for cam in 0..2 {
             self.report.marker_px[cam] = markers[cam].0.map(|f| f.corners);
             self.report.marker_edge_width_px[cam] =
                 markers[cam].0.map_or(f64::NAN, |f| f.edge_width_px);
             self.report.marker_search[cam] = markers[cam].1;
-            self.report.shuttle_px[cam] = s;
-            self.report.shuttle_search[cam] = ss;
+            self.report.shuttle_px[cam] = shuttles[cam].0;
+            self.report.shuttle_search[cam] = shuttles[cam].1;
         }
+        let after = self.counts();
+        self.report.marker_reacquired = after.marker_reacquisitions > before.marker_reacquisitions;
+        self.report.shuttle_reacquired =
+            after.shuttle_reacquisitions > before.shuttle_reacquisitions;
         out.racket = self.racket_observation();
         out.shuttle = self.shuttle_observation();
+        let t3 = clock.now_ns();
+        let refine = self.markers.refine_ns();
+        self.report.costs = PartCosts {
+            detection_ns: t1.saturating_sub(t0).saturating_sub(refine),
+            refinement_ns: refine,
+            triangulation_ns: t3.saturating_sub(t2),
+            cork_ns: t2.saturating_sub(t1),
+        };
         Ok(())
     }
 
@@ -595,6 +670,7 @@ fn check_params(p: &TriangulatorParams) -> Result<(), TriangulationError> {
     positive("shuttle_window_half_px", p.shuttle_window_half_px)?;
     positive("shuttle_min_area_px", p.shuttle_min_area_px)?;
     positive("min_depth_m", p.min_depth_m)?;
+    positive("racket_max_depth_m", p.racket_max_depth_m)?;
     if !(p.max_depth_m > p.min_depth_m && p.max_depth_m.is_finite()) {
         return Err(TriangulationError::Params {
             name: "max_depth_m",
