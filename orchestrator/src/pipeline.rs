@@ -34,7 +34,7 @@ use std::time::Duration;
 pub use myoflow_model::FileError as PipelineError;
 
 /// Clock of the pipeline.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum ClockMode {
     /// Periodic stages keep deadlines on the monotonic clock; the others wake on events.
@@ -56,6 +56,16 @@ pub enum RestartPolicy {
     OnFailure,
     /// Restart after any end, clean exits included.
     Always,
+}
+
+impl ClockMode {
+    /// The name in pipeline files and reports.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ClockMode::Realtime => "realtime",
+            ClockMode::Lockstep => "lockstep",
+        }
+    }
 }
 
 impl RestartPolicy {

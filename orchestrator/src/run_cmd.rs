@@ -5,7 +5,7 @@
 use crate::InputError;
 use crate::inprocess;
 use crate::lockstep::{self, LockstepClock, StopRule, TICK_NS};
-use crate::pipeline::Pipeline;
+use crate::pipeline::{ClockMode, Pipeline};
 use crate::preflight;
 use crate::record::{FrameRecording, Recorder};
 use crate::supervise::monitor::Monitor;
@@ -56,6 +56,10 @@ pub struct RunArgs {
     /// key `require_realtime = true`). For the robot.
     #[arg(long)]
     pub require_realtime: bool,
+    /// Run on this clock instead of the file's: the same stages and arguments on the
+    /// monotonic clock (realtime) or the supervisor's simulated ticks (lockstep).
+    #[arg(long, value_enum)]
+    pub clock: Option<ClockMode>,
 }
 
 /// A checked pipeline, ready to start: everything `run` needs after the input checks.
@@ -71,6 +75,9 @@ pub struct Prepared {
 pub fn prepare(args: &RunArgs) -> Result<Prepared> {
     let mut pipeline = Pipeline::load(&args.pipeline).map_err(|e| InputError(anyhow!(e)))?;
     pipeline.section.require_realtime |= args.require_realtime;
+    if let Some(clock) = args.clock {
+        pipeline.section.clock = clock;
+    }
     let ns = args
         .namespace
         .clone()
@@ -321,6 +328,13 @@ pub fn execute(args: &RunArgs) -> Result<Value> {
 /// `--in-process`: the same checks, then every stage library in this thread (lockstep
 /// rules, no iceoryx2, no processes), reporting the same `log_hash` as a lockstep run.
 fn in_process(args: &RunArgs) -> Result<Value> {
+    if args.clock == Some(ClockMode::Realtime) {
+        return Err(InputError(anyhow!(
+            "--in-process runs the lockstep rules in one thread; --clock realtime needs the \
+             pipeline's processes"
+        ))
+        .into());
+    }
     if args.record.is_some() {
         return Err(InputError(anyhow!(
             "--record needs the pipeline's processes; drop --in-process"

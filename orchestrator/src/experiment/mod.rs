@@ -31,7 +31,7 @@ pub use badminton::{SwingResult, badminton};
 
 use crate::InputError;
 use crate::inprocess::stages;
-use crate::pipeline::Pipeline;
+use crate::pipeline::{ClockMode, Pipeline};
 use crate::record::{self, FrameRecording, Recording};
 use crate::run_cmd::{self, RunArgs};
 use anyhow::{Context, Result, anyhow, bail};
@@ -79,6 +79,10 @@ pub struct ExperimentArgs {
     /// Run under another iceoryx2 namespace than the pipeline file's (runs side by side).
     #[arg(long)]
     pub namespace: Option<String>,
+    /// The pipeline's clock: lockstep (simulated ticks, deterministic: the default) or
+    /// realtime (the monotonic clock, as on the robot; results vary run to run).
+    #[arg(long, value_enum, default_value = "lockstep")]
+    pub clock: ClockMode,
 }
 
 /// What an experiment needs besides its pipeline file.
@@ -95,6 +99,8 @@ pub struct Options {
     pub duration_scale: f64,
     /// iceoryx2 namespace instead of the pipeline file's (tests running side by side).
     pub namespace: Option<String>,
+    /// The clock the pipeline runs on.
+    pub clock: ClockMode,
 }
 
 impl RoleTensions {
@@ -147,6 +153,8 @@ pub struct Summary<R> {
     /// One row per trial, under the key [`Trial::KEY`] in the JSON.
     pub trials: Vec<R>,
     pub seed: u64,
+    /// The clock the pipeline ran on ("lockstep" or "realtime").
+    pub clock: Value,
     /// The run's lockstep log hash (null when the run has none).
     pub log_hash: Value,
     /// report.md, the figures (SVG and PNG) and the recording.
@@ -161,9 +169,10 @@ pub type BadmintonSummary = Summary<SwingResult>;
 /// By hand: the rows' key depends on the experiment.
 impl<R: Trial> Serialize for Summary<R> {
     fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        let mut s = serializer.serialize_struct("Summary", 4)?;
+        let mut s = serializer.serialize_struct("Summary", 5)?;
         s.serialize_field(R::KEY, &self.trials)?;
         s.serialize_field("seed", &self.seed)?;
+        s.serialize_field("clock", &self.clock)?;
         s.serialize_field("log_hash", &self.log_hash)?;
         s.serialize_field("files", &self.files)?;
         s.end()
@@ -184,6 +193,7 @@ pub fn run(cmd: ExperimentCommand) -> Result<()> {
         iterations: args.iterations,
         duration_scale: 1.0,
         namespace: args.namespace.clone(),
+        clock: args.clock,
     };
     match cmd {
         ExperimentCommand::Antagonist(_) => print(&antagonist(&opts)?, args.json, &opts.out),
@@ -233,6 +243,7 @@ fn conduct<R>(
     let run = execute(opts, Path::new(pipeline), opts.iterations + lead)?;
     let mut s = analyse(&run)?;
     s.log_hash = run.report["log_hash"].clone();
+    s.clock = run.report["clock"].clone();
     s.files.push(run.record_path);
     Ok(s)
 }
@@ -297,6 +308,7 @@ impl<'a> Output<'a> {
         Ok(Summary {
             trials,
             seed,
+            clock: Value::Null,
             log_hash: Value::Null,
             files: self.files,
         })
@@ -337,6 +349,7 @@ fn execute(opts: &Options, pipeline: &Path, trials: u32) -> Result<Run> {
         opts.seed,
         trials,
         opts.namespace.clone(),
+        opts.clock,
         &record_path,
     )?;
     if let Some(f) = report["failure"].as_str() {
@@ -394,6 +407,7 @@ fn run_pipeline(
     seed: u64,
     trials: u32,
     namespace: Option<String>,
+    clock: ClockMode,
     record: &Path,
 ) -> Result<Value> {
     run_cmd::execute(&RunArgs {
@@ -407,6 +421,7 @@ fn run_pipeline(
         record_frames: FrameRecording::Off,
         in_process: false,
         require_realtime: false,
+        clock: Some(clock),
     })
 }
 

@@ -471,6 +471,7 @@ fn zero_iterations_is_an_input_error() {
         iterations: 0,
         duration_scale: 1.0,
         namespace: None,
+        clock: crate::pipeline::ClockMode::Lockstep,
     };
     let err = antagonist(&opts).unwrap_err();
     assert!(err.downcast_ref::<InputError>().is_some(), "{err}");

@@ -131,7 +131,7 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
             Box::new(ModifierNode {
                 schedule: schedule(&a.stage, name, myoflow_modifier::DEFAULT_SCHEDULE)?,
                 modifier: Modifier::new(&robot, &motion, a.params(&robot)?)?,
-                states: inbox(Service::MuscleState, Keep::All(64)),
+                states: inbox(Service::MuscleState, myoflow_modifier::STATE_QUEUE),
                 targets: inbox(Service::Targets, Keep::All(16)),
                 events: inbox(Service::MotionEvent, Keep::All(16)),
                 seq: 0,

@@ -63,14 +63,19 @@ impl Plan {
                     })
                     .collect();
                 args.extend(["--namespace", ns, "--stage-name", &spec.name].map(String::from));
-                if let Some(c) = spec.cpu {
-                    args.extend(["--cpu".to_owned(), c.to_string()]);
-                }
-                if let Some(p) = spec.priority {
-                    args.extend(["--priority".to_owned(), p.to_string()]);
-                }
-                if spec.lock_memory {
-                    args.push("--lock-memory".to_owned());
+                // Lockstep: no pinning or priorities. Scheduling cannot change a lockstep
+                // result, and pinning the 1 kHz stages of every pipeline to one CPU would
+                // only serialise the lockstep runs of a test suite on it.
+                if !lockstep {
+                    if let Some(c) = spec.cpu {
+                        args.extend(["--cpu".to_owned(), c.to_string()]);
+                    }
+                    if let Some(p) = spec.priority {
+                        args.extend(["--priority".to_owned(), p.to_string()]);
+                    }
+                    if spec.lock_memory {
+                        args.push("--lock-memory".to_owned());
+                    }
                 }
                 if pipeline.section.require_realtime {
                     args.push("--require-realtime".to_owned());

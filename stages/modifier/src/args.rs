@@ -6,6 +6,14 @@ use myoflow_runtime::{Schedule, StageArgs};
 use std::path::PathBuf;
 use std::time::Duration;
 
+/// How many muscle states the modifier's queue holds: every cycle of a trial must reach Eq. 1,
+/// and at 1 kHz the queue must outlast the longest time the modifier is not reading it. That
+/// is its own end-of-trial work (Eq. 1, the pose hold and the agonist estimate: up to 240 ms
+/// measured on the loaded 2-core VM) or the vision stages holding its CPU; 1024 states are
+/// one second, four times the worst measured. (The 64 of before lost ~12 % of a trial's
+/// states in real time.) A loss would still be counted, per service, in the stage summary.
+pub const STATE_QUEUE: myoflow_runtime::Keep = myoflow_runtime::Keep::All(1024);
+
 /// The stage's schedule unless its arguments set one: every 10 ms besides waking on
 /// its inputs, so that a trial that ended without its last state is still noticed.
 pub const DEFAULT_SCHEDULE: Schedule = Schedule::Periodic {

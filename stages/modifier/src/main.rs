@@ -26,8 +26,11 @@ fn publish(
     header.header.publish_ns = now_ns;
     loan.send()?;
     eprintln!(
-        "modifier: trial {} ended: antagonist peak {:.1} N, mean {:.1} N; {}; {}; corrections for trial {}",
+        "modifier: trial {} ended: {} of {} cycles had a muscle state ({:.2} %); antagonist peak {:.1} N, mean {:.1} N; {}; {}; corrections for trial {}",
         report.trial,
+        report.recorded_cycles,
+        report.cycles,
+        report.coverage() * 100.0,
         report.peak_antagonist_tension_n,
         report.mean_antagonist_tension_n,
         report.antagonist.describe(),
@@ -46,7 +49,7 @@ fn main() -> Result<()> {
         .stage
         .config("modifier", myoflow_modifier::DEFAULT_SCHEDULE)?;
     let mut stage = Stage::new(config).context("starting the stage")?;
-    let states = stage.subscriber::<MuscleState>(Service::MuscleState, Keep::All(64))?;
+    let states = stage.subscriber::<MuscleState>(Service::MuscleState, myoflow_modifier::STATE_QUEUE)?;
     let targets = stage.subscriber::<Targets>(Service::Targets, Keep::All(16))?;
     let events = stage.subscriber::<MotionEvent>(Service::MotionEvent, Keep::All(16))?;
     stage.wake_on(&states)?;
@@ -81,8 +84,14 @@ fn main() -> Result<()> {
                 .unwrap_or(0);
             publish(&robot, &modifier, &out, &r, stage.now_ns(), tick, seq)?;
             reports.push(format!(
-                "{{\"trial\":{},\"antagonist_peak_N\":{},\"antagonist_mean_N\":{},\"agonist_valid\":{}}}",
-                r.trial, r.peak_antagonist_tension_n, r.mean_antagonist_tension_n, r.agonist_valid
+                "{{\"trial\":{},\"cycles\":{},\"recorded_cycles\":{},\"coverage\":{},\"antagonist_peak_N\":{},\"antagonist_mean_N\":{},\"agonist_valid\":{}}}",
+                r.trial,
+                r.cycles,
+                r.recorded_cycles,
+                r.coverage(),
+                r.peak_antagonist_tension_n,
+                r.mean_antagonist_tension_n,
+                r.agonist_valid
             ));
         }
     }

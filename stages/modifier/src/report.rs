@@ -184,6 +184,17 @@ pub struct TrialReport {
     pub agonist_valid: bool,
 }
 
+impl TrialReport {
+    /// Share of the motion's cycles that had a muscle state (1 = every one), the measure of
+    /// whether the recording lost anything Eq. 1 needs.
+    pub fn coverage(&self) -> f64 {
+        if self.cycles == 0 {
+            return 0.0;
+        }
+        self.recorded_cycles as f64 / self.cycles as f64
+    }
+}
+
 impl AgonistOutcome {
     /// One line for the stage's log: how far from the shuttle the cameras saw the racket
     /// face's centre pass, when, and the joint correction that implies, by joint name

@@ -91,11 +91,20 @@ impl Qos {
             // Small control and vision streams (<= 1 kB per sample at <= 1 kHz): deep enough
             // for a recorder to drain 0.25 s of 1 kHz muscle state at once, history 1 so a late
             // subscriber starts from the current value.
+            // The modifier must see every state of a trial (Eq. 1 per cycle) even while its
+            // end-of-trial work or the vision keep it from reading: up to one second at 1 kHz
+            // (modifier::STATE_QUEUE). Publisher memory: 8 * (1024 + 4) + 1 states = 6.6 MB.
+            Service::MuscleState => Qos {
+                max_publishers: 2,
+                max_subscribers: 8,
+                max_buffer: 1024,
+                max_borrowed: 4,
+                history: 1,
+            },
             Service::Targets
             | Service::MuscleRef
             | Service::MotorCommand
             | Service::SensorReading
-            | Service::MuscleState
             | Service::WorldState => Qos {
                 max_publishers: 2,
                 max_subscribers: 8,
