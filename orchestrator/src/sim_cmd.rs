@@ -41,6 +41,10 @@ pub enum SimCommand {
         duration: f64,
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// The robot's identity: the seed of the plant's tendon-path errors, in place of
+        /// the scene's `[plant.errors] seed` (default: the scene's, else the shipped 14).
+        #[arg(long)]
+        identity: Option<u64>,
         #[arg(long)]
         json: bool,
         #[command(flatten)]
@@ -77,11 +81,16 @@ fn load_scene(path: &Path) -> Result<SceneFile> {
     toml::from_str(&text).map_err(|e| input(anyhow!("{}: {}", path.display(), e.message().trim())))
 }
 
-fn tracker(files: &SimFiles, motion: &Path, seed: u64) -> Result<Tracker> {
+/// The tracker on the scene's robot, or on robot `identity` (its tendon-path error seed).
+fn tracker(files: &SimFiles, motion: &Path, seed: u64, identity: Option<u64>) -> Result<Tracker> {
     let robot = load(&files.robot)?;
     let motion = Motion::load(motion, &robot).map_err(input)?;
     let scene = load_scene(&files.scene)?;
-    Tracker::new(robot, motion, &scene.plant, scene.world, seed).map_err(input)
+    let plant = match identity {
+        Some(i) => scene.plant.with_identity(i),
+        None => scene.plant,
+    };
+    Tracker::new(robot, motion, &plant, scene.world, seed).map_err(input)
 }
 
 fn positive_time(name: &str, v: f64) -> Result<f64> {
@@ -98,17 +107,20 @@ pub fn run(cmd: SimCommand) -> Result<()> {
             motion,
             duration,
             seed,
+            identity,
             json,
             files,
         } => {
             let duration = positive_time("duration", duration)?;
-            let mut t = tracker(&files, &motion, seed)?;
+            let mut t = tracker(&files, &motion, seed, identity)?;
+            let identity = t.plant().config().errors.seed;
             t.run_for(duration)?;
             let r = t.report();
             if json {
                 println!(
                     "{}",
                     serde_json::json!({
+                        "identity": identity,
                         "state_hash": r.state_hash,
                         "peak_tension_N": r.peak_tension_n,
                         "antagonist_peak_tension_N": r.antagonist_peak_tension_n,
@@ -125,7 +137,7 @@ pub fn run(cmd: SimCommand) -> Result<()> {
                 );
             } else {
                 println!(
-                    "{} s of {} on the fake arm (seed {seed}):",
+                    "{} s of {} on the fake arm (robot {identity}, seed {seed}):",
                     r.duration_s,
                     motion.display()
                 );
@@ -161,7 +173,7 @@ pub fn run(cmd: SimCommand) -> Result<()> {
         } => {
             let at = positive_time("at", at)?;
             let calib = StereoCalibration::load(&calibration).map_err(input)?;
-            let mut t = tracker(&files, &motion, seed)?;
+            let mut t = tracker(&files, &motion, seed, None)?;
             t.run_for(at)?;
             let scene = GroundTruth::scene(t.plant(), t.world());
             let truth = GroundTruth::of(t.plant(), t.world());

@@ -10,6 +10,11 @@ use serde::Deserialize;
 
 use super::PlantError;
 
+/// The shipped robot's identity: the seed of its tendon-path errors (see
+/// [`PathErrorConfig::default`] for why this one). `--identity` on the experiments and on
+/// `myoflow sim track` picks another robot with the same error distribution.
+pub const SHIPPED_IDENTITY: u64 = 14;
+
 /// Everything the plant can be tuned with.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -81,12 +86,21 @@ impl Default for PathErrorConfig {
         // (0.12 m; `cargo run --release -p myoflow-fakehw --example identity_scan -- 1 40`);
         // fakehw/tests/swing.rs checks what it must show.
         Self {
-            seed: 14,
+            seed: SHIPPED_IDENTITY,
             via_point_min_m: 0.002,
             via_point_max_m: 0.008,
             calibration_pose_error_max_rad: 0.2,
             wire_offset_max_m: 0.008,
         }
+    }
+}
+
+impl PlantConfig {
+    /// The same plant on another robot: `identity` seeds the tendon-path errors (the error
+    /// sizes stay the configured ones), so robots differ only by their draw.
+    pub fn with_identity(mut self, identity: u64) -> Self {
+        self.errors.seed = identity;
+        self
     }
 }
 

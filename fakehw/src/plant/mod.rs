@@ -29,8 +29,8 @@ pub mod sensors;
 mod watchdog;
 
 pub use config::{
-    ElasticConfig, LimitConfig, MotorConfig, PathErrorConfig, PlantConfig, SensorConfig,
-    WatchdogConfig,
+    ElasticConfig, LimitConfig, MotorConfig, PathErrorConfig, PlantConfig, SHIPPED_IDENTITY,
+    SensorConfig, WatchdogConfig,
 };
 pub use errors::{PathErrors, TrueRobot};
 pub use watchdog::Watchdog;

@@ -11,7 +11,8 @@ use super::figures::{FeaturedMuscle, LengthTension, MotionCurves, TrialTensions}
 use super::metrics::{self, TrialData};
 use super::report::{Table, num};
 use super::{
-    AntagonistSummary, FIGURE_STEP, Options, Output, RoleTensions, Trial, antagonist_law, conduct,
+    AntagonistSummary, FIGURE_STEP, Options, Output, RoleTensions, Subject, Trial, antagonist_law,
+    conduct,
 };
 use crate::record::Recording;
 use anyhow::Result;
@@ -77,7 +78,10 @@ pub fn antagonist(opts: &Options) -> Result<AntagonistSummary> {
             &run.robot,
             &run.motion,
             run.antagonist.as_ref(),
-            opts.seed,
+            Subject {
+                seed: opts.seed,
+                identity: opts.identity,
+            },
             &opts.out,
         )
     })
@@ -89,7 +93,7 @@ pub fn analyse_antagonist(
     robot: &Robot,
     motion: &Motion,
     antagonist: Option<&AntagonistParams>,
-    seed: u64,
+    subject: Subject,
     out: &Path,
 ) -> Result<AntagonistSummary> {
     let trials = metrics::trials(rec)?;
@@ -125,10 +129,12 @@ pub fn analyse_antagonist(
     let intro = vec![
         format!(
             "The dynamic hand motion `{}` played {} times on the fake hardware (lockstep, \
-             seed {seed}); after each motion {} lengthens the next motion's references of \
+             robot {}, seed {}); after each motion {} lengthens the next motion's references of \
              the muscles that were loaded antagonists.",
             motion.name,
             trials.len(),
+            subject.identity,
+            subject.seed,
             antagonist_law(antagonist)
         ),
         "Tensions are the motor driver's measured tensions, split by the role the \
@@ -137,7 +143,7 @@ pub fn analyse_antagonist(
          true joint angles and at the planned ones (kinematic model, both)."
             .into(),
     ];
-    output.finish("Experiment 1: antagonist modifier", intro, motions, seed)
+    output.finish("Experiment 1: antagonist modifier", intro, motions, subject)
 }
 
 /// The first motion's most loaded antagonist and the two agonists pulling against it, over

@@ -7,7 +7,8 @@ use super::figures::{SwingPaths, SwingTension, SwingTensions, Trajectories, Tria
 use super::metrics::{self, TrialData};
 use super::report::{Table, num};
 use super::{
-    BadmintonSummary, FIGURE_STEP, Options, Output, RoleTensions, Trial, antagonist_law, conduct,
+    BadmintonSummary, FIGURE_STEP, Options, Output, RoleTensions, Subject, Trial, antagonist_law,
+    conduct,
 };
 use crate::record::Recording;
 use anyhow::Result;
@@ -94,7 +95,10 @@ pub fn badminton(opts: &Options) -> Result<BadmintonSummary> {
             &run.report,
             &run.motion,
             run.antagonist.as_ref(),
-            opts.seed,
+            Subject {
+                seed: opts.seed,
+                identity: opts.identity,
+            },
             &opts.out,
         )
     })
@@ -115,7 +119,7 @@ pub fn analyse_badminton(
     run_report: &Value,
     motion: &Motion,
     antagonist: Option<&AntagonistParams>,
-    seed: u64,
+    subject: Subject,
     out: &Path,
 ) -> Result<BadmintonSummary> {
     let trials = metrics::trials(rec)?;
@@ -162,12 +166,14 @@ pub fn analyse_badminton(
     let intro = vec![
         format!(
             "The forehand swing `{}`, planned on the kinematic model alone, played {} times \
-             on the fake hardware (lockstep, seed {seed}); swing 1 as planned. After each \
+             on the fake hardware (lockstep, robot {}, seed {}); swing 1 as planned. After each \
              swing the modifier computes the next one's corrections: the agonist \
              correction (Eqs. 3-5) from what vision saw of the racket and the shuttle, and \
              from the measured tensions {}.",
             motion.name,
             trials.len(),
+            subject.identity,
+            subject.seed,
             antagonist_law(antagonist)
         ),
         "Hit, miss distance (closest approach of the cork to the face disc) and hit point \
@@ -180,7 +186,7 @@ pub fn analyse_badminton(
         "Experiment 2: agonist and antagonist modifiers (badminton)",
         intro,
         swings,
-        seed,
+        subject,
     )
 }
 

@@ -514,3 +514,68 @@ impl Figure for Trend {
         Ok(())
     }
 }
+
+/// One robot of a sweep.
+#[derive(Debug, Clone, Copy)]
+pub struct SweepPoint {
+    /// Swing 1's miss distance, mm (0 = hit).
+    pub planned_miss_mm: Option<f64>,
+    /// The robot's model error (RMS tendon-length error at the hit pose), mm.
+    pub model_error_mm: Option<f64>,
+    /// The first swing that hit; None = none did.
+    pub first_hit_swing: Option<u32>,
+    pub experiment1_met: bool,
+}
+
+/// A sweep's outcomes: the first swing that hit (swings + 1 = never) against the planned
+/// swing's miss (left) and the model error (right); green where experiment 1 was met, red
+/// where not.
+#[derive(Debug, Clone)]
+pub struct SweepOutcomes {
+    /// Swings per run.
+    pub swings: u32,
+    pub points: Vec<SweepPoint>,
+}
+
+impl Figure for SweepOutcomes {
+    fn size(&self) -> (u32, u32) {
+        (1100, 460)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        let root = page(
+            root,
+            "First swing that hits (top row: none); green = experiment 1 met",
+            20,
+        )?;
+        let panels = root.split_evenly((1, 2));
+        let never = f64::from(self.swings + 1);
+        let y = |p: &SweepPoint| p.first_hit_swing.map_or(never, f64::from);
+        let xs: [(&str, fn(&SweepPoint) -> Option<f64>); 2] = [
+            ("planned swing's miss, mm", |p| p.planned_miss_mm),
+            ("model error (RMS tendon length at the hit pose), mm", |p| {
+                p.model_error_mm
+            }),
+        ];
+        for (area, (desc, x)) in panels.iter().zip(xs) {
+            let range = range_of(self.points.iter().filter_map(x));
+            let mut chart = panel(
+                area,
+                "",
+                (range, desc),
+                (0.5..never + 0.5, "first hit swing"),
+                None,
+            )?;
+            for (met, c) in [(true, colour(1)), (false, colour(0))] {
+                let pts: Vec<(f64, f64)> = self
+                    .points
+                    .iter()
+                    .filter(|p| p.experiment1_met == met)
+                    .filter_map(|p| Some((x(p)?, y(p))))
+                    .collect();
+                dots(&mut chart, &pts, c)?;
+            }
+        }
+        Ok(())
+    }
+}

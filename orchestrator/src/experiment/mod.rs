@@ -23,6 +23,7 @@ mod figures;
 pub mod metrics;
 mod png_backend;
 mod report;
+pub mod sweep;
 #[cfg(test)]
 mod tests;
 
@@ -39,6 +40,7 @@ use clap::{Args, Subcommand};
 use figures::{Figure, Trend, TrialTensions};
 pub use metrics::RoleTensions;
 use metrics::TrialData;
+use myoflow_fakehw::plant::SHIPPED_IDENTITY;
 use myoflow_model::laws::AntagonistParams;
 use myoflow_model::{Motion, Robot};
 use report::{FigureRef, Report, Table, num};
@@ -58,14 +60,25 @@ pub enum ExperimentCommand {
     /// Experiment 2: the forehand swing played iterations + 2 times: as planned on the
     /// model, then with the agonist correction from vision, then with both modifiers.
     Badminton(ExperimentArgs),
+    /// Both experiments on each of a range of robots (identities), side by side: which
+    /// robots the modifiers correct, with success rates, a table and a figure.
+    Sweep(sweep::SweepArgs),
 }
 
 #[derive(Args)]
 pub struct ExperimentArgs {
     /// Seed of the fake hardware's sensor noise and the cameras' pixel noise. The robot's
-    /// model error is not seeded here: it is the shipped robot's fixed identity.
+    /// model error is not seeded here: it is `--identity`.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// The robot: the seed of the fake plant's tendon-path errors (default the shipped
+    /// robot's). Every identity draws from the same error distribution.
+    #[arg(long, default_value_t = SHIPPED_IDENTITY)]
+    pub identity: u64,
+    /// A stage argument on top of the pipeline file's, `STAGE:FLAG=VALUE` (STAGE without
+    /// the `myoflow-` prefix), e.g. `modifier:--antagonist-pose-hold=false`; repeatable.
+    #[arg(long = "stage-arg")]
+    pub stage_args: Vec<String>,
     /// Folder for run.mcap, the figures and report.md (default out/experiment-<name>).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -85,6 +98,12 @@ pub struct ExperimentArgs {
 #[derive(Debug, Clone)]
 pub struct Options {
     pub seed: u64,
+    /// The robot: the fake plant's tendon-path error seed, given to the fake-hardware
+    /// stage as `--identity`.
+    pub identity: u64,
+    /// Stage arguments set on top of the pipeline file's (a flag's value replaced, or the
+    /// flag added): the sweep's switches for the departures from the paper.
+    pub overrides: Vec<StageOverride>,
     /// Output folder (created).
     pub out: PathBuf,
     /// Corrected repetitions, >= 1.
@@ -95,6 +114,24 @@ pub struct Options {
     pub duration_scale: f64,
     /// iceoryx2 namespace instead of the pipeline file's (tests running side by side).
     pub namespace: Option<String>,
+}
+
+/// One argument of one stage set for a run: `flag value` in the arguments of the stage
+/// whose binary is `binary` (its value replaced when the pipeline file gives the flag).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct StageOverride {
+    pub binary: String,
+    pub flag: String,
+    pub value: String,
+}
+
+/// Who and what a run was: what a report's introduction names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Subject {
+    /// Noise seed.
+    pub seed: u64,
+    /// Robot identity (tendon-path error seed).
+    pub identity: u64,
 }
 
 impl RoleTensions {
@@ -147,6 +184,8 @@ pub struct Summary<R> {
     /// One row per trial, under the key [`Trial::KEY`] in the JSON.
     pub trials: Vec<R>,
     pub seed: u64,
+    /// The robot the run played on (its tendon-path error seed).
+    pub identity: u64,
     /// The run's lockstep log hash (null when the run has none).
     pub log_hash: Value,
     /// report.md, the figures (SVG and PNG) and the recording.
@@ -161,9 +200,10 @@ pub type BadmintonSummary = Summary<SwingResult>;
 /// By hand: the rows' key depends on the experiment.
 impl<R: Trial> Serialize for Summary<R> {
     fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        let mut s = serializer.serialize_struct("Summary", 4)?;
+        let mut s = serializer.serialize_struct("Summary", 5)?;
         s.serialize_field(R::KEY, &self.trials)?;
         s.serialize_field("seed", &self.seed)?;
+        s.serialize_field("identity", &self.identity)?;
         s.serialize_field("log_hash", &self.log_hash)?;
         s.serialize_field("files", &self.files)?;
         s.end()
@@ -174,9 +214,16 @@ pub fn run(cmd: ExperimentCommand) -> Result<()> {
     let (args, name) = match &cmd {
         ExperimentCommand::Antagonist(a) => (a, "antagonist"),
         ExperimentCommand::Badminton(a) => (a, "badminton"),
+        ExperimentCommand::Sweep(a) => return sweep::run(a),
     };
     let opts = Options {
         seed: args.seed,
+        identity: args.identity,
+        overrides: args
+            .stage_args
+            .iter()
+            .map(|a| sweep::parse_stage_arg(a).map_err(|e| InputError(anyhow!(e))))
+            .collect::<Result<_, _>>()?,
         out: args
             .out
             .clone()
@@ -188,6 +235,7 @@ pub fn run(cmd: ExperimentCommand) -> Result<()> {
     match cmd {
         ExperimentCommand::Antagonist(_) => print(&antagonist(&opts)?, args.json, &opts.out),
         ExperimentCommand::Badminton(_) => print(&badminton(&opts)?, args.json, &opts.out),
+        ExperimentCommand::Sweep(_) => unreachable!("returned above"),
     }
 }
 
@@ -273,7 +321,7 @@ impl<'a> Output<'a> {
         title: &str,
         intro: Vec<String>,
         trials: Vec<R>,
-        seed: u64,
+        subject: Subject,
     ) -> Result<Summary<R>> {
         let trend = Trend {
             trial_name: R::NAME,
@@ -296,7 +344,8 @@ impl<'a> Output<'a> {
             .insert(0, report.write(self.dir).map_err(|e| anyhow!(e))?);
         Ok(Summary {
             trials,
-            seed,
+            seed: subject.seed,
+            identity: subject.identity,
             log_hash: Value::Null,
             files: self.files,
         })
@@ -322,6 +371,13 @@ fn execute(opts: &Options, pipeline: &Path, trials: u32) -> Result<Run> {
     } else {
         scaled_pipeline(pipeline, opts.duration_scale, &opts.out)?
     };
+    let mut overrides = vec![StageOverride {
+        binary: "myoflow-fake-hardware".into(),
+        flag: "--identity".into(),
+        value: opts.identity.to_string(),
+    }];
+    overrides.extend(opts.overrides.iter().cloned());
+    let pipeline = overridden_pipeline(&pipeline, &overrides, &opts.out)?;
     let spec = Pipeline::load(&pipeline).map_err(|e| InputError(anyhow!(e)))?;
     let robot_path = stage_arg(&spec, "--robot")
         .with_context(|| format!("{}: no stage has a --robot argument", pipeline.display()))?;
@@ -424,6 +480,79 @@ fn stage_arg(pipeline: &Pipeline, flag: &str) -> Option<PathBuf> {
         .find(|s| s.name == "converter")
         .and_then(|s| find(&s.args))
         .or_else(|| pipeline.stages.iter().find_map(|s| find(&s.args)))
+}
+
+/// Writes `out/pipeline-run.toml`: `pipeline` with `overrides` set in its stages'
+/// arguments (a flag the stage already has gets the new value, else flag and value are
+/// appended), so that the run's own pipeline file says what it ran. An override for a
+/// binary no stage runs is an error.
+fn overridden_pipeline(
+    pipeline: &Path,
+    overrides: &[StageOverride],
+    out: &Path,
+) -> Result<PathBuf> {
+    let text = std::fs::read_to_string(pipeline)
+        .with_context(|| format!("reading {}", pipeline.display()))?;
+    let mut doc: toml::Table =
+        toml::from_str(&text).with_context(|| format!("parsing {}", pipeline.display()))?;
+    let stages = doc
+        .get_mut("stage")
+        .and_then(|s| s.as_array_mut())
+        .with_context(|| format!("{}: no [[stage]]", pipeline.display()))?;
+    for o in overrides {
+        let mut found = false;
+        for stage in stages.iter_mut() {
+            let binary = stage.get("binary").and_then(|b| b.as_str()).unwrap_or("");
+            if stages::base_name(binary) != o.binary {
+                continue;
+            }
+            found = true;
+            let args = stage
+                .as_table_mut()
+                .map(|t| t.entry("args").or_insert(toml::Value::Array(Vec::new())))
+                .and_then(|a| a.as_array_mut())
+                .with_context(|| {
+                    format!(
+                        "{}: stage {}: args is not a list",
+                        pipeline.display(),
+                        o.binary
+                    )
+                })?;
+            set_arg(args, &o.flag, &o.value);
+        }
+        if !found {
+            bail!(
+                "{}: no stage runs {} (for its {} {})",
+                pipeline.display(),
+                o.binary,
+                o.flag,
+                o.value
+            );
+        }
+    }
+    let path = out.join("pipeline-run.toml");
+    std::fs::write(&path, toml::to_string(&doc)?)
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(path)
+}
+
+/// Sets `flag value` in a stage's argument list: `--flag value` and `--flag=value` forms
+/// are replaced, otherwise both are appended.
+fn set_arg(args: &mut Vec<toml::Value>, flag: &str, value: &str) {
+    let eq = format!("{flag}=");
+    let at = args
+        .iter()
+        .position(|a| a.as_str().is_some_and(|a| a == flag || a.starts_with(&eq)));
+    match at {
+        Some(i) if args[i].as_str() == Some(flag) && i + 1 < args.len() => {
+            args[i + 1] = toml::Value::String(value.into());
+        }
+        Some(i) => args[i] = toml::Value::String(format!("{flag}={value}")),
+        None => {
+            args.push(toml::Value::String(flag.into()));
+            args.push(toml::Value::String(value.into()));
+        }
+    }
 }
 
 /// Writes `out/motion-scaled.toml` (keyframe and hit times times `scale`) and

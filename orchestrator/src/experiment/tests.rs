@@ -329,6 +329,14 @@ fn assert_figure(path: &Path) {
     }
 }
 
+/// The shipped robot with noise seed `seed`.
+fn subject(seed: u64) -> Subject {
+    Subject {
+        seed,
+        identity: SHIPPED_IDENTITY,
+    }
+}
+
 #[test]
 fn antagonist_analysis_writes_figure_and_report() {
     let (robot, motion) = robot_and_motion("reach");
@@ -336,7 +344,7 @@ fn antagonist_analysis_writes_figure_and_report() {
     // True angles = plan + the synthetic offset of joint 0: the hand error is the offset's.
     let rec = in_memory(synthetic(dof, &|t, q| motion.sample(t, q)));
     let dir = temp_dir("ant");
-    let s = analyse_antagonist(&rec, &robot, &motion, None, 7, &dir).unwrap();
+    let s = analyse_antagonist(&rec, &robot, &motion, None, subject(7), &dir).unwrap();
     assert_eq!(s.trials.len(), 2);
     assert_eq!(s.trials[0].tensions.antagonist_peak_n, 30.0);
     assert_eq!(s.trials[1].tensions.agonist_mean_n, 23.0 / 8.0);
@@ -372,7 +380,7 @@ fn antagonist_analysis_writes_figure_and_report() {
     assert!(md.contains("(muscle_length_tension.svg)"), "{md}");
     assert!(md.contains("| 1 | 30.0 | 19.50 | 5.75 |"), "{md}");
     assert!(md.contains("| 2 | 15.0 | 9.75 | 2.88 |"), "{md}");
-    assert!(md.contains("seed 7"), "{md}");
+    assert!(md.contains("robot 14, seed 7"), "{md}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -396,7 +404,7 @@ fn badminton_analysis_takes_hits_from_the_run_report() {
         &report,
         &short,
         Some(&AntagonistParams::default()),
-        3,
+        subject(3),
         &dir,
     )
     .unwrap();
@@ -467,6 +475,8 @@ fn scaled_pipeline_points_every_stage_at_the_scaled_motion() {
 fn zero_iterations_is_an_input_error() {
     let opts = Options {
         seed: 1,
+        identity: SHIPPED_IDENTITY,
+        overrides: Vec::new(),
         out: temp_dir("zero"),
         iterations: 0,
         duration_scale: 1.0,

@@ -86,7 +86,7 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
             let a: myoflow_fake_hardware::Args = parse(base, args)?;
             let robot = Robot::load(&a.robot)?;
             let motion = Motion::load(&a.motion, &robot)?;
-            let scene = myoflow_fake_hardware::SceneFile::load(&a.scene)?;
+            let scene = a.scene()?;
             let mut hw = FakeHardware::new(robot.clone(), scene, a.seed)?;
             hw.settle_at_start_of(&motion)?;
             Box::new(Hardware {

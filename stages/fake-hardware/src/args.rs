@@ -27,4 +27,21 @@ pub struct Args {
     /// Sensor-noise seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// The robot's identity: the seed of the plant's tendon-path errors, in place of the
+    /// scene's `[plant.errors] seed` (default: the scene's, the shipped robot unless it
+    /// sets one). Kept apart from `--seed` so that noise and body vary independently.
+    #[arg(long)]
+    pub identity: Option<u64>,
+}
+
+impl Args {
+    /// The scene file with `--identity` applied: what the stage binary and the supervisor's
+    /// in-process mode both build the fake hardware from.
+    pub fn scene(&self) -> Result<crate::SceneFile, crate::FakeHardwareError> {
+        let mut scene = crate::SceneFile::load(&self.scene)?;
+        if let Some(identity) = self.identity {
+            scene.plant = scene.plant.with_identity(identity);
+        }
+        Ok(scene)
+    }
 }

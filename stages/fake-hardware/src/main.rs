@@ -5,7 +5,7 @@
 use anyhow::{Context, Result};
 use clap::Parser;
 use myoflow_fake_hardware::Args;
-use myoflow_fake_hardware::{FakeHardware, SceneFile};
+use myoflow_fake_hardware::FakeHardware;
 use myoflow_model::{Motion, Robot};
 use myoflow_runtime::{Keep, Stage, print_summary};
 use myoflow_schema::{Header, MotionEvent, MotorCommand, SensorReading, Service, WorldState};
@@ -14,7 +14,7 @@ fn main() -> Result<()> {
     let args = Args::parse();
     let robot = Robot::load(&args.robot)?;
     let motion = Motion::load(&args.motion, &robot)?;
-    let scene = SceneFile::load(&args.scene)?;
+    let scene = args.scene()?;
     // Builds (and so validates) the plant and the world before `--check` returns.
     let mut hw = FakeHardware::new(robot.clone(), scene, args.seed)?;
     let config = args

@@ -1,0 +1,682 @@
+//! `myoflow experiment sweep`: both experiments on each robot of a range of identities, to
+//! see whether the modifiers correct any robot rather than only the shipped one.
+//!
+//! Every identity is one robot: the fake plant's tendon-path errors drawn with that seed
+//! from the same distribution as the shipped robot's. Each experiment runs as its own
+//! `myoflow experiment <which> --identity N --json` child (lockstep, its own iceoryx2
+//! namespace and folder), as many at once as the machine has cores (`--jobs`); the sweep
+//! reads their JSON, prints a row per identity and the success rates, and writes report.md
+//! with a figure of the outcome against the planned swing's miss and the model error.
+//! The recordings (~30 MB a run) are deleted once read unless `--keep-recordings`.
+
+use super::figures::{SweepOutcomes, SweepPoint};
+use super::report::{Report, Table, num};
+use super::{Output, StageOverride};
+use crate::InputError;
+use anyhow::{Context, Result, anyhow, bail};
+use clap::Args;
+use myoflow_fakehw::plant::{PlantConfig, TrueRobot};
+use myoflow_model::{Motion, Robot};
+use serde::Serialize;
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+/// Experiment 1 is met when the second motion's antagonist peak is at most this fraction
+/// of the first's (the paper: about half).
+pub const PEAK_RATIO_MET: f64 = 0.5;
+/// ... and its hand error at most this fraction above the first's (+10 %).
+pub const HAND_ERROR_RATIO_MET: f64 = 1.1;
+/// Experiment 2's antagonist correction counts when swing 3's antagonist mean is at least
+/// this much below swing 2's (30 %).
+pub const SWING3_MEAN_DROP: f64 = 0.3;
+
+#[derive(Args)]
+pub struct SweepArgs {
+    /// Robots to run: `A-B` (inclusive), or a comma-separated list of identities and ranges.
+    #[arg(long)]
+    pub identities: String,
+    /// Corrected repetitions per experiment (as `experiment --iterations`).
+    #[arg(long, default_value_t = 1)]
+    pub iterations: u32,
+    /// Noise seed for every run.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Experiments run at once (default: the machine's cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// A stage argument for every run, `STAGE:FLAG=VALUE` (STAGE without the `myoflow-`
+    /// prefix), e.g. `modifier:--antagonist-pose-hold=false`: to measure a switch.
+    #[arg(long = "stage-arg")]
+    pub stage_args: Vec<String>,
+    /// Folder for report.md, the figure and each run's folder (default out/experiment-sweep).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Keep each run's run.mcap.
+    #[arg(long)]
+    pub keep_recordings: bool,
+    /// Print the results as one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// One robot's outcome in both experiments. Ratios are motion 2 over motion 1 (experiment
+/// 1); `None` where a run failed or lacked the trial.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct IdentityResult {
+    pub identity: u64,
+    /// Swing 1, planned on the model alone, missed.
+    pub planned_miss: bool,
+    /// Swing 1's miss distance, m (0 on a hit).
+    pub planned_miss_m: Option<f64>,
+    /// A swing among the first three hit.
+    pub hit_by_swing_3: bool,
+    /// The first swing that hit (1-based); null if none did.
+    pub first_hit_swing: Option<u32>,
+    /// Swing 3's antagonist mean over swing 2's, dimensionless.
+    pub swing3_antagonist_mean_ratio: Option<f64>,
+    /// Experiment 2 as in the paper: miss, hit, hit, and swing 3's antagonist mean at least
+    /// 30 % below swing 2's.
+    pub experiment2_met: bool,
+    /// Experiment 1's peak <= x0.5, agonist mean lower, hand error <= +10 %.
+    pub experiment1_met: bool,
+    pub antagonist_peak_ratio: Option<f64>,
+    pub antagonist_mean_ratio: Option<f64>,
+    pub agonist_mean_ratio: Option<f64>,
+    pub hand_error_ratio: Option<f64>,
+    /// RMS over the muscles of the true minus the model's tendon length at the forehand's
+    /// planned hit pose, m: the size of this robot's model error.
+    pub model_error_rms_m: Option<f64>,
+    /// Why a run gave no result, if one did not.
+    pub error: Option<String>,
+}
+
+/// Success rates over the identities.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Rates {
+    pub identities: usize,
+    /// Robots whose planned swing missed.
+    pub planned_misses: usize,
+    /// Of those, the fraction that hit by swing 3, 0..=1.
+    pub hit_by_swing_3: Option<f64>,
+    /// Of those, the fraction that hit by swing 5 (needs `--iterations` >= 3).
+    pub hit_by_swing_5: Option<f64>,
+    /// Of those, the fraction with experiment 2's paper outcome.
+    pub experiment2_met: Option<f64>,
+    /// Of all robots, the fraction meeting experiment 1.
+    pub experiment1_met: Option<f64>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct SweepSummary {
+    pub identities: Vec<IdentityResult>,
+    pub rates: Rates,
+    pub seed: u64,
+    pub iterations: u32,
+    /// The stage arguments every run had on top of the pipeline files'.
+    pub stage_args: Vec<String>,
+    pub files: Vec<PathBuf>,
+}
+
+/// `A-B`, `N` or a comma-separated list of both, in the order given, duplicates dropped.
+pub fn parse_identities(text: &str) -> Result<Vec<u64>, String> {
+    let mut out: Vec<u64> = Vec::new();
+    for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        let num = |s: &str| {
+            s.trim()
+                .parse::<u64>()
+                .map_err(|e| format!("--identities: '{s}' in '{text}': {e}"))
+        };
+        let (a, b) = match part.split_once('-') {
+            Some((a, b)) => (num(a)?, num(b)?),
+            None => (num(part)?, num(part)?),
+        };
+        if a > b {
+            return Err(format!("--identities: range '{part}' runs backwards"));
+        }
+        if b - a >= 10_000 {
+            return Err(format!("--identities: range '{part}' is too long"));
+        }
+        for i in a..=b {
+            if !out.contains(&i) {
+                out.push(i);
+            }
+        }
+    }
+    if out.is_empty() {
+        return Err(format!("--identities: '{text}' names no identity"));
+    }
+    Ok(out)
+}
+
+/// `STAGE:FLAG=VALUE` as an override of stage binary `myoflow-STAGE`.
+pub fn parse_stage_arg(text: &str) -> Result<StageOverride, String> {
+    let bad = || format!("--stage-arg '{text}': expected STAGE:FLAG=VALUE");
+    let (stage, rest) = text.split_once(':').ok_or_else(bad)?;
+    let (flag, value) = rest.split_once('=').ok_or_else(bad)?;
+    if stage.is_empty() || !flag.starts_with("--") {
+        return Err(bad());
+    }
+    Ok(StageOverride {
+        binary: format!("myoflow-{}", stage.trim_start_matches("myoflow-")),
+        flag: flag.into(),
+        value: value.into(),
+    })
+}
+
+const EXPERIMENTS: [&str; 2] = ["badminton", "antagonist"];
+
+pub fn run(args: &SweepArgs) -> Result<()> {
+    let summary = sweep(args)?;
+    if args.json {
+        println!("{}", serde_json::to_value(&summary)?);
+    } else {
+        print!("{}", table(&summary.identities).plain());
+        println!("{}", rates_line(&summary.rates));
+        if let Some(dir) = summary.files.first().and_then(|f| f.parent()) {
+            println!("in {}: report.md, sweep_outcomes.svg/png", dir.display());
+        }
+    }
+    Ok(())
+}
+
+/// Runs the sweep and writes its report; the summary is what `--json` prints.
+pub fn sweep(args: &SweepArgs) -> Result<SweepSummary> {
+    let ids = parse_identities(&args.identities).map_err(|e| InputError(anyhow!(e)))?;
+    if args.iterations == 0 {
+        return Err(InputError(anyhow!("--iterations must be at least 1")).into());
+    }
+    for a in &args.stage_args {
+        parse_stage_arg(a).map_err(|e| InputError(anyhow!(e)))?;
+    }
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out/experiment-sweep"));
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let exe = std::env::current_exe().context("finding the myoflow binary")?;
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    let tasks: Vec<(u64, &str)> = ids
+        .iter()
+        .flat_map(|&i| EXPERIMENTS.iter().map(move |&w| (i, w)))
+        .collect();
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let results: Mutex<BTreeMap<(u64, &str), Result<Value, String>>> = Mutex::new(BTreeMap::new());
+    let started = Instant::now();
+    let tag = std::process::id();
+    std::thread::scope(|s| {
+        for _ in 0..jobs.min(tasks.len()) {
+            s.spawn(|| {
+                loop {
+                    let k = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(&(identity, which)) = tasks.get(k) else {
+                        break;
+                    };
+                    let dir = out.join(format!("identity-{identity}")).join(which);
+                    let t0 = Instant::now();
+                    let r = run_one(&exe, args, identity, which, &dir, tag);
+                    let n = done.fetch_add(1, Ordering::Relaxed) + 1;
+                    eprintln!(
+                        "sweep [{n}/{}] identity {identity} {which}: {} ({:.1} s; {:.0} s in)",
+                        tasks.len(),
+                        match &r {
+                            Ok(v) => brief(which, v),
+                            Err(e) => format!("failed: {e}"),
+                        },
+                        t0.elapsed().as_secs_f64(),
+                        started.elapsed().as_secs_f64()
+                    );
+                    if let Ok(mut m) = results.lock() {
+                        m.insert((identity, which), r);
+                    }
+                }
+            });
+        }
+    });
+    let results = results
+        .into_inner()
+        .map_err(|_| anyhow!("a sweep worker panicked"))?;
+    let robot = Robot::load("config/robots/kengoro-right-arm.toml").ok();
+    let forehand = robot
+        .as_ref()
+        .and_then(|r| Motion::load("config/motions/forehand.toml", r).ok());
+    let rows: Vec<IdentityResult> = ids
+        .iter()
+        .map(|&i| {
+            let get = |w: &str| {
+                results
+                    .get(&(i, w))
+                    .cloned()
+                    .unwrap_or(Err("not run".into()))
+            };
+            let size = robot
+                .as_ref()
+                .zip(forehand.as_ref())
+                .and_then(|(r, m)| model_error_rms_m(r, m, i));
+            result(i, get("badminton"), get("antagonist"), size)
+        })
+        .collect();
+    let rates = rates(&rows);
+    let files = write_report(&out, &rows, &rates, args)?;
+    Ok(SweepSummary {
+        identities: rows,
+        rates,
+        seed: args.seed,
+        iterations: args.iterations,
+        stage_args: args.stage_args.clone(),
+        files,
+    })
+}
+
+/// One experiment on one robot, as a child `myoflow experiment` in its own namespace.
+fn run_one(
+    exe: &Path,
+    args: &SweepArgs,
+    identity: u64,
+    which: &str,
+    dir: &Path,
+    tag: u32,
+) -> Result<Value, String> {
+    let mut cmd = Command::new(exe);
+    cmd.args(["experiment", which, "--json"])
+        .args(["--identity", &identity.to_string()])
+        .args(["--seed", &args.seed.to_string()])
+        .args(["--iterations", &args.iterations.to_string()])
+        .args(["--namespace", &format!("sweep-{tag}-{identity}-{which}")])
+        .arg("--out")
+        .arg(dir);
+    for a in &args.stage_args {
+        cmd.args(["--stage-arg", a]);
+    }
+    let output = cmd
+        .output()
+        .map_err(|e| format!("starting {}: {e}", exe.display()))?;
+    if !args.keep_recordings {
+        let _ = std::fs::remove_file(dir.join("run.mcap"));
+    }
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    if !output.status.success() {
+        let last = stderr.lines().rev().find(|l| !l.trim().is_empty());
+        return Err(format!(
+            "exit {}: {}",
+            output.status,
+            last.unwrap_or("no message")
+        ));
+    }
+    serde_json::from_slice(&output.stdout).map_err(|e| format!("its output is not JSON: {e}"))
+}
+
+/// A run in a few words, for the progress line.
+fn brief(which: &str, v: &Value) -> String {
+    if which == "badminton" {
+        swings(v)
+            .iter()
+            .map(|s| match s {
+                Swing { hit: true, .. } => "hit".to_owned(),
+                Swing { miss_m, .. } => format!("miss {}", num(miss_m.map(|m| m * 1e3), 0)),
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    } else {
+        let m = motions(v);
+        match (m.first(), m.get(1)) {
+            (Some(a), Some(b)) => format!(
+                "antagonist peak x{}, mean x{}",
+                num(ratio(b.peak, a.peak), 2),
+                num(ratio(b.mean, a.mean), 2)
+            ),
+            _ => "no motions".into(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Swing {
+    hit: bool,
+    miss_m: Option<f64>,
+    antagonist_mean_n: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct MotionNumbers {
+    peak: Option<f64>,
+    mean: Option<f64>,
+    agonist: Option<f64>,
+    hand: Option<f64>,
+}
+
+fn swings(v: &Value) -> Vec<Swing> {
+    v["swings"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .map(|s| Swing {
+                    hit: s["hit"].as_bool().unwrap_or(false),
+                    miss_m: s["miss_distance_m"].as_f64(),
+                    antagonist_mean_n: s["antagonist_mean_N"].as_f64(),
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+fn motions(v: &Value) -> Vec<MotionNumbers> {
+    v["motions"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .map(|m| MotionNumbers {
+                    peak: m["antagonist_peak_N"].as_f64(),
+                    mean: m["antagonist_mean_N"].as_f64(),
+                    agonist: m["agonist_mean_N"].as_f64(),
+                    hand: m["hand_rms_error_m"].as_f64(),
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+fn ratio(a: Option<f64>, b: Option<f64>) -> Option<f64> {
+    let (a, b) = (a?, b?);
+    (b > 0.0 && a.is_finite()).then(|| a / b)
+}
+
+/// The row of one identity from its two runs' JSON.
+fn result(
+    identity: u64,
+    badminton: Result<Value, String>,
+    antagonist: Result<Value, String>,
+    model_error_rms_m: Option<f64>,
+) -> IdentityResult {
+    let mut errors = Vec::new();
+    let sw = match &badminton {
+        Ok(v) => swings(v),
+        Err(e) => {
+            errors.push(format!("badminton: {e}"));
+            Vec::new()
+        }
+    };
+    let mo = match &antagonist {
+        Ok(v) => motions(v),
+        Err(e) => {
+            errors.push(format!("antagonist: {e}"));
+            Vec::new()
+        }
+    };
+    let first = sw.first();
+    let first_hit_swing = sw.iter().position(|s| s.hit).map(|k| k as u32 + 1);
+    let swing3_antagonist_mean_ratio = sw
+        .get(2)
+        .zip(sw.get(1))
+        .and_then(|(c, b)| ratio(c.antagonist_mean_n, b.antagonist_mean_n));
+    let experiment2_met = sw.len() >= 3
+        && !sw[0].hit
+        && sw[1].hit
+        && sw[2].hit
+        && swing3_antagonist_mean_ratio.is_some_and(|r| r <= 1.0 - SWING3_MEAN_DROP);
+    let (m1, m2) = (mo.first(), mo.get(1));
+    let r = |f: fn(&MotionNumbers) -> Option<f64>| ratio(m2.and_then(f), m1.and_then(f));
+    let antagonist_peak_ratio = r(|m| m.peak);
+    let antagonist_mean_ratio = r(|m| m.mean);
+    let agonist_mean_ratio = r(|m| m.agonist);
+    let hand_error_ratio = r(|m| m.hand);
+    let experiment1_met = antagonist_peak_ratio.is_some_and(|x| x <= PEAK_RATIO_MET)
+        && agonist_mean_ratio.is_some_and(|x| x < 1.0)
+        && hand_error_ratio.is_some_and(|x| x <= HAND_ERROR_RATIO_MET);
+    IdentityResult {
+        identity,
+        planned_miss: first.is_some_and(|s| !s.hit),
+        planned_miss_m: first
+            .map(|s| if s.hit { Some(0.0) } else { s.miss_m })
+            .flatten(),
+        hit_by_swing_3: first_hit_swing.is_some_and(|k| k <= 3),
+        first_hit_swing,
+        swing3_antagonist_mean_ratio,
+        experiment2_met,
+        experiment1_met,
+        antagonist_peak_ratio,
+        antagonist_mean_ratio,
+        agonist_mean_ratio,
+        hand_error_ratio,
+        model_error_rms_m,
+        error: (!errors.is_empty()).then(|| errors.join("; ")),
+    }
+}
+
+/// The size of robot `identity`'s model error: RMS over the muscles of the true minus the
+/// model's length at the forehand's planned hit pose, m (the shipped scene's error sizes).
+fn model_error_rms_m(robot: &Robot, forehand: &Motion, identity: u64) -> Option<f64> {
+    let config = PlantConfig::default().with_identity(identity);
+    let truth = TrueRobot::from_config(robot, &config.errors).ok()?;
+    let mut q = vec![0.0; robot.dof()];
+    forehand.sample(forehand.hit_time_s?, &mut q);
+    let mut e = vec![0.0; robot.muscle_count()];
+    truth.length_errors(robot, &q, &mut e);
+    let n = e.len().max(1) as f64;
+    Some((e.iter().map(|x| x * x).sum::<f64>() / n).sqrt())
+}
+
+/// The fraction of `rows` for which `yes` holds, None without rows.
+fn fraction<'a>(
+    rows: impl Iterator<Item = &'a IdentityResult>,
+    yes: impl Fn(&IdentityResult) -> bool,
+) -> Option<f64> {
+    let (mut n, mut k) = (0usize, 0usize);
+    for r in rows {
+        n += 1;
+        k += usize::from(yes(r));
+    }
+    (n > 0).then(|| k as f64 / n as f64)
+}
+
+fn rates(rows: &[IdentityResult]) -> Rates {
+    let missed = || rows.iter().filter(|r| r.planned_miss);
+    Rates {
+        identities: rows.len(),
+        planned_misses: missed().count(),
+        hit_by_swing_3: fraction(missed(), |r| r.hit_by_swing_3),
+        hit_by_swing_5: fraction(missed(), |r| r.first_hit_swing.is_some_and(|k| k <= 5)),
+        experiment2_met: fraction(missed(), |r| r.experiment2_met),
+        experiment1_met: fraction(rows.iter(), |r| r.experiment1_met),
+    }
+}
+
+fn pct(x: Option<f64>) -> String {
+    x.map_or_else(|| "-".into(), |x| format!("{:.0} %", x * 100.0))
+}
+
+fn rates_line(r: &Rates) -> String {
+    format!(
+        "{} robots, {} whose planned swing misses: of those {} hit by swing 3, {} by swing 5, \
+         {} show experiment 2's outcome; experiment 1 met on {} of all",
+        r.identities,
+        r.planned_misses,
+        pct(r.hit_by_swing_3),
+        pct(r.hit_by_swing_5),
+        pct(r.experiment2_met),
+        pct(r.experiment1_met)
+    )
+}
+
+fn yes(b: bool) -> String {
+    if b { "yes" } else { "no" }.into()
+}
+
+fn table(rows: &[IdentityResult]) -> Table {
+    Table {
+        header: [
+            "identity",
+            "planned miss mm",
+            "first hit swing",
+            "exp2 met",
+            "swing3/2 ant mean",
+            "ant peak x",
+            "ant mean x",
+            "agonist mean x",
+            "hand error x",
+            "exp1 met",
+            "model error mm",
+        ]
+        .into_iter()
+        .map(String::from)
+        .collect(),
+        rows: rows
+            .iter()
+            .map(|r| {
+                vec![
+                    r.identity.to_string(),
+                    num(r.planned_miss_m.map(|m| m * 1e3), 0),
+                    r.first_hit_swing
+                        .map_or_else(|| "none".into(), |k| k.to_string()),
+                    yes(r.experiment2_met),
+                    num(r.swing3_antagonist_mean_ratio, 2),
+                    num(r.antagonist_peak_ratio, 2),
+                    num(r.antagonist_mean_ratio, 2),
+                    num(r.agonist_mean_ratio, 2),
+                    num(r.hand_error_ratio, 2),
+                    yes(r.experiment1_met),
+                    num(r.model_error_rms_m.map(|m| m * 1e3), 1),
+                ]
+            })
+            .collect(),
+    }
+}
+
+fn write_report(
+    out: &Path,
+    rows: &[IdentityResult],
+    rates: &Rates,
+    args: &SweepArgs,
+) -> Result<Vec<PathBuf>> {
+    let swings = args.iterations + 2;
+    let fig = SweepOutcomes {
+        swings,
+        points: rows
+            .iter()
+            .map(|r| SweepPoint {
+                planned_miss_mm: r.planned_miss_m.map(|m| m * 1e3),
+                model_error_mm: r.model_error_rms_m.map(|m| m * 1e3),
+                first_hit_swing: r.first_hit_swing,
+                experiment1_met: r.experiment1_met,
+            })
+            .collect(),
+    };
+    let mut output = Output::create(out)?;
+    output.figure(
+        &fig,
+        "sweep_outcomes",
+        "Outcome against the planned miss and the model error",
+    )?;
+    let failed: Vec<String> = rows
+        .iter()
+        .filter_map(|r| Some(format!("{}: {}", r.identity, r.error.as_ref()?)))
+        .collect();
+    let mut intro = vec![
+        format!(
+            "Both experiments on {} robots (identities {}: the fake plant's tendon-path \
+             errors drawn with that seed, same distribution as the shipped robot 14), noise \
+             seed {}, {} corrected repetition(s), every run lockstep in its own namespace. \
+             Stage arguments on top of the pipeline files: {}.",
+            rows.len(),
+            args.identities,
+            args.seed,
+            args.iterations,
+            if args.stage_args.is_empty() {
+                "none (the shipped modifiers)".to_owned()
+            } else {
+                args.stage_args.join(" ")
+            }
+        ),
+        format!("Rates: {}.", rates_line(rates)),
+        format!(
+            "Columns: planned miss = swing 1's miss distance (0 = hit); first hit swing; exp2 \
+             met = miss, hit, hit and swing 3's antagonist mean >= {:.0} % below swing 2's; \
+             experiment 1's ratios are motion 2 over motion 1, met = peak <= x{PEAK_RATIO_MET}, \
+             agonist mean lower, hand error <= x{HAND_ERROR_RATIO_MET}; model error = RMS of \
+             the true minus the model's tendon lengths at the planned hit pose.",
+            SWING3_MEAN_DROP * 100.0
+        ),
+    ];
+    if !failed.is_empty() {
+        intro.push(format!("Runs that failed: {}.", failed.join("; ")));
+    }
+    let report = Report {
+        title: "Experiment sweep: the modifiers on many robots".into(),
+        intro,
+        table: table(rows),
+        figures: output.figures,
+    };
+    let md = report.write(out).map_err(|e| anyhow!(e))?;
+    let mut files = vec![md];
+    files.extend(output.files);
+    if rows.iter().all(|r| r.error.is_some()) {
+        bail!(
+            "every run of the sweep failed; the first: {}",
+            failed.first().map_or("-", String::as_str)
+        );
+    }
+    Ok(files)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn identities_parse_ranges_and_lists() {
+        assert_eq!(parse_identities("1-3").unwrap(), vec![1, 2, 3]);
+        assert_eq!(parse_identities("7, 2-3,7").unwrap(), vec![7, 2, 3]);
+        assert!(parse_identities("3-1").is_err());
+        assert!(parse_identities("x").is_err());
+        assert!(parse_identities("").is_err());
+    }
+
+    #[test]
+    fn stage_args_name_stage_flag_and_value() {
+        let o = parse_stage_arg("modifier:--antagonist-pose-hold=false").unwrap();
+        assert_eq!(o.binary, "myoflow-modifier");
+        assert_eq!(o.flag, "--antagonist-pose-hold");
+        assert_eq!(o.value, "false");
+        assert!(parse_stage_arg("modifier--x=1").is_err());
+        assert!(parse_stage_arg("modifier:x=1").is_err());
+    }
+
+    #[test]
+    fn a_row_says_what_the_runs_showed() {
+        let b = serde_json::json!({"swings": [
+            {"hit": false, "miss_distance_m": 0.12, "antagonist_mean_N": 10.0},
+            {"hit": true, "miss_distance_m": null, "antagonist_mean_N": 10.0},
+            {"hit": true, "miss_distance_m": null, "antagonist_mean_N": 6.0},
+        ]});
+        let a = serde_json::json!({"motions": [
+            {"antagonist_peak_N": 40.0, "antagonist_mean_N": 10.0, "agonist_mean_N": 5.0, "hand_rms_error_m": 0.010},
+            {"antagonist_peak_N": 19.0, "antagonist_mean_N": 3.0, "agonist_mean_N": 4.0, "hand_rms_error_m": 0.0105},
+        ]});
+        let r = result(5, Ok(b.clone()), Ok(a.clone()), Some(0.003));
+        assert!(r.planned_miss && r.hit_by_swing_3 && r.experiment1_met && r.experiment2_met);
+        assert_eq!(r.first_hit_swing, Some(2));
+        assert_eq!(r.planned_miss_m, Some(0.12));
+        assert!((r.antagonist_peak_ratio.unwrap() - 0.475).abs() < 1e-12);
+        // Swing 3's mean only 20 % lower: not experiment 2's outcome.
+        let mut b2 = b.clone();
+        b2["swings"][2]["antagonist_mean_N"] = 8.0.into();
+        assert!(!result(5, Ok(b2), Ok(a.clone()), None).experiment2_met);
+        // The peak above half: experiment 1 not met.
+        let mut a2 = a.clone();
+        a2["motions"][1]["antagonist_peak_N"] = 21.0.into();
+        assert!(!result(5, Ok(b.clone()), Ok(a2), None).experiment1_met);
+        let failed = result(6, Err("boom".into()), Ok(a), None);
+        assert!(!failed.planned_miss && failed.error.unwrap().contains("boom"));
+        let rates = rates(&[r]);
+        assert_eq!(rates.planned_misses, 1);
+        assert_eq!(rates.hit_by_swing_3, Some(1.0));
+    }
+}
