@@ -15,7 +15,9 @@
 //!     this cycle + agonist correction`; the motor driver applies [`motor::target_tensions`]
 //!     (Eq. 2), then [`motor::clamp_tensions`].
 //! - **Per vision estimate / at the planned hit time**: [`agonist::position_error`] (Eq. 3)
-//!   and [`agonist::theta_diff`] (Eq. 4) give the joint correction theta_diff.
+//!   and [`agonist::theta_diff`] (Eq. 4) give the joint correction theta_diff; the racket
+//!   at the hit is the model's prediction plus the model error
+//!   [`racket_error::fit_racket_error`] fits to every frame that saw the marker.
 //! - **At the end of a motion**: [`antagonist::AntagonistRecorder::finish`] smooths the
 //!   record into a [`antagonist::CorrectionTrajectory`] (cycle-major, the wire layout).
 //! - **Into the next motion**: [`antagonist::CorrectionTrajectory::accumulate`] adds it to
@@ -31,6 +33,7 @@ pub mod antagonist;
 mod error;
 pub mod motor;
 pub mod pose_hold;
+pub mod racket_error;
 pub mod roles;
 
 pub use agonist::{
@@ -44,6 +47,7 @@ pub use antagonist::{
 pub use error::LawError;
 pub use motor::{clamp_tension, clamp_tensions, target_tension, target_tensions};
 pub use pose_hold::PoseHold;
+pub use racket_error::{RacketErrorFit, RacketErrorParams, fit_racket_error};
 pub use roles::{
     DEFAULT_DEAD_BAND_M_PER_S, Role, classify, classify_trajectory, mask_from_roles,
     roles_from_mask,

@@ -38,6 +38,11 @@ pub struct Args {
     /// turn the joints (default true; false = the paper's Eq. (1) alone).
     #[arg(long)]
     pub antagonist_pose_hold: Option<bool>,
+    /// Where Eq. (3)'s racket comes from: `model-error` (default: the model's racket plus
+    /// its error fitted to every frame that saw the marker) or `bracket` (the two frames
+    /// around the hit, interpolated; none when the marker was not seen there).
+    #[arg(long, value_parser = parse_racket)]
+    pub agonist_racket: Option<crate::params::RacketEstimate>,
     /// First trial whose vision the agonist modifier learns from (default 1).
     #[arg(long, default_value_t = 1)]
     pub agonist_from_trial: u32,
@@ -45,6 +50,15 @@ pub struct Args {
     /// paper's experiment 2 starts it with swing 2).
     #[arg(long, default_value_t = 1)]
     pub antagonist_from_trial: u32,
+}
+
+fn parse_racket(s: &str) -> Result<crate::params::RacketEstimate, String> {
+    use crate::params::RacketEstimate;
+    match s {
+        "model-error" => Ok(RacketEstimate::ModelError),
+        "bracket" => Ok(RacketEstimate::Bracket),
+        _ => Err(format!("'{s}': expected model-error or bracket")),
+    }
 }
 
 /// The arguments name something the robot does not have.
@@ -85,6 +99,9 @@ impl Args {
         }
         if let Some(h) = self.antagonist_pose_hold {
             p.antagonist.pose_hold = h;
+        }
+        if let Some(r) = self.agonist_racket {
+            p.racket_estimate = r;
         }
         p.agonist_from_trial = self.agonist_from_trial;
         p.antagonist_from_trial = self.antagonist_from_trial;

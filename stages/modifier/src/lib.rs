@@ -33,7 +33,7 @@ mod vision;
 pub use args::*;
 pub use error::ModifierError;
 pub use modifier::{Ignored, Modifier};
-pub use params::ModifierParams;
+pub use params::{ModifierParams, RacketEstimate};
 pub use report::{
     AgonistEstimate, AgonistOutcome, AgonistSkip, AntagonistOutcome, AntagonistSkip, FinishCause,
     StartSource, TrialReport,

@@ -2,8 +2,8 @@
 
 use glam::DVec3;
 use myoflow_model::laws::{
-    AntagonistRecorder, CorrectionTrajectory, LawError, PoseHold, Role, moving_average,
-    position_error, roles_from_mask, theta_diff,
+    AntagonistRecorder, CorrectionTrajectory, LawError, PoseHold, Role, fit_racket_error,
+    moving_average, position_error, roles_from_mask, theta_diff,
 };
 use myoflow_model::{Kinematics, Motion, Robot, wire_fit};
 use myoflow_schema::{
@@ -12,12 +12,12 @@ use myoflow_schema::{
 use nalgebra::DMatrix;
 
 use crate::error::ModifierError;
-use crate::params::ModifierParams;
+use crate::params::{ModifierParams, RacketEstimate};
 use crate::report::{
     AgonistEstimate, AgonistOutcome, AgonistSkip, AntagonistOutcome, AntagonistSkip, FinishCause,
     StartSource, TrialReport,
 };
-use crate::vision::VisionLog;
+use crate::vision::{RacketAt, VisionLog};
 
 /// The open trial's record, indexed by cycle.
 #[derive(Debug, Clone)]
@@ -122,10 +122,21 @@ struct HoldWork {
     smooth_m: Vec<f64>,
     /// The recorded cycle each cycle's tensions come from (missing ones take the last).
     source: Vec<usize>,
+    /// The racket's model error per observation, (s from the hit, m), for the fit;
+    /// room for every observation the vision ring holds.
+    racket_errors: Vec<(f64, DVec3)>,
+    /// A pose, rad (joints).
+    q: Vec<f64>,
 }
 
 impl HoldWork {
-    fn new(robot: &Robot, motion: &Motion, cycles: usize, period_ns: u64) -> Self {
+    fn new(
+        robot: &Robot,
+        motion: &Motion,
+        cycles: usize,
+        period_ns: u64,
+        vision_capacity: usize,
+    ) -> Self {
         let (m, n) = (robot.muscle_count(), robot.dof());
         let mut q_plan = vec![0.0; cycles * n];
         for (c, q) in q_plan.chunks_exact_mut(n.max(1)).enumerate() {
@@ -141,7 +152,21 @@ impl HoldWork {
             raw_m: vec![0.0; cycles * m],
             smooth_m: vec![0.0; cycles * m],
             source: vec![0; cycles],
+            racket_errors: Vec::with_capacity(vision_capacity),
+            q: vec![0.0; n],
         }
+    }
+
+    /// The model's racket face centre at cycle `c` of the plan with `theta_rad` added
+    /// (the agonist correction the trial played), m; None past the motion.
+    fn racket_at(&mut self, c: usize, theta_rad: &[f64]) -> Option<DVec3> {
+        let n = self.q.len();
+        let plan = self.q_plan.get(c * n..(c + 1) * n)?;
+        for ((q, &p), &d) in self.q.iter_mut().zip(plan).zip(theta_rad) {
+            *q = p + d;
+        }
+        self.kin.update(&self.robot, &self.q);
+        Some(self.kin.racket_face_center(&self.robot))
     }
 }
 
@@ -176,6 +201,7 @@ impl Modifier {
         }
         params.antagonist.validate()?;
         params.agonist.validate(n)?;
+        params.racket_error.validate()?;
         let cycles = wire_fit::motion_cycles(motion, params.period_ns)?;
         let mut j_hit = DMatrix::zeros(3, n);
         if let Some(h) = motion.hit_time_s {
@@ -198,7 +224,13 @@ impl Modifier {
             agonist_trace: Trace::ZERO,
             last_done: 0,
             ignored: Ignored::default(),
-            hold: HoldWork::new(robot, motion, cycles, params.period_ns),
+            hold: HoldWork::new(
+                robot,
+                motion,
+                cycles,
+                params.period_ns,
+                params.vision_capacity,
+            ),
             params,
             muscles: m,
             joints: n,
@@ -573,7 +605,7 @@ impl Modifier {
         }
     }
 
-    fn estimate_agonist(&self) -> Result<(AgonistEstimate, Trace), AgonistSkip> {
+    fn estimate_agonist(&mut self) -> Result<(AgonistEstimate, Trace), AgonistSkip> {
         let p = &self.params;
         if !p.agonist_enabled {
             return Err(AgonistSkip::Disabled);
@@ -594,12 +626,19 @@ impl Modifier {
                 from_ns,
                 to_ns: hit_ns,
             })?;
-        let racket = self.vision.racket_closest(
-            shuttle_m,
-            hit_ns,
-            p.racket_search_ns,
-            p.max_bracket_gap_ns,
-        )?;
+        let (racket, racket_frames) = match p.racket_estimate {
+            RacketEstimate::Bracket => (
+                self.vision.racket_closest(
+                    shuttle_m,
+                    hit_ns,
+                    p.racket_search_ns,
+                    p.max_bracket_gap_ns,
+                )?,
+                0,
+            ),
+            RacketEstimate::ModelError => self.racket_from_model(shuttle_m, start, hit_ns)?,
+        };
+        let p = &self.params;
         let p_diff_m: DVec3 = position_error(shuttle_m, racket.position_m);
         let mut theta_diff_rad = [0.0; MAX_JOINTS];
         let info = theta_diff(
@@ -615,6 +654,7 @@ impl Modifier {
                 closest_ns: racket.time_ns,
                 racket_m: racket.position_m,
                 racket_bracket_ns: racket.bracket_ns,
+                racket_frames,
                 shuttle_m,
                 shuttle_samples,
                 p_diff_m,
@@ -623,6 +663,84 @@ impl Modifier {
                 limit_scale: info.limit_scale,
             },
             racket.trace,
+        ))
+    }
+
+    /// The racket at its closest approach to the shuttle from the model and the racket's
+    /// model error: each observation captured during the motion is compared with the
+    /// model's racket at the commanded pose of its cycle (the plan plus the agonist
+    /// correction this trial played), the errors are fitted by
+    /// [`fit_racket_error`] around the hit, and the model's racket track plus the fitted
+    /// error is searched cycle by cycle within `racket_search_ns` of the hit. Returns it
+    /// and the number of frames the fit used. Allocates nothing (start-up buffers).
+    fn racket_from_model(
+        &mut self,
+        shuttle_m: DVec3,
+        start_ns: u64,
+        hit_ns: u64,
+    ) -> Result<(RacketAt, usize), AgonistSkip> {
+        let period = self.params.period_ns;
+        let mut theta = [0.0; MAX_JOINTS];
+        if self.theta_valid {
+            theta = self.theta_total;
+        }
+        let theta = &theta[..self.joints];
+        let window_ns = (self.params.racket_error.window_s * 1e9) as u64;
+        let h = &mut self.hold;
+        h.racket_errors.clear();
+        let (mut first, mut last) = (u64::MAX, 0u64);
+        let mut nearest: Option<(u64, Trace)> = None;
+        for (t, seen, trace) in self.vision.rackets() {
+            if t < start_ns || t.abs_diff(hit_ns) > window_ns {
+                continue;
+            }
+            let c = ((t - start_ns) as f64 / period as f64).round() as usize;
+            if h.racket_errors.len() == h.racket_errors.capacity() {
+                break;
+            }
+            let Some(model) = h.racket_at(c, theta) else {
+                continue;
+            };
+            h.racket_errors
+                .push(((t as f64 - hit_ns as f64) / 1e9, seen - model));
+            first = first.min(t);
+            last = last.max(t);
+            if nearest.is_none_or(|(n, _)| t.abs_diff(hit_ns) < n.abs_diff(hit_ns)) {
+                nearest = Some((t, trace));
+            }
+        }
+        let fit = fit_racket_error(h.racket_errors.iter().copied(), &self.params.racket_error)
+            .map_err(AgonistSkip::Law)?;
+        let (Some(fit), Some((_, trace))) = (fit, nearest) else {
+            return Err(AgonistSkip::NoRacketNear { hit_ns, window_ns });
+        };
+        let search = self.params.racket_search_ns;
+        let lo = hit_ns.saturating_sub(search).max(start_ns);
+        let hi = hit_ns.saturating_add(search);
+        let mut best: Option<(f64, u64, DVec3)> = None;
+        let mut t = lo;
+        while t <= hi {
+            let c = ((t - start_ns) / period) as usize;
+            let Some(model) = h.racket_at(c, theta) else {
+                break;
+            };
+            let p = model + fit.at((t as f64 - hit_ns as f64) / 1e9);
+            let d = (shuttle_m - p).length();
+            if best.is_none_or(|b| d < b.0) {
+                best = Some((d, t, p));
+            }
+            t += period;
+        }
+        let (_, time_ns, position_m) =
+            best.ok_or(AgonistSkip::NoRacketNear { hit_ns, window_ns })?;
+        Ok((
+            RacketAt {
+                position_m,
+                time_ns,
+                bracket_ns: [first, last],
+                trace,
+            },
+            fit.frames,
         ))
     }
 }

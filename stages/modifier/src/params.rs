@@ -1,7 +1,22 @@
 //! The modifier's configuration.
 
-use myoflow_model::laws::{AgonistParams, AntagonistParams};
+use myoflow_model::laws::{AgonistParams, AntagonistParams, RacketErrorParams};
 use serde::{Deserialize, Serialize};
+
+/// Where Eq. (3)'s racket position comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum RacketEstimate {
+    /// The model's racket along the commanded swing plus the racket's model error fitted to
+    /// every frame that saw the marker ([`myoflow_model::laws::fit_racket_error`]): works
+    /// when the marker was not seen at the hit itself (it turns away from the cameras or
+    /// leaves their view on some robots). Default.
+    #[default]
+    ModelError,
+    /// The observations themselves, linear between the two frames around the hit (they
+    /// must exist and be at most `max_bracket_gap_ns` apart): the first implementation.
+    Bracket,
+}
 
 /// Modifier settings. `serde(default)`: fields left out take [`ModifierParams::default`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -45,6 +60,10 @@ pub struct ModifierParams {
     /// The racket's closest approach to the shuttle is searched within this much of the
     /// planned hit time, ns. Default 150 ms: a swing early or late by a few frames.
     pub racket_search_ns: u64,
+    /// How the racket at the hit is found.
+    pub racket_estimate: RacketEstimate,
+    /// The model-error fit of [`RacketEstimate::ModelError`].
+    pub racket_error: RacketErrorParams,
     /// Fraction of the motion's cycles that must have a muscle state for the antagonist
     /// corrections to be updated, 0..=1. Default 0.9: a few dropped samples are filled from
     /// their neighbour, a trial the driver mostly missed is not learned from.
@@ -74,6 +93,8 @@ impl Default for ModifierParams {
             shuttle_window_ns: 500_000_000,
             shuttle_moved_m: 0.03,
             racket_search_ns: 150_000_000,
+            racket_estimate: RacketEstimate::default(),
+            racket_error: RacketErrorParams::default(),
             min_recorded_fraction: 0.9,
             end_timeout_ns: 100_000_000,
             vision_capacity: 1024,

@@ -114,6 +114,11 @@ pub enum AgonistSkip {
         after_ns: u64,
         max_gap_ns: u64,
     },
+    #[error(
+        "no valid racket observation within {window_ns} ns of the hit time {hit_ns} ns during \
+         the motion, so the racket's model error is unknown"
+    )]
+    NoRacketNear { hit_ns: u64, window_ns: u64 },
     #[error("no valid shuttle observation captured in [{from_ns}, {to_ns}] ns")]
     NoShuttle { from_ns: u64, to_ns: u64 },
     #[error("{0}")]
@@ -130,8 +135,11 @@ pub struct AgonistEstimate {
     /// Racket face centre at its closest approach to the shuttle, interpolated, m (robot
     /// base frame).
     pub racket_m: DVec3,
-    /// Capture times of the two racket observations interpolated between, ns.
+    /// Capture times of the racket observations the estimate rests on, ns: the two
+    /// interpolated between, or the first and last the model-error fit used.
     pub racket_bracket_ns: [u64; 2],
+    /// Racket observations the model-error fit used (0: interpolated between two frames).
+    pub racket_frames: usize,
     /// Mean shuttle position, m.
     pub shuttle_m: DVec3,
     /// Shuttle observations averaged.
@@ -220,6 +228,12 @@ impl AgonistOutcome {
         if e.limit_scale < 1.0 {
             line.push_str(&format!(" (scaled by {:.2} to the limit)", e.limit_scale));
         }
+        if e.racket_frames > 0 {
+            line.push_str(&format!(
+                "; racket = model + its error fitted to {} frames",
+                e.racket_frames
+            ));
+        }
         line
     }
 }
@@ -237,6 +251,7 @@ mod tests {
             closest_ns: 991_500_000,
             racket_m: DVec3::ZERO,
             racket_bracket_ns: [0, 0],
+            racket_frames: 0,
             shuttle_m: DVec3::ZERO,
             shuttle_samples: 3,
             p_diff_m: DVec3::new(0.03, -0.04, 0.0),

@@ -77,6 +77,14 @@ impl VisionLog {
         &self.buf[..self.len]
     }
 
+    /// Every valid racket observation kept, as (capture time ns, position m, trace), in
+    /// ring order (not sorted).
+    pub fn rackets(&self) -> impl Iterator<Item = (u64, DVec3, Trace)> + '_ {
+        self.samples()
+            .iter()
+            .filter_map(|s| Some((s.capture_ns, s.racket?, s.trace)))
+    }
+
     /// The racket where it passed closest to `shuttle_m`, within `search_ns` of the planned
     /// hit `hit_ns`: the racket track is linear in time between consecutive valid
     /// observations (at swing speed a frame is ~10 cm of travel, so the nearest frame is
