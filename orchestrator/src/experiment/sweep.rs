@@ -46,6 +46,10 @@ pub struct SweepArgs {
     /// Noise seed for every run.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Which experiments to run (comma-separated; default both): a switch that acts on one
+    /// experiment only is measured without running the other.
+    #[arg(long, value_delimiter = ',', default_values_t = [String::from("badminton"), String::from("antagonist")])]
+    pub experiments: Vec<String>,
     /// Experiments run at once (default: the machine's cores).
     #[arg(long)]
     pub jobs: Option<usize>,
@@ -203,9 +207,22 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary> {
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
+    for e in &args.experiments {
+        if !EXPERIMENTS.contains(&e.as_str()) {
+            return Err(InputError(anyhow!(
+                "--experiments: '{e}' is not one of {}",
+                EXPERIMENTS.join(", ")
+            ))
+            .into());
+        }
+    }
+    let chosen: Vec<&str> = EXPERIMENTS
+        .into_iter()
+        .filter(|e| args.experiments.iter().any(|a| a == e))
+        .collect();
     let tasks: Vec<(u64, &str)> = ids
         .iter()
-        .flat_map(|&i| EXPERIMENTS.iter().map(move |&w| (i, w)))
+        .flat_map(|&i| chosen.iter().map(move |&w| (i, w)))
         .collect();
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
@@ -264,7 +281,7 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary> {
             result(i, get("badminton"), get("antagonist"), size)
         })
         .collect();
-    let rates = rates(&rows);
+    let rates = rates(&rows, &chosen);
     let files = write_report(&out, &rows, &rates, args)?;
     Ok(SweepSummary {
         identities: rows,
@@ -302,6 +319,8 @@ fn run_one(
     if !args.keep_recordings {
         let _ = std::fs::remove_file(dir.join("run.mcap"));
     }
+    // The stages' log (the modifier's per-trial lines) beside the run's report.
+    let _ = std::fs::write(dir.join("stderr.log"), &output.stderr);
     let stderr = String::from_utf8_lossy(&output.stderr);
     if !output.status.success() {
         let last = stderr.lines().rev().find(|l| !l.trim().is_empty());
@@ -477,15 +496,18 @@ fn fraction<'a>(
     (n > 0).then(|| k as f64 / n as f64)
 }
 
-fn rates(rows: &[IdentityResult]) -> Rates {
+/// The rates of the experiments in `ran` (the others' are null).
+fn rates(rows: &[IdentityResult], ran: &[&str]) -> Rates {
     let missed = || rows.iter().filter(|r| r.planned_miss);
+    let (b, a) = (ran.contains(&"badminton"), ran.contains(&"antagonist"));
     Rates {
         identities: rows.len(),
         planned_misses: missed().count(),
-        hit_by_swing_3: fraction(missed(), |r| r.hit_by_swing_3),
-        hit_by_swing_5: fraction(missed(), |r| r.first_hit_swing.is_some_and(|k| k <= 5)),
-        experiment2_met: fraction(missed(), |r| r.experiment2_met),
-        experiment1_met: fraction(rows.iter(), |r| r.experiment1_met),
+        hit_by_swing_3: fraction(missed(), |r| r.hit_by_swing_3).filter(|_| b),
+        hit_by_swing_5: fraction(missed(), |r| r.first_hit_swing.is_some_and(|k| k <= 5))
+            .filter(|_| b),
+        experiment2_met: fraction(missed(), |r| r.experiment2_met).filter(|_| b),
+        experiment1_met: fraction(rows.iter(), |r| r.experiment1_met).filter(|_| a),
     }
 }
 
@@ -675,7 +697,7 @@ mod tests {
         assert!(!result(5, Ok(b.clone()), Ok(a2), None).experiment1_met);
         let failed = result(6, Err("boom".into()), Ok(a), None);
         assert!(!failed.planned_miss && failed.error.unwrap().contains("boom"));
-        let rates = rates(&[r]);
+        let rates = rates(&[r], &EXPERIMENTS);
         assert_eq!(rates.planned_misses, 1);
         assert_eq!(rates.hit_by_swing_3, Some(1.0));
     }

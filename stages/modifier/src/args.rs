@@ -38,6 +38,10 @@ pub struct Args {
     /// turn the joints (default true; false = the paper's Eq. (1) alone).
     #[arg(long)]
     pub antagonist_pose_hold: Option<bool>,
+    /// Hold each antagonist phase's corrections W/2 cycles past its ends before the moving
+    /// average (default true; false = the moving average over the raw Eq. (1) record).
+    #[arg(long)]
+    pub antagonist_hold_edges: Option<bool>,
     /// Where Eq. (3)'s racket comes from: `model-error` (default: the model's racket plus
     /// its error fitted to every frame that saw the marker) or `bracket` (the two frames
     /// around the hit, interpolated; none when the marker was not seen there).
@@ -99,6 +103,9 @@ impl Args {
         }
         if let Some(h) = self.antagonist_pose_hold {
             p.antagonist.pose_hold = h;
+        }
+        if let Some(h) = self.antagonist_hold_edges {
+            p.antagonist.hold_edges = h;
         }
         if let Some(r) = self.agonist_racket {
             p.racket_estimate = r;
