@@ -50,6 +50,10 @@ pub struct Args {
     /// First trial whose vision the agonist modifier learns from (default 1).
     #[arg(long, default_value_t = 1)]
     pub agonist_from_trial: u32,
+    /// Last trial whose vision the agonist modifier learns from (default: every trial;
+    /// the paper's experiment 2 learns from swing 1 only: 1).
+    #[arg(long)]
+    pub agonist_until_trial: Option<u32>,
     /// First trial whose tensions the antagonist modifier learns from (default 1; the
     /// paper's experiment 2 starts it with swing 2).
     #[arg(long, default_value_t = 1)]
@@ -111,6 +115,9 @@ impl Args {
             p.racket_estimate = r;
         }
         p.agonist_from_trial = self.agonist_from_trial;
+        if let Some(t) = self.agonist_until_trial {
+            p.agonist_until_trial = t;
+        }
         p.antagonist_from_trial = self.antagonist_from_trial;
         Ok(p)
     }

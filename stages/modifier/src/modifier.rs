@@ -615,6 +615,11 @@ impl Modifier {
                 from: p.agonist_from_trial,
             });
         }
+        if self.rec.trial > p.agonist_until_trial {
+            return Err(AgonistSkip::AfterLastTrial {
+                until: p.agonist_until_trial,
+            });
+        }
         let offset = self.hit_offset_ns.ok_or(AgonistSkip::NoHitTime)?;
         let start = self.rec.start_ns.ok_or(AgonistSkip::NoStartTime)?;
         let hit_ns = start.saturating_add(offset);

@@ -36,6 +36,10 @@ pub struct ModifierParams {
     pub antagonist_from_trial: u32,
     /// First trial whose vision Eqs. (3)-(4) learn from, >= 1. Default 1.
     pub agonist_from_trial: u32,
+    /// Last trial whose vision Eqs. (3)-(4) learn from (the correction is kept after it).
+    /// Default `u32::MAX`: every swing refines it. The paper corrects once, from swing 1
+    /// (1).
+    pub agonist_until_trial: u32,
     /// Compute agonist corrections. Default true.
     pub agonist_enabled: bool,
     /// Add each trial's antagonist corrections to the earlier ones (true, default: trial
@@ -86,6 +90,7 @@ impl Default for ModifierParams {
             antagonist_enabled: true,
             antagonist_from_trial: 1,
             agonist_from_trial: 1,
+            agonist_until_trial: u32::MAX,
             agonist_enabled: true,
             accumulate_antagonist: true,
             accumulate_agonist: true,

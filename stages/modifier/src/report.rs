@@ -97,6 +97,8 @@ pub enum AgonistSkip {
     Disabled,
     #[error("the agonist modifier learns from trial {from} on")]
     BeforeFirstTrial { from: u32 },
+    #[error("the agonist modifier learns until trial {until}; its correction is kept")]
+    AfterLastTrial { until: u32 },
     #[error("the motion has no planned hit time (hit_time_s)")]
     NoHitTime,
     #[error("the motion's start time is unknown (no STARTED event, no muscle state)")]
