@@ -515,6 +515,9 @@ impl Figure for Trend {
     }
 }
 
+/// What a sweep panel puts on its x axis.
+type PointX = fn(&SweepPoint) -> Option<f64>;
+
 /// One robot of a sweep.
 #[derive(Debug, Clone, Copy)]
 pub struct SweepPoint {
@@ -551,7 +554,7 @@ impl Figure for SweepOutcomes {
         let panels = root.split_evenly((1, 2));
         let never = f64::from(self.swings + 1);
         let y = |p: &SweepPoint| p.first_hit_swing.map_or(never, f64::from);
-        let xs: [(&str, fn(&SweepPoint) -> Option<f64>); 2] = [
+        let xs: [(&str, PointX); 2] = [
             ("planned swing's miss, mm", |p| p.planned_miss_mm),
             ("model error (RMS tendon length at the hit pose), mm", |p| {
                 p.model_error_mm

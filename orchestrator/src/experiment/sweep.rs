@@ -172,7 +172,27 @@ pub fn parse_stage_arg(text: &str) -> Result<StageOverride, String> {
     })
 }
 
+/// A child run's JSON, or why there is none.
+type RunResult = Result<Value, String>;
+
 const EXPERIMENTS: [&str; 2] = ["badminton", "antagonist"];
+
+/// What the shipped pipelines do that the paper does not, each with the stage argument that
+/// turns it off (`--stage-arg modifier:FLAG=VALUE` on a sweep); the README gives what a
+/// sweep measured with each off.
+const DEPARTURES: &str = "Departures from the paper, each with its switch (the README has the \
+     effect a sweep measured with it off): (1) the pose hold, the loaded agonists lengthened \
+     with Eq. 1's antagonists so the model's joint torques stay (`--antagonist-pose-hold \
+     false`: Eq. 1 alone); (2) the held edges, each antagonist phase's corrections held W/2 \
+     cycles past its ends before the moving average (`--antagonist-hold-edges false`); (3) \
+     the agonist joint set shoulder flexion plus elbow (`--agonist-joints elbow_flexion`: the \
+     paper's elbow-only J#); (4) the agonist modifier learning after swing 1, every swing \
+     refining the correction (`--agonist-until-trial 1`: the paper's single correction); (5) \
+     the racket at the hit taken as the model's racket plus its model error fitted to every \
+     frame that saw the marker (`--agonist-racket bracket`: the two frames around the hit); \
+     (6) the joint state theta_hat of Eq. 5 estimated by Gauss-Newton on the model from the \
+     measured muscle lengths (the converter; no switch). Experiment 2's antagonist modifier \
+     learns from swing 2 on as in the paper (`--antagonist-from-trial 2` in its pipeline).";
 
 pub fn run(args: &SweepArgs) -> Result<()> {
     let summary = sweep(args)?;
@@ -226,7 +246,7 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary> {
         .collect();
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
-    let results: Mutex<BTreeMap<(u64, &str), Result<Value, String>>> = Mutex::new(BTreeMap::new());
+    let results: Mutex<BTreeMap<(u64, &str), RunResult>> = Mutex::new(BTreeMap::new());
     let started = Instant::now();
     let tag = std::process::id();
     std::thread::scope(|s| {
@@ -453,9 +473,7 @@ fn result(
     IdentityResult {
         identity,
         planned_miss: first.is_some_and(|s| !s.hit),
-        planned_miss_m: first
-            .map(|s| if s.hit { Some(0.0) } else { s.miss_m })
-            .flatten(),
+        planned_miss_m: first.and_then(|s| if s.hit { Some(0.0) } else { s.miss_m }),
         hit_by_swing_3: first_hit_swing.is_some_and(|k| k <= 3),
         first_hit_swing,
         swing3_antagonist_mean_ratio,
@@ -627,6 +645,7 @@ fn write_report(
             SWING3_MEAN_DROP * 100.0
         ),
     ];
+    intro.push(DEPARTURES.into());
     if !failed.is_empty() {
         intro.push(format!("Runs that failed: {}.", failed.join("; ")));
     }

@@ -141,11 +141,11 @@ pub struct AgonistEstimate {
     /// interpolated between, or the first and last the model-error fit used.
     pub racket_bracket_ns: [u64; 2],
     /// Racket observations the model-error fit used (0: interpolated between two frames).
-    pub racket_frames: usize,
+    pub racket_frames: u32,
     /// Mean shuttle position, m.
     pub shuttle_m: DVec3,
     /// Shuttle observations averaged.
-    pub shuttle_samples: usize,
+    pub shuttle_samples: u32,
     /// Eq. (3), m.
     pub p_diff_m: DVec3,
     /// Eq. (4) from this trial alone, rad per joint (entries past the robot's joints 0).
