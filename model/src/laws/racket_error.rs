@@ -154,9 +154,17 @@ mod tests {
         let e = |t: f64| DVec3::new(0.01 + 0.1 * t, 0.0, -0.2 * t);
         let frames = [-0.066, -0.033, 0.0, 0.033, 0.066].map(|t| (t, e(t)));
         let f = fit_racket_error(frames, &p()).unwrap().unwrap();
-        // The ridge shrinks the slope a little; the value at the hit is the line's.
-        assert!((f.at(0.0) - e(0.0)).length() < 1e-3, "{f:?}");
-        assert!(f.slope_m_per_s.x > 0.05 && f.slope_m_per_s.z < -0.1);
+        // Frames symmetric about the hit: the value at the hit is the line's, and the ridge
+        // shrinks the slope by s2 / (s2 + s0 span^2), the weighted spread over itself plus
+        // the span the slope is trusted at.
+        assert!((f.at(0.0) - e(0.0)).length() < 1e-12, "{f:?}");
+        let w = |t: f64| (-0.5 * (t / 0.1f64).powi(2)).exp();
+        let ts = [-0.066, -0.033, 0.0, 0.033, 0.066];
+        let s0: f64 = ts.iter().map(|&t| w(t)).sum();
+        let s2: f64 = ts.iter().map(|&t| w(t) * t * t).sum();
+        let shrink = s2 / (s2 + s0 * 0.05 * 0.05);
+        assert!((f.slope_m_per_s.x - 0.1 * shrink).abs() < 1e-12, "{f:?}");
+        assert!((f.slope_m_per_s.z + 0.2 * shrink).abs() < 1e-12, "{f:?}");
     }
 
     #[test]

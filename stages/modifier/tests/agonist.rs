@@ -10,7 +10,7 @@ use glam::DVec3;
 use myoflow_model::laws::{AgonistParams, theta_diff};
 use myoflow_model::{Kinematics, Motion, Robot};
 use myoflow_modifier::{
-    AgonistOutcome, AgonistSkip, Modifier, ModifierParams, StartSource, TrialReport,
+    AgonistOutcome, AgonistSkip, Modifier, ModifierParams, RacketEstimate, StartSource, TrialReport,
 };
 use myoflow_schema::{CorrectionsHeader, MotionEventKind as K, Targets};
 use nalgebra::DMatrix;
@@ -19,9 +19,12 @@ const START: u64 = 5_000 * MS;
 /// forehand.toml: hit_time_s = 1.25.
 const HIT: u64 = START + 1_250 * MS;
 
+/// The two-frame interpolation these tests are about (the default, the model's racket
+/// plus its fitted error, is tests/racket_model.rs').
 fn params() -> ModifierParams {
     ModifierParams {
         antagonist_enabled: false,
+        racket_estimate: RacketEstimate::Bracket,
         ..ModifierParams::default()
     }
 }
