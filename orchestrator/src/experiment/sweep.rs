@@ -288,11 +288,11 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary> {
     let rows: Vec<IdentityResult> = ids
         .iter()
         .map(|&i| {
-            let get = |w: &str| {
-                results
-                    .get(&(i, w))
-                    .cloned()
-                    .unwrap_or(Err("not run".into()))
+            // An experiment the sweep did not run is an empty result, not a failure.
+            let get = |w: &str| match results.get(&(i, w)) {
+                Some(r) => r.clone(),
+                None if !chosen.contains(&w) => Ok(Value::Null),
+                None => Err(format!("{w} not run")),
             };
             let size = robot
                 .as_ref()
