@@ -94,7 +94,10 @@ fn antagonist_experiment_reports_every_motion_and_writes_its_figure() {
         assert!(e > 1e-4 && e < 1.0, "{m}");
     }
     assert_eq!(json["seed"], 2);
-    assert_eq!(json["identity"], 14, "the shipped robot unless --identity says otherwise");
+    assert_eq!(
+        json["identity"], 14,
+        "the shipped robot unless --identity says otherwise"
+    );
     assert!(json["log_hash"].is_string(), "{json}");
     assert_files(
         &out,
