@@ -301,7 +301,11 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary> {
             result(i, get("badminton"), get("antagonist"), size)
         })
         .collect();
-    let rates = rates(&rows, &chosen);
+    let mut rates = rates(&rows, &chosen);
+    if args.iterations + 2 < 5 {
+        // Fewer than five swings: "by swing 5" would only repeat "by swing 3".
+        rates.hit_by_swing_5 = None;
+    }
     let files = write_report(&out, &rows, &rates, args)?;
     Ok(SweepSummary {
         identities: rows,
