@@ -46,13 +46,35 @@ pub struct Args {
     /// turn the joints (default true; false = the paper's Eq. (1) alone).
     #[arg(long)]
     pub antagonist_pose_hold: Option<bool>,
+    /// Hold each antagonist phase's corrections W/2 cycles past its ends before the moving
+    /// average (default true; false = the moving average over the raw Eq. (1) record).
+    #[arg(long)]
+    pub antagonist_hold_edges: Option<bool>,
+    /// Where Eq. (3)'s racket comes from: `model-error` (default: the model's racket plus
+    /// its error fitted to every frame that saw the marker) or `bracket` (the two frames
+    /// around the hit, interpolated; none when the marker was not seen there).
+    #[arg(long, value_parser = parse_racket)]
+    pub agonist_racket: Option<crate::params::RacketEstimate>,
     /// First trial whose vision the agonist modifier learns from (default 1).
     #[arg(long, default_value_t = 1)]
     pub agonist_from_trial: u32,
+    /// Last trial whose vision the agonist modifier learns from (default: every trial;
+    /// the paper's experiment 2 learns from swing 1 only: 1).
+    #[arg(long)]
+    pub agonist_until_trial: Option<u32>,
     /// First trial whose tensions the antagonist modifier learns from (default 1; the
     /// paper's experiment 2 starts it with swing 2).
     #[arg(long, default_value_t = 1)]
     pub antagonist_from_trial: u32,
+}
+
+fn parse_racket(s: &str) -> Result<crate::params::RacketEstimate, String> {
+    use crate::params::RacketEstimate;
+    match s {
+        "model-error" => Ok(RacketEstimate::ModelError),
+        "bracket" => Ok(RacketEstimate::Bracket),
+        _ => Err(format!("'{s}': expected model-error or bracket")),
+    }
 }
 
 /// The arguments name something the robot does not have.
@@ -94,7 +116,16 @@ impl Args {
         if let Some(h) = self.antagonist_pose_hold {
             p.antagonist.pose_hold = h;
         }
+        if let Some(h) = self.antagonist_hold_edges {
+            p.antagonist.hold_edges = h;
+        }
+        if let Some(r) = self.agonist_racket {
+            p.racket_estimate = r;
+        }
         p.agonist_from_trial = self.agonist_from_trial;
+        if let Some(t) = self.agonist_until_trial {
+            p.agonist_until_trial = t;
+        }
         p.antagonist_from_trial = self.antagonist_from_trial;
         Ok(p)
     }
