@@ -48,8 +48,10 @@ restart = "never"
 stop_order = 9
 "#
     );
-    let file =
-        std::env::temp_dir().join(format!("myoflow-safe-stop-{}-{tag}.toml", std::process::id()));
+    let file = std::env::temp_dir().join(format!(
+        "myoflow-safe-stop-{}-{tag}.toml",
+        std::process::id()
+    ));
     std::fs::write(&file, text).unwrap();
     file
 }
@@ -92,7 +94,10 @@ fn assert_safe_stop(tag: &str, report: &Value, stderr: &str, cause: &str) {
     let want = offset_command();
     let m = want.count as usize;
     let sum: f64 = want.target_tension_n[..m].iter().sum();
-    let max = want.target_tension_n[..m].iter().copied().fold(0.0, f64::max);
+    let max = want.target_tension_n[..m]
+        .iter()
+        .copied()
+        .fold(0.0, f64::max);
     let last = &stage(report, "fake-hardware")["extra"]["last_command"];
     assert_eq!(
         last["safe_state"].as_u64(),
@@ -100,13 +105,27 @@ fn assert_safe_stop(tag: &str, report: &Value, stderr: &str, cause: &str) {
         "{tag}: the boards' last command is not the safe stop: {last}\n{stderr}"
     );
     let near = |v: &Value, x: f64| v.as_f64().is_some_and(|v| (v - x).abs() < 1e-9);
-    assert!(near(&last["tension_sum_n"], sum), "{tag}: {last}, offsets sum {sum}");
-    assert!(near(&last["max_tension_n"], max), "{tag}: {last}, offsets max {max}");
+    assert!(
+        near(&last["tension_sum_n"], sum),
+        "{tag}: {last}, offsets sum {sum}"
+    );
+    assert!(
+        near(&last["max_tension_n"], max),
+        "{tag}: {last}, offsets max {max}"
+    );
     let driver = &stage(report, "motor-driver")["extra"]["safe_stop"];
     assert_eq!(driver["cause"], cause, "{tag}: {driver}\n{stderr}");
     assert_eq!(driver["sent"], true, "{tag}: {driver}");
+    // The boards confirm it in their readings, unless the readings are what broke.
+    assert_eq!(
+        driver["acknowledged"],
+        !tag.contains("backend"),
+        "{tag}: {driver}"
+    );
     assert!(
-        report["failure"].as_str().is_some_and(|f| f.contains("motor-driver")),
+        report["failure"]
+            .as_str()
+            .is_some_and(|f| f.contains("motor-driver")),
         "{tag}: the run does not fail on the driver's exit: {}",
         report["failure"]
     );

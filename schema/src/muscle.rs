@@ -49,6 +49,9 @@ pub struct SensorReading {
     pub count: u32,
     /// Non-zero when the board-level watchdog has relaxed the motors.
     pub board_watchdog: u32,
+    /// `header.seq` of the last motor command the boards took (0: none yet): how the driver
+    /// knows its safe stop arrived before it exits.
+    pub command_seq: u64,
     /// Measured muscle (wire) length L from the motor encoder, m.
     pub length_m: [f64; MAX_MUSCLES],
     /// Measured muscle tension T from the tension sensor, N.
@@ -123,6 +126,7 @@ impl SensorReading {
             header: Header::ZERO,
             count: 0,
             board_watchdog: 0,
+            command_seq: 0,
             length_m: [0.0; MAX_MUSCLES],
             tension_n: [0.0; MAX_MUSCLES],
         }

@@ -114,6 +114,8 @@ pub struct Hop {
     pub producer: String,
     pub consumer: String,
     pub latency: Percentiles,
+    /// Samples of the service the consumer's queue dropped (publisher seq gaps), count.
+    pub dropped: u64,
 }
 
 impl Hop {
@@ -349,6 +351,7 @@ pub fn analyse(report: &Value) -> Result<Analysis, Error> {
                     producer: producer_of(service).to_owned(),
                     consumer: name.to_owned(),
                     latency,
+                    dropped: rt["dropped"][service.as_str()].as_u64().unwrap_or(0),
                 });
             }
         }

@@ -63,20 +63,21 @@ impl PipelineReport {
         );
         let _ = writeln!(
             t,
-            "{:<46} {:>9} {:>9} {:>9} {:>9} {:>8}",
-            "hop", "p50", "p99", "p99.9", "max", "samples"
+            "{:<46} {:>9} {:>9} {:>9} {:>9} {:>8} {:>8}",
+            "hop", "p50", "p99", "p99.9", "max", "samples", "dropped"
         );
         for h in &a.hops {
             let l = &h.latency;
             let _ = writeln!(
                 t,
-                "{:<46} {:>9} {:>9} {:>9} {:>9} {:>8}",
+                "{:<46} {:>9} {:>9} {:>9} {:>9} {:>8} {:>8}",
                 h.label(),
                 us(l.p50_ns),
                 us(l.p99_ns),
                 us(l.p999_ns),
                 us(l.max_ns),
-                l.count
+                l.count,
+                h.dropped
             );
         }
         let _ = writeln!(
@@ -268,15 +269,25 @@ impl PipelineReport {
     }
 }
 
-/// One row per hop: service, producer, consumer, p50, p99, p99.9, max (ns) and the count.
+/// One row per hop: service, producer, consumer, p50, p99, p99.9, max (ns), the count and the
+/// samples dropped.
 pub fn percentiles_csv(a: &Analysis) -> String {
-    let mut s = String::from("service,producer,consumer,p50_ns,p99_ns,p999_ns,max_ns,count\n");
+    let mut s =
+        String::from("service,producer,consumer,p50_ns,p99_ns,p999_ns,max_ns,count,dropped\n");
     for h in &a.hops {
         let l = &h.latency;
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{}",
-            h.service, h.producer, h.consumer, l.p50_ns, l.p99_ns, l.p999_ns, l.max_ns, l.count
+            "{},{},{},{},{},{},{},{},{}",
+            h.service,
+            h.producer,
+            h.consumer,
+            l.p50_ns,
+            l.p99_ns,
+            l.p999_ns,
+            l.max_ns,
+            l.count,
+            h.dropped
         );
     }
     s

@@ -223,6 +223,7 @@ impl FakeHardware {
         out.header.trace = trace;
         out.count = m as u32;
         out.board_watchdog = u32::from(self.plant.watchdog_active());
+        out.command_seq = self.last_command_seq;
         Ok(())
     }
 

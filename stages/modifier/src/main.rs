@@ -49,7 +49,8 @@ fn main() -> Result<()> {
         .stage
         .config("modifier", myoflow_modifier::DEFAULT_SCHEDULE)?;
     let mut stage = Stage::new(config).context("starting the stage")?;
-    let states = stage.subscriber::<MuscleState>(Service::MuscleState, myoflow_modifier::STATE_QUEUE)?;
+    let states =
+        stage.subscriber::<MuscleState>(Service::MuscleState, myoflow_modifier::STATE_QUEUE)?;
     let targets = stage.subscriber::<Targets>(Service::Targets, Keep::All(16))?;
     let events = stage.subscriber::<MotionEvent>(Service::MotionEvent, Keep::All(16))?;
     stage.wake_on(&states)?;

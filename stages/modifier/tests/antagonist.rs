@@ -199,6 +199,13 @@ fn dropped_repeated_and_reordered_samples_are_indexed_by_cycle() {
         .unwrap()
         .unwrap();
     assert_eq!((r.recorded_cycles, r.repeated_samples), (20, 2));
+    // One of the motion's 21 cycles had no state: the coverage says so.
+    assert_eq!(r.cycles, 21);
+    assert!(
+        (r.coverage() - 20.0 / 21.0).abs() < 1e-12,
+        "{}",
+        r.coverage()
+    );
     assert!(matches!(
         r.antagonist,
         AntagonistOutcome::Updated {

@@ -12,6 +12,7 @@ use myoflow_runtime::{
     ErrorThrottle, ExitCause, Keep, Publisher, Stage, Subscriber, Wake, print_summary, run_guarded,
 };
 use myoflow_schema::{Header, MotorCommand, MuscleRef, MuscleState, SensorReading, Service};
+use std::time::{Duration, Instant};
 
 /// The fake motor boards: commands out and readings in over the pipeline's services.
 struct FakeBackend {
@@ -72,7 +73,11 @@ struct DriverLoop {
     failing_since_ns: Option<u64>,
     backend_failure_ns: u64,
     fault: Option<Fault>,
+    lockstep: bool,
 }
+
+/// How long the safe stop waits for the boards to confirm it: many board samples.
+const ACK_TIMEOUT: Duration = Duration::from_millis(100);
 
 impl DriverLoop {
     fn run(&mut self) -> Result<()> {
@@ -144,6 +149,20 @@ impl DriverLoop {
         Ok(())
     }
 
+    /// Whether a reading confirming command `seq` (`command_seq`) came within
+    /// [`ACK_TIMEOUT`].
+    fn await_ack(&mut self, seq: u64) -> bool {
+        let until = Instant::now() + ACK_TIMEOUT;
+        while Instant::now() < until {
+            if self.backend.receive(&mut self.readings).is_ok() && self.readings.command_seq >= seq
+            {
+                return true;
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        false
+    }
+
     fn inject(&mut self, step: u64) -> Result<()> {
         match self.fault {
             Some(f) if f.at_step == step => match f.kind {
@@ -159,7 +178,8 @@ impl DriverLoop {
     /// Offset tensions for every muscle, whatever ended the loop, then the summary.
     fn safe_stop(&mut self, cause: ExitCause) {
         self.driver.shutdown(&mut self.cmd);
-        self.cmd.header.seq = self.seq + 1;
+        let seq = self.seq + 1;
+        self.cmd.header.seq = seq;
         self.cmd.header.publish_ns = self.stage.now_ns();
         let sent = match self.backend.send(&self.cmd) {
             Ok(()) => true,
@@ -168,15 +188,26 @@ impl DriverLoop {
                 false
             }
         };
+        // In real time, stay until the boards report that they took it: a process that
+        // exits at once can take the command with it before the boards read it. Lockstep
+        // runs have no boards stepping any more (the clock has stopped): no wait there.
+        let acknowledged = (sent && !self.lockstep).then(|| self.await_ack(seq));
+        if acknowledged == Some(false) {
+            eprintln!(
+                "motor driver: the boards did not confirm the safe stop within {} ms",
+                ACK_TIMEOUT.as_millis()
+            );
+        }
         print_summary(
             &self.stage,
             &format!(
                 "{{\"rejected_references\":{},\"backend_errors\":{},\"reading_timeouts\":{},\
-                 \"safe_stop\":{{\"cause\":\"{}\",\"sent\":{sent}}}}}",
+                 \"safe_stop\":{{\"cause\":\"{}\",\"sent\":{sent},\"acknowledged\":{}}}}}",
                 self.driver.rejected_references(),
                 self.backend_errors.count(),
                 self.watch.timeouts(),
                 cause.as_str(),
+                acknowledged.map_or("null", |a| if a { "true" } else { "false" }),
             ),
         );
     }
@@ -217,6 +248,7 @@ fn main() -> Result<()> {
         failing_since_ns: None,
         backend_failure_ns: args.backend_failure_ms.saturating_mul(1_000_000),
         fault: args.inject_fault,
+        lockstep: args.stage.lockstep_index.is_some(),
     };
     run_guarded(&mut l, DriverLoop::run, DriverLoop::safe_stop)
 }

@@ -147,6 +147,61 @@ fn slow_subscriber_loses_oldest_not_newest() {
 }
 
 #[test]
+fn samples_a_full_queue_drops_are_counted_per_service() {
+    let ns = unique_ns("dropped");
+    let stage = event_stage(&ns, "solo");
+    let sub = stage
+        .subscriber::<MuscleRef>(Service::MuscleRef, Keep::All(4))
+        .unwrap();
+    let mut latest = stage
+        .subscriber::<MuscleState>(Service::MuscleState, Keep::Latest)
+        .unwrap();
+    let publisher = stage.publisher::<MuscleRef>(Service::MuscleRef).unwrap();
+    let states = stage
+        .publisher::<MuscleState>(Service::MuscleState)
+        .unwrap();
+    let count = |service| {
+        stage
+            .dropped()
+            .iter()
+            .find(|(s, _)| *s == service)
+            .map(|(_, n)| *n)
+    };
+    // Every input has its count from the start, zero until something is lost.
+    assert_eq!(count(Service::MuscleRef), Some(0));
+    assert_eq!(count(Service::MuscleState), Some(0));
+    publisher.publish(&muscle_ref(0)).unwrap();
+    assert_eq!(sub.take().unwrap().unwrap().cycle, 0);
+    // Ten more into a queue of four: the six oldest go, and are counted.
+    for cycle in 1..=10 {
+        publisher.publish(&muscle_ref(cycle)).unwrap();
+    }
+    let mut got = Vec::new();
+    while let Some(r) = sub.take().unwrap() {
+        got.push(r.cycle);
+    }
+    assert_eq!(got, vec![7, 8, 9, 10]);
+    assert_eq!(count(Service::MuscleRef), Some(6));
+    // A latest-value input counts what newer samples replaced before it read them.
+    for seq in 1..=5 {
+        let mut m = MuscleState::zeroed();
+        m.header.seq = seq;
+        states.publish(&m).unwrap();
+        if seq == 1 {
+            assert!(latest.refresh().unwrap());
+        }
+    }
+    assert!(latest.refresh().unwrap());
+    assert_eq!(latest.last().unwrap().header.seq, 5);
+    assert_eq!(count(Service::MuscleState), Some(3));
+    assert_eq!(stage.stats().dropped, 9, "the heartbeat carries the total");
+    // A publisher that starts again from seq 1 (a restarted stage) is no loss.
+    publisher.publish(&muscle_ref(0)).unwrap();
+    assert!(sub.take().unwrap().is_some());
+    assert_eq!(count(Service::MuscleRef), Some(6));
+}
+
+#[test]
 fn slices_with_user_header() {
     let ns = unique_ns("slice");
     let mut stage = event_stage(&ns, "solo");
