@@ -38,7 +38,14 @@ fn wire_types_have_no_padding() {
     no_padding!(MotorCommand, [header, count, safe_state, target_tension_n]);
     no_padding!(
         SensorReading,
-        [header, count, board_watchdog, length_m, tension_n]
+        [
+            header,
+            count,
+            board_watchdog,
+            command_seq,
+            length_m,
+            tension_n
+        ]
     );
     no_padding!(
         MuscleState,
@@ -119,6 +126,7 @@ fn wire_types_have_no_padding() {
             messages_in,
             messages_out,
             deadline_misses,
+            dropped,
             processing_ns,
             input_age_ns
         ]
