@@ -82,7 +82,7 @@ fn stage<'a>(report: &'a Value, name: &str) -> &'a Value {
 
 /// What the driver commands in its safe stop: every muscle at its offset tension.
 fn offset_command() -> MotorCommand {
-    let robot = Robot::load(&root().join(ROBOT)).unwrap();
+    let robot = Robot::load(root().join(ROBOT)).unwrap();
     let mut driver = MotorDriver::new(&robot, MotorDriverParams::default()).unwrap();
     let mut cmd = MotorCommand::zeroed();
     driver.shutdown(&mut cmd);

@@ -28,7 +28,7 @@ impl ErrorThrottle {
         if self.count == 1 {
             eprintln!("{}: {error}", self.label);
             true
-        } else if self.count.is_multiple_of(self.every) {
+        } else if self.count % self.every == 0 {
             eprintln!("{}: {error} ({} so far)", self.label, self.count);
             true
         } else {
