@@ -16,10 +16,9 @@ use rand_chacha::ChaCha8Rng;
 use myoflow_camera_model::calibrate::ChessBoard;
 use myoflow_camera_model::{PinholeCamera, StereoCalibration};
 
-use super::background::render_background;
 use super::blur::{BlurScratch, Roi};
 use super::noise::NoiseTable;
-use super::render::{RenderError, RenderOptions};
+use super::render::{RenderError, RenderOptions, cast_backgrounds};
 
 /// White border around the outer squares, in squares: the corner detector needs a light
 /// frame around the pattern to close the outer quads.
@@ -245,26 +244,14 @@ impl BoardRenderer {
         calibration: &StereoCalibration,
         options: RenderOptions,
     ) -> Result<Self, RenderError> {
-        let (w, h) = (calibration.image_width, calibration.image_height);
-        if !(1..=16384).contains(&w) || !(1..=16384).contains(&h) {
-            return Err(RenderError::ImageSize {
-                width: w,
-                height: h,
-            });
-        }
-        let (width, height) = (w as usize, h as usize);
+        let (width, height, backgrounds) = cast_backgrounds(calibration, options.background_seed)?;
         let cameras = calibration.cameras();
-        let image_bytes = width * height * 3;
-        let mut backgrounds = [vec![0u8; image_bytes], vec![0u8; image_bytes]];
-        for (cam, bg) in cameras.iter().zip(backgrounds.iter_mut()) {
-            render_background(cam, options.background_seed, bg);
-        }
         Ok(Self {
             cameras,
             width,
             height,
             backgrounds,
-            noise: NoiseTable::new(image_bytes, options.noise_sigma, options.seed),
+            noise: NoiseTable::new(width * height * 3, options.noise_sigma, options.seed),
             blur: BlurScratch::new(width, height),
         })
     }

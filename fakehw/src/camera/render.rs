@@ -174,26 +174,37 @@ pub struct StereoRenderer {
     blur: BlurScratch,
 }
 
+/// The image size `calibration` gives, checked, and the lab background ray-cast once per
+/// camera (left, right; BGR8, no padding): what every renderer of the fake cameras starts
+/// from.
+pub(crate) fn cast_backgrounds(
+    calibration: &StereoCalibration,
+    seed: u64,
+) -> Result<(usize, usize, [Vec<u8>; 2]), RenderError> {
+    let (w, h) = (calibration.image_width, calibration.image_height);
+    if !(1..=16384).contains(&w) || !(1..=16384).contains(&h) {
+        return Err(RenderError::ImageSize {
+            width: w,
+            height: h,
+        });
+    }
+    let (width, height) = (w as usize, h as usize);
+    let image_bytes = width * height * 3;
+    let mut backgrounds = [vec![0u8; image_bytes], vec![0u8; image_bytes]];
+    for (cam, bg) in calibration.cameras().iter().zip(backgrounds.iter_mut()) {
+        render_background(cam, seed, bg);
+    }
+    Ok((width, height, backgrounds))
+}
+
 impl StereoRenderer {
     /// Builds everything a frame needs: this takes a moment (the background is ray-cast).
     pub fn new(
         calibration: &StereoCalibration,
         options: RenderOptions,
     ) -> Result<Self, RenderError> {
-        let (w, h) = (calibration.image_width, calibration.image_height);
-        if !(1..=16384).contains(&w) || !(1..=16384).contains(&h) {
-            return Err(RenderError::ImageSize {
-                width: w,
-                height: h,
-            });
-        }
-        let (width, height) = (w as usize, h as usize);
+        let (width, height, backgrounds) = cast_backgrounds(calibration, options.background_seed)?;
         let cameras = calibration.cameras();
-        let image_bytes = width * height * 3;
-        let mut backgrounds = [vec![0u8; image_bytes], vec![0u8; image_bytes]];
-        for (cam, bg) in cameras.iter().zip(backgrounds.iter_mut()) {
-            render_background(cam, options.background_seed, bg);
-        }
         let dictionary =
             aruco::get_predefined_dictionary(aruco::PREDEFINED_DICTIONARY_NAME::DICT_4X4_50)
                 .map_err(cv("loading DICT_4X4_50"))?;
@@ -214,7 +225,7 @@ impl StereoRenderer {
             width,
             height,
             backgrounds,
-            noise: NoiseTable::new(image_bytes, options.noise_sigma, options.seed),
+            noise: NoiseTable::new(width * height * 3, options.noise_sigma, options.seed),
             options,
             dictionary,
             marker_image,
