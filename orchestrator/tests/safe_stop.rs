@@ -156,11 +156,17 @@ fn a_backend_whose_readings_stop_trips_then_ends_in_the_safe_stop() {
     assert_eq!(code, Some(1), "{stderr}");
     assert_safe_stop("backend", &report, &stderr, "error");
     let extra = &stage(&report, "motor-driver")["extra"];
-    // The reading watchdog tripped once (at its deadline, before the failure window ended).
-    assert_eq!(extra["reading_timeouts"], 1, "{extra}");
     // At 1 kHz for 200 ms the backend failed some 200 times: printed throttled, not each.
     let failures = extra["backend_errors"].as_u64().unwrap_or(0);
     assert!(failures >= 150, "{extra}");
+    // The reading watchdog tripped at its deadline, once per gap rather than on every cycle
+    // of it. A loaded machine (the suite runs in parallel) may delay a reading past the 5 ms
+    // timeout before the fault too: that is a gap of its own and counts, so not exactly 1.
+    let timeouts = extra["reading_timeouts"].as_u64().unwrap_or(0);
+    assert!(
+        timeouts >= 1 && timeouts * 10 <= failures,
+        "{timeouts} timeouts for {failures} failed cycles: {extra}"
+    );
     let printed = stderr.matches("injected fault: no readings").count();
     assert!(
         (1..=3).contains(&printed),
