@@ -451,7 +451,9 @@ impl Node for Driver {
     }
 
     fn step(&mut self, tick: u64, now_ns: u64, out: &mut Vec<Msg>) -> Result<()> {
-        // The fake backend: the newest reading, kept when none is new.
+        // The fake backend: the reading, kept when none is new. Lockstep has exactly one per
+        // tick (the hardware never falls behind there), so this is the binary's
+        // oldest-first queue too.
         let fresh = self.readings_in.refresh(tick);
         if let Some(r) = self.readings_in.last() {
             self.readings = *r;

@@ -37,6 +37,11 @@ struct Recording {
     ended_ns: Option<u64>,
     /// The newest muscle state belonged to another trial than this one.
     driver_elsewhere: bool,
+    /// Sensor sample time of the motion's cycle 0, ns, from the trial's first state: the
+    /// states are filed by their sample time from it (see [`Recording::cycle_of`]).
+    anchor_ns: Option<u64>,
+    /// The latest cycle a state was filed at or past (the motion's time has reached it).
+    reached: Option<u64>,
 }
 
 impl Recording {
@@ -52,6 +57,8 @@ impl Recording {
             start_source: StartSource::Unknown,
             ended_ns: None,
             driver_elsewhere: false,
+            anchor_ns: None,
+            reached: None,
         }
     }
 
@@ -64,6 +71,32 @@ impl Recording {
         self.start_source = StartSource::Unknown;
         self.ended_ns = None;
         self.driver_elsewhere = false;
+        self.anchor_ns = None;
+        self.reached = None;
+    }
+
+    /// The motion cycle a state's tensions were measured in: its sensor sample time
+    /// (`header.trace.origin_capture_ns`) in control periods from the trial's first sample,
+    /// rounded to the nearest; `None` for a sample before cycle 0.
+    ///
+    /// Why time and not the cycle of the reference in use: in real time the converter's and
+    /// the boards' 1 kHz clocks are not phase-locked, so the driver now and then sees one
+    /// reference at two readings and skips the next. Filing by that label left a cycle
+    /// without a state for each skip (99.5 % coverage); the boards' samples are one per
+    /// period on their own clock, so filed by time each cycle gets one. The anchor is the
+    /// first state's sample time less its label's cycles: in lockstep, where each state is
+    /// sampled exactly `cycle` periods after the motion start, both give the same cycle.
+    /// A backend that does not stamp its samples (time 0) is filed by the label.
+    fn cycle_of(&mut self, s: &MuscleState, period_ns: u64) -> Option<u64> {
+        let t = s.header.trace.origin_capture_ns;
+        if t == 0 || period_ns == 0 {
+            return Some(s.cycle);
+        }
+        let anchor = *self
+            .anchor_ns
+            .get_or_insert_with(|| t.saturating_sub(s.cycle.saturating_mul(period_ns)));
+        let since = (t + period_ns / 2).checked_sub(anchor)?;
+        Some(since / period_ns)
     }
 }
 
@@ -278,11 +311,12 @@ impl Modifier {
         self.ignored
     }
 
-    /// Records one muscle state under its trial and cycle (a repeated cycle keeps the
-    /// newest sample; a missing one is filled at the end). States outside a trial
-    /// (`trial == 0`), during the driver's watchdog, with the wrong muscle count, of a
-    /// finished or older trial, or past the last cycle are not recorded. Returns the report
-    /// when this state finishes an ended trial. Does not allocate.
+    /// Records one muscle state under its trial and the cycle of its sample time (see
+    /// `Recording::cycle_of`; a repeated cycle keeps the newest sample, a missing one is
+    /// filled at the end). States outside a trial (`trial == 0`), during the driver's
+    /// watchdog, with the wrong muscle count, of a finished or older trial, or before the
+    /// first or past the last cycle are not recorded. Returns the report when this state
+    /// finishes an ended trial (its time has reached the last cycle). Does not allocate.
     pub fn on_state(&mut self, s: &MuscleState) -> Option<TrialReport> {
         let mut report = None;
         if self.rec.trial != 0 {
@@ -303,7 +337,21 @@ impl Modifier {
         if s.trial != self.rec.trial {
             self.open(s.trial);
         }
-        let (m, c) = (self.muscles, s.cycle as usize);
+        let period_ns = self.params.period_ns;
+        let Some(c) = self.rec.cycle_of(s, period_ns) else {
+            self.ignored.states += 1;
+            return report;
+        };
+        let last = self.cycles as u64 - 1;
+        self.rec.reached = Some(self.rec.reached.map_or(c, |r| r.max(c)));
+        if c > last {
+            self.ignored.states += 1;
+            if self.rec.ended_ns.is_some() {
+                report = Some(self.finish(FinishCause::LastCycle));
+            }
+            return report;
+        }
+        let (m, c) = (self.muscles, c as usize);
         let rec = &mut self.rec;
         rec.tension_n[c * m..(c + 1) * m].copy_from_slice(&s.tension_n[..m]);
         rec.masks[c] = s.antagonist_mask;
@@ -317,7 +365,7 @@ impl Modifier {
             rec.start_ns = Some(
                 s.header
                     .publish_ns
-                    .saturating_sub(s.cycle.saturating_mul(self.params.period_ns)),
+                    .saturating_sub((c as u64).saturating_mul(period_ns)),
             );
             rec.start_source = StartSource::FirstState;
         }
@@ -368,7 +416,7 @@ impl Modifier {
             self.rec.start_source = StartSource::Event;
         } else {
             self.rec.ended_ns = Some(e.header.publish_ns);
-            if self.rec.have[self.cycles - 1] {
+            if self.rec.reached >= Some(self.cycles as u64 - 1) {
                 report = Some(self.finish(FinishCause::LastCycle));
             } else if self.rec.driver_elsewhere {
                 report = Some(self.finish(FinishCause::DriverMovedOn));

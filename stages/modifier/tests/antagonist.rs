@@ -219,6 +219,65 @@ fn dropped_repeated_and_reordered_samples_are_indexed_by_cycle() {
     assert_eq!(p, expected(&t, &params().antagonist, &rows).as_slice());
 }
 
+/// Real time: the boards sample every period on their own clock, the driver labels each
+/// sample with the reference it had, and the converter's clock is not phase-locked to the
+/// boards', so a reference is now and then seen at two samples and the next skipped. Filed
+/// by their sample time, every cycle still has its own sample; filed by the label, a hole.
+#[test]
+fn states_are_filed_by_their_sample_time_not_by_the_reference_in_use() {
+    let robot = robot();
+    let m = robot.muscle_count();
+    let mut md = Modifier::new(&robot, &short_motion(&robot), params()).unwrap();
+    let t = trial(m, 2);
+    let n = 1;
+    let start = 3_000 * MS;
+    md.on_event(&event(K::STARTED, n, 21, start)).unwrap();
+    // The boards' grid is 0.4 ms off the converter's; reference 2 is still in use at the
+    // sample of cycle 3 and reference 6 is skipped at it (two came between samples).
+    let label = |c: u64| match c {
+        3 => 2,
+        6 => 7,
+        c => c,
+    };
+    let sample = |c: u64| start + c * MS + 400_000;
+    let mut before = state(n, 0, t.masks[0], &vec![250.0; m], start);
+    before.header.trace.origin_capture_ns = sample(0) - MS;
+    let mut reports = Vec::new();
+    for c in 0..21u64 {
+        let l = label(c);
+        let mut s = state(
+            n,
+            l,
+            t.masks[l as usize],
+            &t.tensions[c as usize],
+            sample(c),
+        );
+        s.header.trace.origin_capture_ns = sample(c);
+        reports.extend(md.on_state(&s));
+        if c == 0 {
+            // Anchored on the first sample: one from the period before the motion is not
+            // part of it.
+            assert!(md.on_state(&before).is_none());
+            assert_eq!(md.ignored().states, 1);
+        }
+    }
+    let r = md
+        .on_event(&event(K::ENDED, n, 21, start + 20 * MS))
+        .unwrap()
+        .expect("the last cycle's sample is in");
+    assert!(reports.is_empty());
+    assert_eq!((r.recorded_cycles, r.repeated_samples), (21, 0));
+    assert!((r.coverage() - 1.0).abs() < 1e-12);
+    // Each cycle's tensions are that sample's; the roles are those of the label's cycle.
+    let mut filed = trial(m, 2);
+    for c in 0..21 {
+        filed.masks[c] = t.masks[label(c as u64) as usize];
+    }
+    let rows: Vec<usize> = (0..21).collect();
+    let (_, p) = payload(&md);
+    assert_eq!(p, expected(&filed, &params().antagonist, &rows).as_slice());
+}
+
 #[test]
 fn accumulates_over_two_trials_or_replaces() {
     let robot = robot();

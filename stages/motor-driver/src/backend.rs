@@ -38,8 +38,10 @@ pub trait MotorBackend {
     /// Sends one command (target tensions already clamped to `[0, T_max]`).
     fn send(&mut self, cmd: &MotorCommand) -> Result<(), BackendError>;
 
-    /// Writes the newest sensor reading into `out` and returns `true`, or returns `false`
-    /// and leaves `out` untouched when nothing new has arrived since the last call (the
-    /// driver then keeps using its previous reading).
+    /// Writes the oldest reading not yet received into `out` and returns `true`, or returns
+    /// `false` and leaves `out` untouched when nothing new has arrived since the last call
+    /// (the driver then keeps using its previous reading). Oldest first, not newest: after
+    /// a stall the driver runs Eq. (2) on every sample the boards took in it, so each board
+    /// sample gives one muscle state and the modifier's record has no hole.
     fn receive(&mut self, out: &mut SensorReading) -> Result<bool, BackendError>;
 }

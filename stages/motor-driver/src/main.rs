@@ -40,18 +40,15 @@ impl MotorBackend for FakeBackend {
                 detail: "injected fault: no readings".into(),
             });
         }
-        let fresh = self
-            .readings
-            .refresh()
-            .map_err(|e| BackendError::Transport {
-                backend: "fake",
-                detail: "reading the sensor readings".into(),
-                source: Some(Box::new(e)),
-            })?;
-        if let Some(r) = self.readings.last() {
+        let next = self.readings.take().map_err(|e| BackendError::Transport {
+            backend: "fake",
+            detail: "reading the sensor readings".into(),
+            source: Some(Box::new(e)),
+        })?;
+        Ok(next.is_some_and(|r| {
             *out = *r;
-        }
-        Ok(fresh)
+            true
+        }))
     }
 }
 
@@ -76,6 +73,11 @@ struct DriverLoop {
     lockstep: bool,
 }
 
+/// Readings the driver can fall behind by, oldest first: 64 ms of board samples at 1 kHz,
+/// longer than the stalls this machine's vCPUs show (up to ~10 ms). Beyond it the oldest are
+/// dropped and counted (the stage's `dropped.sensor_reading`).
+const READING_QUEUE: Keep = Keep::All(64);
+
 /// How long the safe stop waits for the boards to confirm it: many board samples.
 const ACK_TIMEOUT: Duration = Duration::from_millis(100);
 
@@ -87,21 +89,40 @@ impl DriverLoop {
         Ok(())
     }
 
+    /// One wake-up: Eq. (2) on each reading that came since the last, oldest first (one,
+    /// normally; several after a stall, bounded by the reading queue), or the watchdog's
+    /// step when none came in time.
     fn cycle(&mut self, wake: &Wake) -> Result<()> {
-        let fresh = match self.backend.receive(&mut self.readings) {
-            Ok(fresh) => {
-                self.failing_since_ns = None;
-                fresh && self.readings.count > 0
+        let mut stepped = false;
+        loop {
+            let fresh = match self.backend.receive(&mut self.readings) {
+                Ok(fresh) => {
+                    self.failing_since_ns = None;
+                    fresh && self.readings.count > 0
+                }
+                Err(e) => {
+                    self.backend_failed(&e, wake.now_ns)?;
+                    false
+                }
+            };
+            if stepped && !fresh {
+                return Ok(());
             }
-            Err(e) => {
-                self.backend_failed(&e, wake.now_ns)?;
-                false
+            let pace = self.watch.on_wake(wake.now_ns, fresh);
+            if pace == Pace::Wait {
+                return Ok(());
             }
-        };
-        let pace = self.watch.on_wake(wake.now_ns, fresh);
-        if pace == Pace::Wait {
-            return Ok(());
+            self.control(wake, pace)?;
+            if pace == Pace::SensorTimeout {
+                return Ok(());
+            }
+            stepped = true;
         }
+    }
+
+    /// Eq. (2) on the current reading (or on none, when the readings stopped): command and
+    /// muscle state out.
+    fn control(&mut self, wake: &Wake, pace: Pace) -> Result<()> {
         self.seq += 1;
         self.inject(self.seq)?;
         let reading = match pace {
@@ -154,9 +175,10 @@ impl DriverLoop {
     fn await_ack(&mut self, seq: u64) -> bool {
         let until = Instant::now() + ACK_TIMEOUT;
         while Instant::now() < until {
-            if self.backend.receive(&mut self.readings).is_ok() && self.readings.command_seq >= seq
-            {
-                return true;
+            while let Ok(true) = self.backend.receive(&mut self.readings) {
+                if self.readings.command_seq >= seq {
+                    return true;
+                }
             }
             std::thread::sleep(Duration::from_micros(200));
         }
@@ -227,7 +249,7 @@ fn main() -> Result<()> {
     let backend = match args.backend {
         Backend::Fake => FakeBackend {
             commands: stage.publisher::<MotorCommand>(Service::MotorCommand)?,
-            readings: stage.subscriber::<SensorReading>(Service::SensorReading, Keep::Latest)?,
+            readings: stage.subscriber::<SensorReading>(Service::SensorReading, READING_QUEUE)?,
             broken: false,
         },
     };
