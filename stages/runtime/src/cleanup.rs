@@ -1,7 +1,7 @@
 //! What a supervisor (or a test) needs to find and remove a pipeline's iceoryx2 resources.
 
 use crate::Error;
-use crate::stage::{file_prefix, iceoryx_config};
+use crate::services::{file_prefix, iceoryx_config};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::{CallbackProgression, Node, NodeState, ipc};
 use iceoryx2::service::Service as _;

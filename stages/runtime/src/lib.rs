@@ -53,6 +53,7 @@ mod log_hash;
 mod ports;
 mod qos;
 mod realtime;
+mod services;
 mod signals;
 mod stage;
 mod stats;
@@ -75,10 +76,9 @@ pub use ports::{
 };
 pub use qos::{Keep, Qos};
 pub use realtime::RealtimeStatus;
+pub use services::{file_prefix, iceoryx_config};
 pub use signals::{last_signal, termination_requested};
-pub use stage::{
-    InputId, Inputs, MAX_INPUTS, Stage, Tick, Wake, file_prefix, iceoryx_config, sim_deadline,
-};
+pub use stage::{InputId, Inputs, MAX_INPUTS, Stage, Tick, Wake, sim_deadline};
 pub use summary::{SUMMARY_PREFIX, print_summary};
 pub use throttle::ErrorThrottle;
 pub use waker::{StopHandle, monotonic_ns};

@@ -43,7 +43,7 @@ pub(crate) struct PortCtx {
 }
 
 impl PortCtx {
-    fn err(&self, action: &'static str, detail: impl core::fmt::Debug) -> Error {
+    pub(crate) fn err(&self, action: &'static str, detail: impl core::fmt::Debug) -> Error {
         Error::iox(&self.stage, Some(self.service), action, detail)
     }
 

@@ -1,74 +1,46 @@
 //! The stage: one iceoryx2 node, its ports, and the loop that wakes it.
+//!
+//! This module holds what every stage has whichever clock drives it: the node and its
+//! ports, the inputs it wakes on, the epoll all wake-ups come through, and the bookkeeping
+//! of a step (processing time, input age). The two clocks are written apart, each beside
+//! its own rules: `realtime_clock` (deadlines on CLOCK_MONOTONIC, timerfd or busy-poll)
+//! and `lockstep` (the supervisor's ticks on simulated time); the heartbeat is in
+//! `heartbeat`, and the iceoryx2 builders every port is made with in [`crate::services`].
 
+mod heartbeat;
+mod lockstep;
+mod realtime_clock;
+
+pub use self::lockstep::sim_deadline;
+
+use self::lockstep::Lockstep;
 use crate::config::{Clock, Schedule, StageConfig};
 use crate::log_hash::LogHash;
 use crate::ports::{
-    Gate, Input, PendingProbe, PortCtx, Publisher, SlicePublisher, SliceSubscriber, Subscriber,
+    Input, PendingProbe, PortCtx, Publisher, SlicePublisher, SliceSubscriber, Subscriber,
 };
-use crate::qos::{Keep, Qos};
+use crate::qos::Keep;
 use crate::realtime::{self, RealtimeStatus};
+use crate::services::{
+    Ipc, create_node, make_listener, make_publisher, make_slice_publisher, make_slice_subscriber,
+    make_subscriber, names_of,
+};
 use crate::stats::{Histograms, Lateness, Shared};
 use crate::waker::{
     StopHandle, TOKEN_LOCKSTEP, TOKEN_SIGNAL, TOKEN_STOP, TOKEN_TIMER, Waker, monotonic_ns,
 };
-use crate::wire::{Element, Message, UserHeader};
+use crate::wire::{Element, Message};
 use crate::{Error, signals};
-use iceoryx2::config::Config;
 use iceoryx2::node::Node;
 use iceoryx2::port::listener::Listener;
-use iceoryx2::prelude::{
-    AllocationStrategy, FileDescriptorBased, FileName, IceoryxSend, NodeBuilder, NodeName,
-    SemanticString, SignalHandlingMode, ZeroCopySend, ipc,
-};
-use iceoryx2::service::builder::publish_subscribe::Builder as PubSubBuilder;
-use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
-use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
-use myoflow_schema::{
-    Header, Heartbeat, LockstepDone, LockstepTick, Service, ServiceName, StageHealth, Trace,
-};
+use iceoryx2::prelude::FileDescriptorBased;
+use myoflow_schema::{Heartbeat, Service, ServiceName, StageHealth};
 use std::cell::Cell;
-use std::fmt::Debug;
 use std::mem::ManuallyDrop;
 use std::rc::Rc;
-use std::time::Duration;
 
-type Ipc = ipc::Service;
-
-/// Most nodes (processes/stages) that may open one service.
-const MAX_NODES: usize = 40;
-/// Most listeners and notifiers on one event service.
-const MAX_EVENT_PORTS: usize = 40;
 /// Most inputs one stage can wake on (bits of [`Inputs`]).
 pub const MAX_INPUTS: usize = 64;
-/// Busy-poll spins between two epoll_wait(0) calls: enough to keep the syscall off the data
-/// path, few enough that the lockstep listener and fallback listeners stay drained (stop and
-/// signals are atomic flags, checked on every spin).
-const SPINS_PER_EPOLL: u32 = 1024;
-
-/// The iceoryx2 configuration of a pipeline: iceoryx2's defaults, with every file it creates
-/// (in /dev/shm and under /tmp/iceoryx2) prefixed `iox2_mf_<namespace>.`. Namespaces cannot
-/// contain '.', so no namespace's prefix is a prefix of another's: node lists, dead-node
-/// cleanup and leftover checks see exactly one pipeline.
-pub fn iceoryx_config(namespace: &str) -> Result<Config, Error> {
-    names_of(namespace)?;
-    let mut config = Config::default();
-    config.global.prefix = FileName::new(file_prefix(namespace).as_bytes()).map_err(|e| {
-        Error::Config(format!(
-            "namespace {namespace:?} gives no valid iceoryx2 file prefix: {e:?}"
-        ))
-    })?;
-    Ok(config)
-}
-
-/// The schema's service names of `namespace`, or why the namespace is invalid.
-pub(crate) fn names_of(namespace: &str) -> Result<ServiceName, Error> {
-    ServiceName::new(namespace).map_err(|e| Error::Namespace(e.to_string()))
-}
-
-/// The file-name prefix of every iceoryx2 file of the pipeline `namespace`.
-pub fn file_prefix(namespace: &str) -> String {
-    format!("iox2_mf_{namespace}.")
-}
 
 /// An input registered with [`Stage::wake_on`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -135,17 +107,6 @@ struct StepStart {
     /// Real-time periodic tick: when the step must be complete (its deadline + one period),
     /// CLOCK_MONOTONIC ns; None for input wake-ups and in lockstep.
     complete_by_ns: Option<u64>,
-}
-
-struct Lockstep {
-    stage_index: u32,
-    ticks: Subscriber<LockstepTick>,
-    done: Publisher<LockstepDone>,
-    listener: Listener<Ipc>,
-    /// The tick being stepped (answered in `finish_step`).
-    current: Option<LockstepTick>,
-    out_at_tick: u64,
-    sim_now_ns: u64,
 }
 
 /// One stage process's runtime: its iceoryx2 node, its wake-up sources, its heartbeat and
@@ -221,16 +182,7 @@ impl Stage {
         let realtime = realtime::apply(config.cpu, None);
         realtime::settle(&config.name, config.require_realtime, &realtime)?;
 
-        let iox_config = iceoryx_config(&config.namespace)?;
-        let node_name = NodeName::new(&format!("myoflow/{}/{}", config.namespace, config.name))
-            .map_err(|e| Error::iox(&stage, None, "name node", e))?;
-        let node = NodeBuilder::new()
-            .name(&node_name)
-            .config(&iox_config)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<Ipc>()
-            .map_err(|e| Error::iox(&stage, None, "create node", e))?;
-
+        let node = create_node(&config)?;
         let waker = Waker::new(&stage, signal_fd)?;
         let shared = Rc::new(Shared::default());
         let hist = Histograms::new()
@@ -248,49 +200,14 @@ impl Stage {
             },
         )?;
         let lockstep = match config.clock {
-            Clock::Lockstep { stage_index } => {
-                shared.log.set(Some(LogHash::EMPTY));
-                let ctx = |service| PortCtx {
-                    shared: shared.clone(),
-                    stage: stage.clone(),
-                    service,
-                    counted: false,
-                    last_seq: Cell::new(0),
-                };
-                let ticks = make_subscriber::<LockstepTick>(
-                    &node,
-                    &names,
-                    Service::LockstepTick,
-                    Keep::All(Qos::of(Service::LockstepTick).max_buffer),
-                    ctx(Service::LockstepTick),
-                )?;
-                let done = make_publisher::<LockstepDone>(
-                    &node,
-                    &names,
-                    Service::LockstepDone,
-                    ctx(Service::LockstepDone),
-                )?;
-                let listener = event_service(&node, &names, Service::LockstepTick, &stage)?
-                    .listener_builder()
-                    .create()
-                    .map_err(|e| {
-                        Error::iox(&stage, Some(Service::LockstepTick), "create listener", e)
-                    })?;
-                // SAFETY: the fd stays open as long as the listener, which the stage owns.
-                waker.add(
-                    unsafe { listener.file_descriptor().native_handle() },
-                    TOKEN_LOCKSTEP,
-                )?;
-                Some(Lockstep {
-                    stage_index,
-                    ticks,
-                    done,
-                    listener,
-                    current: None,
-                    out_at_tick: 0,
-                    sim_now_ns: 0,
-                })
-            }
+            Clock::Lockstep { stage_index } => Some(Lockstep::open(
+                &node,
+                &names,
+                &shared,
+                &stage,
+                &waker,
+                stage_index,
+            )?),
             Clock::Realtime => None,
         };
         Ok(Stage {
@@ -348,24 +265,7 @@ impl Stage {
         service: Service,
         max_len: usize,
     ) -> Result<SlicePublisher<E, H>, Error> {
-        let ctx = self.ctx(service);
-        let factory = slice_service::<E, H>(&self.node, &self.names, service, &ctx)?;
-        let port = factory
-            .publisher_builder()
-            .initial_max_slice_len(max_len.max(1))
-            .allocation_strategy(AllocationStrategy::Static)
-            .create()
-            .map_err(|e| ctx.err_pub("create slice publisher", e))?;
-        let notifier = event_service(&self.node, &self.names, service, &self.stage)?
-            .notifier_builder()
-            .create()
-            .map_err(|e| ctx.err_pub("create notifier", e))?;
-        Ok(SlicePublisher {
-            port,
-            notifier,
-            ctx,
-            max_len,
-        })
+        make_slice_publisher(&self.node, &self.names, service, max_len, self.ctx(service))
     }
 
     /// A subscriber of a fixed-size message on `service` (counted in messages in).
@@ -395,18 +295,7 @@ impl Stage {
         keep: Keep,
     ) -> Result<SliceSubscriber<E, H>, Error> {
         self.prepare_hop(service)?;
-        let ctx = self.ctx(service);
-        let qos = Qos::of(service);
-        let factory = slice_service::<E, H>(&self.node, &self.names, service, &ctx)?;
-        let port = factory
-            .subscriber_builder()
-            .buffer_size(buffer_size(&qos, keep, &ctx))
-            .create()
-            .map_err(|e| ctx.err_pub("create slice subscriber", e))?;
-        Ok(SliceSubscriber {
-            port: Rc::new(Gate::new(port, ctx.shared.clone())),
-            ctx,
-        })
+        make_slice_subscriber(&self.node, &self.names, service, keep, self.ctx(service))
     }
 
     /// Makes new samples on `input` wake [`Stage::wait`] (reported in [`Wake::inputs`]).
@@ -437,10 +326,7 @@ impl Stage {
                 &*self.stage, service
             )));
         }
-        let listener = event_service(&self.node, &self.names, service, &self.stage)?
-            .listener_builder()
-            .create()
-            .map_err(|e| Error::iox(&self.stage, Some(service), "create listener", e))?;
+        let listener = make_listener(&self.node, &self.names, service, &self.stage)?;
         // SAFETY: the fd stays open as long as the listener, which the stage owns.
         self.waker.add(
             unsafe { listener.file_descriptor().native_handle() },
@@ -474,80 +360,16 @@ impl Stage {
                 // heartbeat went out.
                 mono = monotonic_ns();
             }
-            if self.lockstep.is_some() {
-                if let Some(wake) = self.poll_lockstep()? {
-                    return Ok(Some(self.begin(wake)));
-                }
-                let ns = self.next_heartbeat_ns.saturating_sub(mono);
-                let timeout_ms = ns.div_ceil(1_000_000).min(i32::MAX as u64) as i32;
-                self.service_epoll(timeout_ms)?;
-                continue;
-            }
-            if self.config.busy_poll {
-                if let Some(wake) = self.spin(mono)? {
-                    return Ok(Some(self.begin(wake)));
-                }
-                std::hint::spin_loop();
-                continue;
-            }
-            let ns = self.next_heartbeat_ns.saturating_sub(mono);
-            let timeout_ms = ns.div_ceil(1_000_000).min(i32::MAX as u64) as i32;
-            let (timer, inputs) = self.service_epoll(timeout_ms)?;
-            let mut tick = None;
-            if timer {
-                let expirations = self.waker.take_expirations();
-                if expirations > 0 {
-                    tick = Some(self.advance_ticks(expirations));
-                }
-            }
-            if tick.is_some() || inputs != 0 {
-                let wake = Wake {
-                    now_ns: self.now_ns(),
-                    tick,
-                    inputs: Inputs(inputs),
-                };
+            let wake = if self.lockstep.is_some() {
+                self.wait_lockstep(mono)?
+            } else if self.config.busy_poll {
+                self.spin(mono)?
+            } else {
+                self.wait_events(mono)?
+            };
+            if let Some(wake) = wake {
                 return Ok(Some(self.begin(wake)));
             }
-        }
-    }
-
-    /// One busy-poll round: the inputs' queues and the deadline from shared memory and the
-    /// (vDSO) clock, the epoll only every [`SPINS_PER_EPOLL`] rounds or at a deadline.
-    fn spin(&mut self, mono: u64) -> Result<Option<Wake>, Error> {
-        let mut inputs = probed_inputs(&self.sources);
-        let mut tick = None;
-        if self.period_ns > 0 && mono >= self.next_deadline_ns {
-            let due = (mono - self.t0_ns) / self.period_ns;
-            let expirations = due.saturating_sub(self.tick_index).max(1);
-            tick = Some(self.advance_ticks(expirations));
-            self.next_deadline_ns = self.t0_ns + (self.tick_index + 1) * self.period_ns;
-        }
-        self.spins += 1;
-        if self.listener_inputs || self.spins >= SPINS_PER_EPOLL || tick.is_some() {
-            self.spins = 0;
-            let (_, polled) = self.service_epoll(0)?;
-            inputs |= polled;
-        }
-        if tick.is_none() && inputs == 0 {
-            return Ok(None);
-        }
-        // `mono` was read this round: a second clock read would only add its own cost to
-        // every hop (busy-poll stages never run in lockstep, so it is the stage's clock).
-        Ok(Some(Wake {
-            now_ns: mono,
-            tick,
-            inputs: Inputs(inputs),
-        }))
-    }
-
-    /// Counts `expirations` deadlines as one tick (the extra ones are misses).
-    fn advance_ticks(&mut self, expirations: u64) -> Tick {
-        self.tick_index += expirations;
-        self.deadline_misses += expirations - 1;
-        Tick {
-            index: self.tick_index,
-            deadline_ns: self.t0_ns + self.tick_index * self.period_ns,
-            missed: expirations - 1,
         }
     }
 
@@ -611,41 +433,19 @@ impl Stage {
         if let Some(ls) = &self.lockstep {
             // Tick 0 = ready: every port of this stage exists, so nothing published from
             // tick 1 on can be missed by it.
-            ls.done.publish(&LockstepDone {
-                tick: 0,
-                stage_index: ls.stage_index,
-                published: 0,
-                log_hash: LogHash::EMPTY.value(),
-            })?;
-            return self.publish_heartbeat(now);
-        }
-        if self.period_ns > 0 {
-            self.t0_ns = now;
-            self.next_deadline_ns = now + self.period_ns;
-            if !self.config.busy_poll {
-                let period = Duration::from_nanos(self.period_ns);
-                self.waker.start_timer(now + self.period_ns, period)?;
-            }
+            ls.answer(0, 0, LogHash::EMPTY.value())?;
+        } else {
+            self.start_deadlines(now)?;
         }
         self.publish_heartbeat(now)
     }
 
     fn begin(&mut self, wake: Wake) -> Wake {
         self.steps += 1;
-        let mut complete_by_ns = None;
-        // Against the oldest deadline this wake-up serves: a stall shows its whole length
-        // (a missed deadline as lateness past the period), not its remainder.
-        if self.lockstep.is_none()
-            && let Some(tick) = wake.tick
-        {
-            let first_due = tick.deadline_ns - tick.missed * self.period_ns;
-            let late = wake.now_ns.saturating_sub(first_due);
-            self.hist.wake_late.saturating_record(late);
-            if 2 * late > self.period_ns {
-                self.lateness.late_half += 1;
-            }
-            complete_by_ns = Some(tick.deadline_ns + self.period_ns);
-        }
+        let complete_by_ns = match wake.tick {
+            Some(tick) if self.lockstep.is_none() => Some(self.record_lateness(tick, wake.now_ns)),
+            _ => None,
+        };
         self.shared.newest_origin_ns.set(0);
         self.step = Some(StepStart {
             // In real time the wake-up's time was read from the monotonic clock just now.
@@ -681,99 +481,13 @@ impl Stage {
         if let Some(ls) = &mut self.lockstep
             && let Some(tick) = ls.current.take()
         {
-            ls.done.publish(&LockstepDone {
-                tick: tick.tick,
-                stage_index: ls.stage_index,
-                published: (out - ls.out_at_tick).min(u32::MAX as u64) as u32,
-                log_hash: self.shared.log.get().unwrap_or_default().value(),
-            })?;
+            ls.answer(
+                tick.tick,
+                (out - ls.out_at_tick).min(u32::MAX as u64) as u32,
+                self.shared.log.get().unwrap_or_default().value(),
+            )?;
         }
         Ok(())
-    }
-
-    /// Takes the supervisor's next tick, if one is queued, and decides whether this stage
-    /// steps at it: a periodic deadline reached in simulated time, or samples on an input it
-    /// wakes on. A tick it does not step at is answered at once.
-    fn poll_lockstep(&mut self) -> Result<Option<Wake>, Error> {
-        loop {
-            let Some(ls) = &mut self.lockstep else {
-                return Ok(None);
-            };
-            let Some(tick) = ls.ticks.take()? else {
-                return Ok(None);
-            };
-            let tick = *tick;
-            ls.sim_now_ns = tick.sim_time_ns;
-            self.shared.step_tick.set(Some(tick.tick));
-            let due = sim_deadline(self.period_ns, &mut self.tick_index, tick.sim_time_ns).map(
-                |missed| {
-                    self.deadline_misses += missed;
-                    Tick {
-                        index: tick.tick,
-                        deadline_ns: self.tick_index * self.period_ns,
-                        missed,
-                    }
-                },
-            );
-            let inputs = probed_inputs(&self.sources);
-            if due.is_some() || inputs != 0 {
-                ls.current = Some(tick);
-                ls.out_at_tick = self.shared.messages_out.get();
-                return Ok(Some(Wake {
-                    now_ns: tick.sim_time_ns,
-                    tick: due,
-                    inputs: Inputs(inputs),
-                }));
-            }
-            ls.done.publish(&LockstepDone {
-                tick: tick.tick,
-                stage_index: ls.stage_index,
-                published: 0,
-                log_hash: self.shared.log.get().unwrap_or_default().value(),
-            })?;
-        }
-    }
-
-    /// Lockstep: the supervisor's tick being stepped (None outside a step or in real time).
-    pub fn lockstep_tick(&self) -> Option<u64> {
-        self.lockstep
-            .as_ref()
-            .and_then(|ls| ls.current.map(|t| t.tick))
-    }
-
-    fn fill_heartbeat(&self, hb: &mut Heartbeat) {
-        *hb = self.template;
-        hb.header = Header {
-            tick: self.steps,
-            seq: self.heartbeat_seq,
-            publish_ns: self.now_ns(),
-            trace: Trace::ZERO,
-        };
-        hb.health = self.health;
-        hb.messages_in = self.shared.messages_in.get();
-        hb.messages_out = self.shared.messages_out.get();
-        hb.deadline_misses = self.deadline_misses;
-        hb.dropped = self.shared.dropped_total();
-        hb.processing_ns = Histograms::summary(&self.hist.processing);
-        hb.input_age_ns = Histograms::summary(&self.hist.input_age);
-    }
-
-    fn publish_heartbeat(&mut self, mono: u64) -> Result<(), Error> {
-        self.heartbeat_seq += 1;
-        let period = self.config.heartbeat_period.as_nanos() as u64;
-        // Next beat on the original grid, never in the past (no bursts after a stall).
-        self.next_heartbeat_ns = if self.next_heartbeat_ns == 0 {
-            mono + period
-        } else {
-            let mut next = self.next_heartbeat_ns + period;
-            if next <= mono {
-                next = mono + period;
-            }
-            next
-        };
-        let mut loan = self.heartbeat.loan()?;
-        self.fill_heartbeat(&mut loan);
-        loan.send()
     }
 
     /// The pipeline clock, ns: CLOCK_MONOTONIC in real-time modes, the current tick's simulated
@@ -783,13 +497,6 @@ impl Stage {
             Some(ls) => ls.sim_now_ns,
             None => monotonic_ns(),
         }
-    }
-
-    /// The statistics as the next heartbeat would report them.
-    pub fn stats(&self) -> Heartbeat {
-        let mut hb = self.template;
-        self.fill_heartbeat(&mut hb);
-        hb
     }
 
     /// Samples lost on this stage's inputs, per service, since start: gaps in the
@@ -885,108 +592,6 @@ impl Drop for Stage {
     }
 }
 
-impl PortCtx {
-    pub(crate) fn err_pub(&self, action: &'static str, detail: impl core::fmt::Debug) -> Error {
-        Error::iox(&self.stage, Some(self.service), action, detail)
-    }
-}
-
-fn iox_name(
-    names: &ServiceName,
-    service: Service,
-    stage: &str,
-) -> Result<iceoryx2::prelude::ServiceName, Error> {
-    iceoryx2::prelude::ServiceName::new(&names.of(service))
-        .map_err(|e| Error::iox(stage, Some(service), "name service", e))
-}
-
-fn event_service(
-    node: &Node<Ipc>,
-    names: &ServiceName,
-    service: Service,
-    stage: &str,
-) -> Result<EventFactory<Ipc>, Error> {
-    node.service_builder(&iox_name(names, service, stage)?)
-        .event()
-        .max_listeners(MAX_EVENT_PORTS)
-        .max_notifiers(MAX_EVENT_PORTS)
-        .max_nodes(MAX_NODES)
-        .open_or_create()
-        .map_err(|e| Error::iox(stage, Some(service), "open or create event service", e))
-}
-
-/// The service settings every pub-sub port applies, from the service's QoS: an opener
-/// must ask for what the creator configured, so they are written once.
-fn with_qos<P: Debug + IceoryxSend + ?Sized, U: Debug + ZeroCopySend>(
-    builder: PubSubBuilder<P, U, Ipc>,
-    qos: &Qos,
-) -> PubSubBuilder<P, U, Ipc> {
-    builder
-        .enable_safe_overflow(true)
-        .history_size(qos.history)
-        .subscriber_max_buffer_size(qos.max_buffer)
-        .subscriber_max_borrowed_samples(qos.max_borrowed)
-        .max_publishers(qos.max_publishers)
-        .max_subscribers(qos.max_subscribers)
-        .max_nodes(MAX_NODES)
-}
-
-/// The service of fixed-size messages `T` on `service`, opened or created with its QoS.
-fn fixed_service<T: Message>(
-    node: &Node<Ipc>,
-    names: &ServiceName,
-    service: Service,
-    ctx: &PortCtx,
-) -> Result<PubSubFactory<Ipc, T, ()>, Error> {
-    with_qos(
-        node.service_builder(&iox_name(names, service, &ctx.stage)?)
-            .publish_subscribe::<T>(),
-        &Qos::of(service),
-    )
-    .open_or_create()
-    .map_err(|e| ctx.err_pub("open or create service", e))
-}
-
-/// The service of `[E]` slices with user header `H` on `service`, opened or created with
-/// its QoS.
-fn slice_service<E: Element, H: Message>(
-    node: &Node<Ipc>,
-    names: &ServiceName,
-    service: Service,
-    ctx: &PortCtx,
-) -> Result<PubSubFactory<Ipc, [E], UserHeader<H>>, Error> {
-    with_qos(
-        node.service_builder(&iox_name(names, service, &ctx.stage)?)
-            .publish_subscribe::<[E]>()
-            .user_header::<UserHeader<H>>(),
-        &Qos::of(service),
-    )
-    .open_or_create()
-    .map_err(|e| ctx.err_pub("open or create service", e))
-}
-
-fn make_publisher<T: Message>(
-    node: &Node<Ipc>,
-    names: &ServiceName,
-    service: Service,
-    ctx: PortCtx,
-) -> Result<Publisher<T>, Error> {
-    let factory = fixed_service::<T>(node, names, service, &ctx)?;
-    let port = factory
-        .publisher_builder()
-        .create()
-        .map_err(|e| ctx.err_pub("create publisher", e))?;
-    let notifier = event_service(node, names, service, &ctx.stage)?
-        .notifier_builder()
-        .create()
-        .map_err(|e| ctx.err_pub("create notifier", e))?;
-    Ok(Publisher {
-        port,
-        notifier,
-        ctx,
-    })
-}
-
 /// The inputs (busy-poll and lockstep probes) that hold samples, as bits.
 fn probed_inputs(sources: &[Source]) -> u64 {
     let mut inputs = 0u64;
@@ -998,48 +603,4 @@ fn probed_inputs(sources: &[Source]) -> u64 {
         }
     }
     inputs
-}
-
-/// Lockstep's periodic schedule on simulated time, the one rule the runtime and the
-/// in-process runner share: with `reached` deadlines (multiples of `period_ns`) counted so
-/// far, is one due at `sim_ns`? Returns how many were skipped (0 normally) and counts them
-/// all as reached; `None` when none is due or the stage is not periodic (`period_ns` 0).
-pub fn sim_deadline(period_ns: u64, reached: &mut u64, sim_ns: u64) -> Option<u64> {
-    let now = sim_ns.checked_div(period_ns)?;
-    if now <= *reached {
-        return None;
-    }
-    let missed = now - *reached - 1;
-    *reached = now;
-    Some(missed)
-}
-
-/// The subscriber's queue depth (deeper in lockstep, see [`Qos::lockstep_buffer_for`]).
-fn buffer_size(qos: &Qos, keep: Keep, ctx: &PortCtx) -> usize {
-    if ctx.shared.log.get().is_some() {
-        qos.lockstep_buffer_for(keep)
-    } else {
-        qos.buffer_for(keep)
-    }
-}
-
-fn make_subscriber<T: Message>(
-    node: &Node<Ipc>,
-    names: &ServiceName,
-    service: Service,
-    keep: Keep,
-    ctx: PortCtx,
-) -> Result<Subscriber<T>, Error> {
-    let qos = Qos::of(service);
-    let factory = fixed_service::<T>(node, names, service, &ctx)?;
-    let port = factory
-        .subscriber_builder()
-        .buffer_size(buffer_size(&qos, keep, &ctx))
-        .create()
-        .map_err(|e| ctx.err_pub("create subscriber", e))?;
-    Ok(Subscriber {
-        port: Rc::new(Gate::new(port, ctx.shared.clone())),
-        held: None,
-        ctx,
-    })
 }
