@@ -1,17 +1,12 @@
 //! Recording: publish a known sequence with the stage runtime, record it, read it back and
 //! compare byte for byte (raw frames and PNG frames).
 
-// The recorder lives in the binary crate; the test builds the same module.
-#[allow(dead_code)]
-#[path = "../src/record.rs"]
-mod record;
-
+use myoflow::record::{self, FrameRecording, RecordStats, Recorder};
 use myoflow_runtime::{Schedule, Stage, StageConfig, bytes_of, leftover_files, slice_bytes};
 use myoflow_schema::{
     CorrectionsHeader, FrameHeader, Header, MotionEvent, MotionEventKind, MotorCommand, MuscleRef,
     PixelFormat, Service, Trace,
 };
-use record::{FrameRecording, RecordStats, Recorder};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU32, Ordering};
 
