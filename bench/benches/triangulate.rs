@@ -9,7 +9,12 @@
 //!   one image (downscaled, then refined in a full-resolution window), the other along its
 //!   epipolar band, for the marker and the cork.
 //! * `triangulate/marker_lost`: the marker out of view (facing away, the backswing) while the
-//!   cork is tracked: what every frame costs until it comes back.
+//!   cork is tracked, in a still scene: what a frame costs until it comes back when nothing
+//!   moves (the lost search only shrinks the image and finds nothing changed), with the
+//!   full-resolution tile every fourth lost search.
+//! * `triangulate/marker_lost_moving`: the same with the racket moving (three poses in turn,
+//!   so that each image changes between its lost searches): the lost search looks at the
+//!   region that changed.
 //!
 //! OpenCV runs on one thread, as the stage does when pinned to one CPU: the figures are per
 //! core. The pair is rendered once, outside the timing.
@@ -125,6 +130,30 @@ fn triangulate(c: &mut Criterion) {
     group.bench_function("marker_lost", |b| {
         b.iter(|| {
             tri.step(&header, black_box(&left), &right, &mut out)
+                .expect("triangulate")
+        })
+    });
+    // The racket without its marker in three poses along the swing, 5 cm apart.
+    let poses: Vec<(Vec<u8>, Vec<u8>)> = (0..3)
+        .map(|k| {
+            let d = DVec3::new(0.0, 0.05 * f64::from(k), 0.0);
+            let mut s = away;
+            s.racket.centre += d;
+            s.racket.shaft = s.racket.shaft.map(|p| p + d);
+            s.marker.corners = s.marker.corners.map(|c| c + d);
+            let (mut l, mut r) = (vec![0u8; n], vec![0u8; n]);
+            renderer
+                .render(&s, &mut l, &mut r)
+                .expect("rendering the moving racket");
+            (l, r)
+        })
+        .collect();
+    let mut k = 0;
+    group.bench_function("marker_lost_moving", |b| {
+        b.iter(|| {
+            k = (k + 1) % poses.len();
+            let (l, r) = &poses[k];
+            tri.step(&header, black_box(l), r, &mut out)
                 .expect("triangulate")
         })
     });

@@ -2,9 +2,11 @@
 //! candidates and the id, then sub-pixel corners by `cornerSubPix` with a window scaled to
 //! the marker (see `refine_corners`), and the sharpness of its edges as a motion-blur gauge.
 //! Searched in a window around the prediction first, then along the epipolar band of the
-//! other image, the whole image only when lost in both; that whole-image search runs on a
-//! copy downscaled as far as the marker's last seen size allows (see [`MarkerDetector`]) and
-//! is refined in a full-resolution window.
+//! other image, the whole image only when lost in both. That lost search runs on a copy
+//! downscaled as far as the marker's last seen size allows, looks only at what changed since
+//! the last one of that image found nothing, and is refined in a full-resolution window;
+//! every [`TILE_EVERY`]-th lost search that finds nothing looks at one of [`TILES`]
+//! overlapping full-resolution tiles as well, whatever changed (see [`MarkerDetector`]).
 
 use glam::DVec2;
 use opencv::core::{self, Mat, Point2f, Ptr, Rect, Scalar, Size, TermCriteria, Vector};
@@ -33,10 +35,23 @@ const MIN_MODULE_PX: f64 = 2.0;
 /// How much smaller than last seen (smallest edge) the marker may come back and still be
 /// found by the downscaled whole-image search.
 const REAPPEAR_SHRINK: f64 = 0.5;
-/// Every this many whole-image searches of a loss (and the very first search) one runs at
-/// full resolution: the bound (at 30 Hz, half a second) on how long a marker that comes
-/// back smaller than the downscaled search can decode stays unfound.
-const FULL_RESOLUTION_EVERY: u64 = 16;
+/// Every this many lost searches, when the downscaled search finds nothing, one
+/// full-resolution tile is searched too: with [`TILES`] tiles, a marker that comes back
+/// smaller than the downscaled search can decode, or without changing the image enough to
+/// be looked for there, is found within `TILE_EVERY * TILES` lost searches (16: about half
+/// a second at 30 Hz), while no frame pays for a whole full-resolution image (about 2 ms,
+/// more than twice a whole downscaled one).
+pub const TILE_EVERY: u64 = 4;
+/// Full-resolution tiles the periodic search cycles through: two fifths of the image wide,
+/// a fifth apart, so that every marker up to a fifth of the image wide (192 px at 960: a
+/// marker seen so large decodes in the downscaled search) lies whole in one of them.
+pub const TILES: usize = 4;
+/// Grey-level change (in the downscaled image the lost search looks at) below which a
+/// pixel counts as unchanged since the last lost search of that image: far above sensor
+/// noise (about 1 level there after averaging), far below the step from a marker's black
+/// border to its white quiet zone (over 100 levels in any view it decodes in). Anything
+/// subtler is left to the full-resolution tiles.
+const CHANGE_MIN_GREY: f64 = 32.0;
 /// Largest downscaling of the whole-image search: beyond it the image resampling itself
 /// stops being the cheap part.
 pub const MAX_FULL_FRAME_SCALE: i32 = 4;
@@ -125,8 +140,18 @@ pub struct MarkerDetector {
     /// first find the marker facing the eyes at the arm's reach, after it
     /// [`REAPPEAR_SHRINK`] of its smallest edge when last found.
     expected_min_edge_px: f64,
-    /// Whole-image searches since the marker was last found.
+    /// Lost searches (lost in both images) since the marker was last found.
     lost_searches: u64,
+    /// Per camera, the downscaled grey image its last lost search looked at and found no
+    /// marker in (top-left corner of a full-size buffer), and at which downscaling (0: none
+    /// valid). What has not changed since cannot hold a marker that search would decode.
+    reference: [Mat; 2],
+    reference_scale: [i32; 2],
+    /// Absolute difference to the reference and its thresholded mask, preallocated.
+    difference: Mat,
+    changed: Mat,
+    /// The full-resolution tile the next periodic tile search looks at.
+    next_tile: usize,
     /// Downscaling of the last whole-image search (0: none ran yet).
     last_scale: i32,
     /// Whether the marker has been found at least once (a later find from lost is a
@@ -171,6 +196,11 @@ impl MarkerDetector {
             ],
             expected_min_edge_px: farthest_side_px,
             lost_searches: 0,
+            reference: [grey()?, grey()?],
+            reference_scale: [0; 2],
+            difference: grey()?,
+            changed: grey()?,
+            next_tile: 0,
             last_scale: 0,
             ever_found: false,
             reacquisitions: 0,
@@ -192,10 +222,12 @@ impl MarkerDetector {
         })
     }
 
-    /// Forgets the tracks: the next frame searches whole images.
+    /// Forgets the tracks and what the lost search has seen: the next frame searches whole
+    /// images.
     pub fn reset(&mut self) {
         self.tracks = [Track::default(); 2];
         self.next_full_frame = 0;
+        self.reference_scale = [0; 2];
     }
 
     /// Finds from lost in both images after the first find, since start-up.
@@ -219,9 +251,10 @@ impl MarkerDetector {
     ///
     /// Each image with a track is searched in a window around the prediction. An image
     /// without a result is then searched along the epipolar band of the other image's
-    /// corners. Lost in both, one whole image is searched per frame (alternating), and the
-    /// other along its band if that found it: a full-frame search is the expensive case, and
-    /// one per frame halves the cost of the frames where the marker faces away.
+    /// corners. Lost in both, one image is searched whole per frame (alternating; downscaled
+    /// and where it changed, or one full-resolution tile: see `full_frame`), and the other
+    /// along its band if that found it: the lost search is the expensive case, and one image
+    /// per frame halves the cost of the frames where the marker faces away.
     /// The `clock` times the corner refinement ([`MarkerDetector::refine_ns`]).
     pub fn detect_pair(
         &mut self,
@@ -291,6 +324,9 @@ impl MarkerDetector {
             }
         }
         if found.iter().any(Option::is_some) {
+            // The marker is in view (and its expected size changes): the lost search starts
+            // afresh from whole images.
+            self.reference_scale = [0; 2];
             if was_lost && self.ever_found {
                 self.reacquisitions += 1;
             }
@@ -306,11 +342,17 @@ impl MarkerDetector {
         Ok([(found[0], search[0]), (found[1], search[1])])
     }
 
-    /// The whole image: searched shrunk as far as the marker's expected size allows
-    /// ([`full_frame_scale`]; full resolution for the very first search and every
-    /// [`FULL_RESOLUTION_EVERY`]-th of a loss), then the marker found there detected
-    /// again in a full-resolution window around it, which gives the corners their sub-pixel
-    /// accuracy and re-checks the id.
+    /// The lost search in one image: the image shrunk as far as the marker's expected size
+    /// allows ([`full_frame_scale`]; full resolution for the very first search, when nothing
+    /// is known yet), searched where it changed since this image's last lost search found
+    /// nothing (see `changed_region`); a marker found there is detected again in a
+    /// full-resolution window around it, which gives the corners their sub-pixel accuracy
+    /// and re-checks the id. Every [`TILE_EVERY`]-th time, when that finds nothing, one
+    /// full-resolution tile as well (see `tile`).
+    ///
+    /// Most lost frames see the racket out of view or facing away: the unchanged background
+    /// was searched already, and searching it again (the adaptive threshold and contours of
+    /// every speck of texture) was most of what a lost frame cost.
     fn full_frame(
         &mut self,
         cam: usize,
@@ -319,56 +361,83 @@ impl MarkerDetector {
         clock: Clock,
     ) -> opencv::Result<Option<Found>> {
         self.lost_searches += 1;
-        let modules = f64::from(self.marker_bits + 2);
-        // Full resolution for the very first search (nothing known yet) and every
-        // FULL_RESOLUTION_EVERY-th of a loss; the others expect the marker about as large as
-        // it was when lost.
         let first_ever = !self.ever_found && self.lost_searches == 1;
-        let scale = if first_ever || self.lost_searches % FULL_RESOLUTION_EVERY == 0 {
+        let found = self.downscaled(cam, bgr, near, first_ever, clock)?;
+        if found.is_none() && !first_ever && self.lost_searches % TILE_EVERY == 0 {
+            return self.tile(cam, bgr, near, clock);
+        }
+        Ok(found)
+    }
+
+    /// The whole-image settings: OpenCV's perimeter floor over the image's larger side
+    /// `extent_px` (in the pixels searched) as a rate of the searched region `rect`, and one
+    /// adaptive-threshold window ([`FULL_FRAME_THRESHOLD_WINDOW_PX`]).
+    fn whole_image_settings(&mut self, extent_px: i32, rect: Rect) {
+        let floor = DEFAULT_MIN_PERIMETER_RATE * f64::from(extent_px);
+        self.params
+            .set_min_marker_perimeter_rate(floor / f64::from(rect.width.max(rect.height).max(1)));
+        self.params
+            .set_adaptive_thresh_win_size_min(FULL_FRAME_THRESHOLD_WINDOW_PX);
+        self.params
+            .set_adaptive_thresh_win_size_max(FULL_FRAME_THRESHOLD_WINDOW_PX);
+    }
+
+    /// The change-driven, downscaled part of the lost search (see `full_frame`).
+    fn downscaled(
+        &mut self,
+        cam: usize,
+        bgr: &impl MatTraitConst,
+        near: Option<DVec2>,
+        first_ever: bool,
+        clock: Clock,
+    ) -> opencv::Result<Option<Found>> {
+        let modules = f64::from(self.marker_bits + 2);
+        let scale = if first_ever {
             1
         } else {
             full_frame_scale(self.expected_min_edge_px, modules)
         };
         self.last_scale = scale;
-        self.params
-            .set_min_marker_perimeter_rate(DEFAULT_MIN_PERIMETER_RATE);
-        self.params
-            .set_adaptive_thresh_win_size_min(FULL_FRAME_THRESHOLD_WINDOW_PX);
-        self.params
-            .set_adaptive_thresh_win_size_max(FULL_FRAME_THRESHOLD_WINDOW_PX);
-        if scale == 1 {
-            let full = Rect::new(0, 0, self.width, self.height);
-            return self.detect_in(cam, bgr, full, near, None, clock);
-        }
-        let k = (scale - 2) as usize;
-        let size = self.small_bgr[k].size()?;
-        let src = Mat::roi(bgr, Rect::new(0, 0, self.width, self.height))?;
-        imgproc::resize(
-            &src,
-            &mut self.small_bgr[k],
-            size,
-            0.0,
-            0.0,
-            imgproc::INTER_AREA,
-        )?;
-        imgproc::cvt_color(
-            &self.small_bgr[k],
-            &mut self.small_grey[k],
-            imgproc::COLOR_BGR2GRAY,
-            0,
-        )?;
-        aruco::detect_markers(
-            &self.small_grey[k],
-            &self.dictionary,
-            &mut self.corners,
-            &mut self.ids,
-            &self.params,
-            &mut core::no_array(),
-        )?;
-        let s = f64::from(scale);
-        let Some(c) = self.best_quad(DVec2::ZERO, near.map(|n| n / s))? else {
+        self.shrink(cam, bgr, scale)?;
+        let (w, h) = (self.width / scale, self.height / scale);
+        let Some(rect) = self.changed_region(cam, scale)? else {
             return Ok(None);
         };
+        self.whole_image_settings(w.max(h), rect);
+        let s = f64::from(scale);
+        let offset = DVec2::new(f64::from(rect.x), f64::from(rect.y));
+        {
+            let img = if scale == 1 {
+                &self.grey[cam]
+            } else {
+                &self.small_grey[(scale - 2) as usize]
+            };
+            let roi = Mat::roi(img, rect)?;
+            aruco::detect_markers(
+                &roi,
+                &self.dictionary,
+                &mut self.corners,
+                &mut self.ids,
+                &self.params,
+                &mut core::no_array(),
+            )?;
+        }
+        let Some(c) = self.best_quad(offset, near.map(|n| n / s))? else {
+            // Nothing here: what this image shows now need not be searched again until it
+            // changes.
+            let img = if scale == 1 {
+                &self.grey[cam]
+            } else {
+                &self.small_grey[(scale - 2) as usize]
+            };
+            let full = Rect::new(0, 0, w, h);
+            let mut reference = Mat::roi_mut(&mut self.reference[cam], full)?;
+            Mat::roi(img, full)?.copy_to(&mut reference)?;
+            self.reference_scale[cam] = scale;
+            return Ok(None);
+        };
+        // The id is in view: search all of this image again next time.
+        self.reference_scale[cam] = 0;
         // A small pixel's centre maps to the middle of the `scale` x `scale` block it averages.
         let c = c.map(|p| (p + 0.5) * s - 0.5);
         let centre = (c[0] + c[1] + c[2] + c[3]) / 4.0;
@@ -378,6 +447,105 @@ impl MarkerDetector {
             return Ok(None);
         };
         self.detect_in(cam, bgr, rect, Some(centre), Some(mean_side_px(&c)), clock)
+    }
+
+    /// The whole of image `cam` in grey, shrunk by `scale` (1: into the full-size grey
+    /// image), into the preallocated images. A shrink by 4 is two by 2: OpenCV's area
+    /// resampling has a fast path for halving only, and two halvings average the same
+    /// 4 x 4 blocks.
+    fn shrink(&mut self, cam: usize, bgr: &impl MatTraitConst, scale: i32) -> opencv::Result<()> {
+        let src = Mat::roi(bgr, Rect::new(0, 0, self.width, self.height))?;
+        if scale == 1 {
+            return imgproc::cvt_color(&src, &mut self.grey[cam], imgproc::COLOR_BGR2GRAY, 0);
+        }
+        let k = (scale - 2) as usize;
+        let size = self.small_bgr[k].size()?;
+        let area = imgproc::INTER_AREA;
+        if scale == 4 {
+            let half = self.small_bgr[0].size()?;
+            let [two, _, four] = &mut self.small_bgr;
+            imgproc::resize(&src, two, half, 0.0, 0.0, area)?;
+            imgproc::resize(&*two, four, size, 0.0, 0.0, area)?;
+        } else {
+            imgproc::resize(&src, &mut self.small_bgr[k], size, 0.0, 0.0, area)?;
+        }
+        imgproc::cvt_color(
+            &self.small_bgr[k],
+            &mut self.small_grey[k],
+            imgproc::COLOR_BGR2GRAY,
+            0,
+        )
+    }
+
+    /// Where image `cam`, shrunk by `scale` (see `shrink`), differs from what its last lost
+    /// search at that scale looked at and found nothing in: the box of the pixels that
+    /// changed by [`CHANGE_MIN_GREY`] or more, grown by the marker's last seen side (a marker
+    /// that changed any of its pixels lies within a side of them); `None` when nothing
+    /// changed, the whole image when there is no such search to compare with or the box
+    /// would be most of it.
+    fn changed_region(&mut self, cam: usize, scale: i32) -> opencv::Result<Option<Rect>> {
+        let (w, h) = (self.width / scale, self.height / scale);
+        let full = Rect::new(0, 0, w, h);
+        if self.reference_scale[cam] != scale {
+            return Ok(Some(full));
+        }
+        let img = if scale == 1 {
+            &self.grey[cam]
+        } else {
+            &self.small_grey[(scale - 2) as usize]
+        };
+        let mut difference = Mat::roi_mut(&mut self.difference, full)?;
+        core::absdiff(
+            &Mat::roi(img, full)?,
+            &Mat::roi(&self.reference[cam], full)?,
+            &mut difference,
+        )?;
+        let mut changed = Mat::roi_mut(&mut self.changed, full)?;
+        imgproc::threshold(
+            &difference,
+            &mut changed,
+            CHANGE_MIN_GREY - 1.0,
+            255.0,
+            imgproc::THRESH_BINARY,
+        )?;
+        // On an 8-bit single-channel image: the box of its non-zero pixels.
+        let changed = imgproc::bounding_rect(&changed)?;
+        if changed.width <= 0 || changed.height <= 0 {
+            return Ok(None);
+        }
+        let side = (self.expected_min_edge_px / REAPPEAR_SHRINK).max(MIN_WINDOW_PX as f64);
+        let grow = side / f64::from(scale) + self.margin_px;
+        let centre = DVec2::new(
+            f64::from(changed.x) + f64::from(changed.width) / 2.0,
+            f64::from(changed.y) + f64::from(changed.height) / 2.0,
+        );
+        let half = DVec2::new(f64::from(changed.width), f64::from(changed.height)) / 2.0
+            + DVec2::splat(grow);
+        Ok(Some(match window(centre, half, w, h, 1) {
+            Some(r) if !is_most_of(r, w, h) => r,
+            _ => full,
+        }))
+    }
+
+    /// The periodic full-resolution search: the next of the [`TILES`] tiles, whether or not
+    /// it changed (what the downscaled, change-driven search cannot see: markers too small
+    /// for its scale, or that appeared without changing the pixels by
+    /// [`CHANGE_MIN_GREY`]), with the whole image's perimeter floor.
+    fn tile(
+        &mut self,
+        cam: usize,
+        bgr: &impl MatTraitConst,
+        near: Option<DVec2>,
+        clock: Clock,
+    ) -> opencv::Result<Option<Found>> {
+        let k = self.next_tile;
+        self.next_tile = (k + 1) % TILES;
+        // Tile k spans steps k and k + 1 of TILES + 1 across the image.
+        let step = self.width / (TILES as i32 + 1);
+        let x = k as i32 * step;
+        let rect = Rect::new(x, 0, (self.width - x).min(2 * step), self.height);
+        self.whole_image_settings(self.width.max(self.height), rect);
+        self.detect_in(cam, bgr, rect, near, None, clock)
     }
 
     /// Tells the detector how large the marker is expected (mean side `side_px`, px) in the
