@@ -13,8 +13,10 @@
 //! Per frame: the marker (only the configured id) is searched in a window around its
 //! predicted position in each image, sized from the marker's own size in pixels and its
 //! motion, else along the epipolar band of where the other image saw it, else (lost in
-//! both) in one whole image, downscaled as far as the marker's last seen size allows and
-//! refined in a full-resolution window; the cork likewise by an HSV threshold and its
+//! both) in one whole image, downscaled as far as the marker's last seen size allows, where
+//! it changed since that image's last lost search found nothing, and refined in a
+//! full-resolution window (with a full-resolution tile every few lost searches, for what
+//! that cannot see); the cork likewise by an HSV threshold and its
 //! centroid. Finds after a loss in both images are counted ([`TrackCounts`]). Matched
 //! left/right pixels are undistorted, checked against the epipolar
 //! constraint (Sampson distance) and triangulated (DLT). For the racket the marker square

@@ -514,7 +514,7 @@ impl MarkerDetector {
             return Ok(None);
         }
         let side = (self.expected_min_edge_px / REAPPEAR_SHRINK).max(MIN_WINDOW_PX as f64);
-        let grow = side / f64::from(scale) + self.margin_px;
+        let grow = (side + self.margin_px) / f64::from(scale);
         let centre = DVec2::new(
             f64::from(changed.x) + f64::from(changed.width) / 2.0,
             f64::from(changed.y) + f64::from(changed.height) / 2.0,

@@ -25,7 +25,9 @@ pub enum Search {
     /// Looked for along the epipolar band of where the other image saw it (over the
     /// configured depth range).
     Band,
-    /// Looked for in the whole image (lost in both images).
+    /// Looked for by the lost search (lost in both images): the whole image, downscaled
+    /// (for the marker: where it changed since the last lost search of that image, and now
+    /// and then one full-resolution tile).
     FullFrame,
 }
 
