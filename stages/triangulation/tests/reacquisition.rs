@@ -168,3 +168,38 @@ fn a_marker_that_comes_back_much_smaller_is_found_by_the_full_resolution_search(
         "found after {k} frames"
     );
 }
+
+/// A still scene where the marker is out of sight (another id in its place) for a while:
+/// the lost search, which looks only at what changed since it last found nothing, still
+/// finds the marker the first frame it shows (its bits change the image), counted once.
+#[test]
+fn a_marker_that_appears_in_a_still_scene_is_found_at_once() {
+    let mut fx = Fixture::new(24);
+    let mut tri = fx.triangulator();
+    let robot = fx.robot.clone();
+    let (scene, face) = scene_at(&robot, &Q_HIT, CORK);
+    let bound = 3.0 * depth_error_m(fx.calib.left_camera().depth(face), 0.5);
+    assert_eq!(step(&mut tri, &mut fx, &scene).racket.valid, 1);
+    let mut hidden = scene;
+    hidden.marker.id = (scene.marker.id + 1) % 50;
+    for round in 1..=2u64 {
+        // Long enough for both images to be searched and then found unchanged, past the
+        // full-resolution tiles too.
+        for k in 0..9 {
+            let out = step(&mut tri, &mut fx, &hidden);
+            assert_eq!(out.racket.detections, 0, "round {round}, frame {k}");
+            assert_eq!(out.shuttle.valid, 1);
+        }
+        let out = step(&mut tri, &mut fx, &scene);
+        let r = *tri.last_report();
+        assert_eq!(
+            (out.racket.valid, out.racket.detections),
+            (1, 2),
+            "round {round}"
+        );
+        assert!(r.marker_reacquired);
+        assert!(r.marker_search.contains(&Search::FullFrame));
+        assert_eq!(tri.counts().marker_reacquisitions, round);
+        assert!((position(&out, true) - face).length() < bound);
+    }
+}
