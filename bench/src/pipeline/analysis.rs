@@ -144,12 +144,34 @@ pub struct StageTiming {
     pub overruns: u64,
     /// Wake-ups more than half a period after their deadline (the early warning).
     pub late_half_period: u64,
-    /// Deadlines per second of the run's wall time, Hz (0: not periodic).
+    /// The rate the stage delivered while its loop ran, Hz: deadlines that got a step per
+    /// second of deadlines, `(1 - skipped / deadlines) / period` (0: not periodic). Not
+    /// deadlines over the run's wall time, which counts the stage's start-up and shutdown
+    /// as if it had been slow (a camera with no miss showed 28.6 Hz over a 20 s run).
     pub rate_hz: f64,
     /// Wake-up minus deadline (periodic stages), ns.
     pub wake_late: Option<Percentiles>,
     /// Age of the newest input's origin at the step, p50, p99, max, ns.
     pub input_age_ns: Option<[u64; 3]>,
+}
+
+/// [`StageTiming::rate_hz`]: from the stage's period when its summary has one, else
+/// (binaries older than `period_ns` in the summary) deadlines over the run's wall time.
+fn delivered_rate_hz(
+    deadlines: u64,
+    skipped: u64,
+    period_ns: Option<u64>,
+    wall_s: f64,
+    periodic: bool,
+) -> f64 {
+    match period_ns {
+        _ if !periodic || deadlines == 0 => 0.0,
+        Some(p) if p > 0 => {
+            (deadlines.saturating_sub(skipped)) as f64 / (deadlines as f64 * p as f64 * 1e-9)
+        }
+        _ if wall_s > 0.0 => deadlines as f64 / wall_s,
+        _ => 0.0,
+    }
 }
 
 impl StageTiming {
@@ -334,11 +356,13 @@ pub fn analyse(report: &Value) -> Result<Analysis, Error> {
             skipped,
             overruns,
             late_half_period: rt["late_half_period"].as_u64().unwrap_or(0),
-            rate_hz: if wall_s > 0.0 && wake_late.is_some() {
-                deadlines as f64 / wall_s
-            } else {
-                0.0
-            },
+            rate_hz: delivered_rate_hz(
+                deadlines,
+                skipped,
+                rt["period_ns"].as_u64(),
+                wall_s,
+                wake_late.is_some(),
+            ),
             wake_late,
             input_age_ns,
         });
@@ -476,6 +500,19 @@ mod tests {
                              "hops": {"motor_command": [600_000, 950_000, 990_000, 999_000, 2000]}})),
             ]
         })
+    }
+
+    /// The delivered rate is the loop's, not the run's: a 30 Hz camera that started late
+    /// and missed nothing delivered 30 Hz; one that skipped a tenth of its deadlines, 27 Hz.
+    #[test]
+    fn the_rate_is_what_the_loop_delivered() {
+        let period = 1_000_000_000 / 30;
+        let hz = |skipped| delivered_rate_hz(570, skipped, Some(period), 20.0, true);
+        assert!((hz(0) - 30.0).abs() < 1e-6, "{}", hz(0));
+        assert!((hz(57) - 27.0).abs() < 1e-6, "{}", hz(57));
+        // Binaries without `period_ns`: deadlines over the wall time, as before.
+        assert!((delivered_rate_hz(570, 0, None, 20.0, true) - 28.5).abs() < 1e-9);
+        assert_eq!(delivered_rate_hz(570, 0, Some(period), 20.0, false), 0.0);
     }
 
     #[test]

@@ -49,13 +49,13 @@ pub fn summary_json(stage: &Stage, extra_json: &str) -> String {
     )
 }
 
-/// `{"steps":…,"deadlines":…,"overruns":…,"late_half_period":…,"wake_late_ns":[…],"hops":{…},
+/// `{"steps":…,"deadlines":…,"period_ns":…,"overruns":…,"late_half_period":…,"wake_late_ns":[…],"hops":{…},
 /// "dropped":{service: samples lost},"realtime":{"pinned_cpu":…,"fifo_priority":…,
 /// "memory_locked":…}}`.
 fn runtime_json(stage: &Stage) -> String {
-    let (hist, shared, steps, deadlines, late) = stage.summary_stats();
+    let (hist, shared, steps, deadlines, period_ns, late) = stage.summary_stats();
     let mut s = format!(
-        "{{\"steps\":{steps},\"deadlines\":{deadlines},\"overruns\":{},\
+        "{{\"steps\":{steps},\"deadlines\":{deadlines},\"period_ns\":{period_ns},\"overruns\":{},\
          \"late_half_period\":{},\"wake_late_ns\":{},\"hops\":{{",
         late.overran,
         late.late_half,

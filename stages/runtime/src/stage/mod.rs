@@ -546,14 +546,15 @@ impl Stage {
     }
 
     /// What the summary line reports beyond the heartbeat: the histograms, the per-service
-    /// hop latencies, steps run, deadlines passed and the lateness counts (periodic, real
-    /// time).
-    pub(crate) fn summary_stats(&self) -> (&Histograms, &Shared, u64, u64, Lateness) {
+    /// hop latencies, steps run, deadlines passed, the period (ns, 0 when not periodic) and
+    /// the lateness counts (periodic, real time).
+    pub(crate) fn summary_stats(&self) -> (&Histograms, &Shared, u64, u64, u64, Lateness) {
         (
             &self.hist,
             &self.shared,
             self.steps,
             self.tick_index,
+            self.period_ns,
             self.lateness,
         )
     }
