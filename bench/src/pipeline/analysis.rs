@@ -291,8 +291,8 @@ pub const NOTES: [&str; 5] = [
      warning, not counted as missed)",
     "hop = consumer's CLOCK_MONOTONIC when it takes the sample - the sample's header.publish_ns; \
      it includes waiting for the consumer's next step (periodic consumers: up to one period)",
-    "converter, motor driver and fake hardware stamp publish_ns at their wake-up, so their \
-     outgoing hops already hold their own processing: the sums count it twice (upper bound)",
+    "every stage stamps publish_ns as it sends, so a hop holds no processing of its \
+     publisher: the sums add each stage's processing once",
     "p99 sums are an upper bound: percentiles of a sum are at most the sum of percentiles",
     "transport share = (end-to-end - consumers' processing) / end-to-end",
 ];

@@ -38,13 +38,15 @@ fn main() -> Result<()> {
         seq += 1;
         r.header.tick = tick.index;
         r.header.seq = seq;
-        r.header.publish_ns = wake.now_ns;
+        // Every stage stamps `publish_ns` as it sends (docs/architecture.md), so a hop is
+        // transport and waiting only, the publisher's processing is its own figure.
+        r.header.publish_ns = stage.now_ns();
         r.send()?;
         if let Some(mut e) = out.event {
             event_seq += 1;
             e.header.tick = tick.index;
             e.header.seq = event_seq;
-            e.header.publish_ns = wake.now_ns;
+            e.header.publish_ns = stage.now_ns();
             events.publish(&e)?;
         }
     }

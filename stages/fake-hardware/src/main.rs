@@ -83,7 +83,7 @@ fn main() -> Result<()> {
                 *h = Header {
                     tick: tick.index,
                     seq,
-                    publish_ns: wake.now_ns,
+                    publish_ns: stage.now_ns(),
                     trace: h.trace,
                 };
             }

@@ -147,6 +147,10 @@ impl DriverLoop {
             publish_ns: wake.now_ns,
             trace: state.header.trace,
         };
+        // Stamped as it is sent, like every stage's `publish_ns` (the step used the wake-up).
+        let sent_ns = self.stage.now_ns();
+        self.cmd.header.publish_ns = sent_ns;
+        state.header.publish_ns = sent_ns;
         let sent = self.backend.send(&self.cmd);
         self.stage.set_health(report.mode.health());
         state.send()?;

@@ -42,7 +42,7 @@ fn main() -> Result<()> {
     let mut parts = [histogram()?, histogram()?, histogram()?, histogram()?];
     let mut step_ns = histogram()?;
     let (mut seq, mut racket_seen, mut shuttle_seen, mut failures) = (0u64, 0u64, 0u64, 0u64);
-    while let Some(wake) = stage.wait()? {
+    while let Some(_wake) = stage.wait()? {
         // Only the newest frame matters: vision that falls behind skips, never queues.
         let Some(frame) = frames.take_latest()? else {
             continue;
@@ -67,7 +67,7 @@ fn main() -> Result<()> {
         // Lockstep: stamped with the tick it ran at; real time: the frame's own tick.
         out.header.tick = stage.lockstep_tick().unwrap_or(frame.header().header.tick);
         out.header.seq = seq;
-        out.header.publish_ns = wake.now_ns.max(stage.now_ns());
+        out.header.publish_ns = stage.now_ns();
         out.send()?;
     }
     let counts = tri.counts();
