@@ -26,11 +26,19 @@ fn publish(
     header.header.publish_ns = now_ns;
     loan.send()?;
     eprintln!(
-        "modifier: trial {} ended: {} of {} cycles had a muscle state ({:.2} %); antagonist peak {:.1} N, mean {:.1} N; {}; {}; corrections for trial {}",
+        "modifier: trial {} ended: {} of {} cycles had a muscle state ({:.2} %{}); antagonist peak {:.1} N, mean {:.1} N; {}; {}; corrections for trial {}",
         report.trial,
         report.recorded_cycles,
         report.cycles,
         report.coverage() * 100.0,
+        if report.watchdog_samples > 0 {
+            format!(
+                ", {} states during the driver's watchdog left out",
+                report.watchdog_samples
+            )
+        } else {
+            String::new()
+        },
         report.peak_antagonist_tension_n,
         report.mean_antagonist_tension_n,
         report.antagonist.describe(),
@@ -85,10 +93,11 @@ fn main() -> Result<()> {
                 .unwrap_or(0);
             publish(&robot, &modifier, &out, &r, stage.now_ns(), tick, seq)?;
             reports.push(format!(
-                "{{\"trial\":{},\"cycles\":{},\"recorded_cycles\":{},\"coverage\":{},\"antagonist_peak_N\":{},\"antagonist_mean_N\":{},\"agonist_valid\":{}}}",
+                "{{\"trial\":{},\"cycles\":{},\"recorded_cycles\":{},\"watchdog_samples\":{},\"coverage\":{},\"antagonist_peak_N\":{},\"antagonist_mean_N\":{},\"agonist_valid\":{}}}",
                 r.trial,
                 r.cycles,
                 r.recorded_cycles,
+                r.watchdog_samples,
                 r.coverage(),
                 r.peak_antagonist_tension_n,
                 r.mean_antagonist_tension_n,

@@ -31,6 +31,8 @@ struct Recording {
     have: Vec<bool>,
     recorded: u64,
     repeats: u64,
+    /// States of the open trial during the driver's watchdog (not recorded).
+    watchdog: u64,
     start_ns: Option<u64>,
     start_source: StartSource,
     /// Publish time of the ENDED event, once seen.
@@ -53,6 +55,7 @@ impl Recording {
             have: vec![false; cycles],
             recorded: 0,
             repeats: 0,
+            watchdog: 0,
             start_ns: None,
             start_source: StartSource::Unknown,
             ended_ns: None,
@@ -67,6 +70,7 @@ impl Recording {
         self.have.fill(false);
         self.recorded = 0;
         self.repeats = 0;
+        self.watchdog = 0;
         self.start_ns = None;
         self.start_source = StartSource::Unknown;
         self.ended_ns = None;
@@ -332,6 +336,9 @@ impl Modifier {
             && (s.cycle as usize) < self.cycles;
         if !usable || (self.rec.trial != 0 && s.trial < self.rec.trial) {
             self.ignored.states += 1;
+            if s.watchdog != 0 && s.trial != 0 && s.trial == self.rec.trial {
+                self.rec.watchdog += 1;
+            }
             return report;
         }
         if s.trial != self.rec.trial {
@@ -494,6 +501,7 @@ impl Modifier {
             cycles: self.cycles as u64,
             recorded_cycles: rec.recorded,
             repeated_samples: rec.repeats,
+            watchdog_samples: rec.watchdog,
             start_source: rec.start_source,
             start_ns: rec.start_ns,
             peak_antagonist_tension_n: peak,

@@ -178,6 +178,11 @@ pub struct TrialReport {
     pub recorded_cycles: u64,
     /// States for a cycle that already had one (the newest was kept).
     pub repeated_samples: u64,
+    /// States of this trial taken while the driver's reference watchdog held or ramped
+    /// (its references stopped: the 1 kHz loop stalled longer than the watchdog): not
+    /// recorded, because the boards held a command rather than tracked the motion. The
+    /// usual reason a real-time trial's coverage is below 1.
+    pub watchdog_samples: u64,
     /// Where `start_ns` came from.
     pub start_source: StartSource,
     /// Motion start on the pipeline clock, ns.

@@ -199,6 +199,8 @@ fn dropped_repeated_and_reordered_samples_are_indexed_by_cycle() {
         .unwrap()
         .unwrap();
     assert_eq!((r.recorded_cycles, r.repeated_samples), (20, 2));
+    // The state during the driver's watchdog is counted as such.
+    assert_eq!(r.watchdog_samples, 1);
     // One of the motion's 21 cycles had no state: the coverage says so.
     assert_eq!(r.cycles, 21);
     assert!(
