@@ -1,6 +1,7 @@
 //! The racket's ArUco marker in both images: OpenCV's detector (4.6 contrib) for the
 //! candidates and the id, then sub-pixel corners by `cornerSubPix` with a window scaled to
-//! the marker (see `refine_corners`), and the sharpness of its edges as a motion-blur gauge.
+//! the marker (see `refine_corners`), then by the four outer edges fitted as lines over their
+//! whole length (see `fit_edges`), and the sharpness of its edges as a motion-blur gauge.
 //! Searched in a window around the prediction first, then along the epipolar band of the
 //! other image, the whole image only when lost in both. That lost search runs on a copy
 //! downscaled as far as the marker's last seen size allows, looks only at what changed since
@@ -161,11 +162,15 @@ pub struct MarkerDetector {
     reacquisitions: u64,
     /// Time spent in sub-pixel refinement and the blur gauge in the current frame, ns.
     refine_ns: u64,
+    /// Both cameras (left, right): the edge fit (`fit_edges`) straightens the marker's
+    /// edges by their lens distortion.
+    cameras: [PinholeCamera; 2],
 }
 
 impl MarkerDetector {
     /// `farthest_side_px`: the marker's side facing the eyes at the farthest the arm
-    /// reaches, px (what the lost search expects before the first find).
+    /// reaches, px (what the lost search expects before the first find); `cameras`: the
+    /// images' cameras (left, right), whose distortion the corner fit undoes.
     pub fn new(
         dictionary: i32,
         id: i32,
@@ -173,6 +178,7 @@ impl MarkerDetector {
         width: i32,
         height: i32,
         farthest_side_px: f64,
+        cameras: [PinholeCamera; 2],
     ) -> opencv::Result<Self> {
         let dictionary = aruco::get_predefined_dictionary_i32(dictionary)?;
         let mut params = aruco::DetectorParameters::create()?;
@@ -205,6 +211,7 @@ impl MarkerDetector {
             ever_found: false,
             reacquisitions: 0,
             refine_ns: 0,
+            cameras,
             dictionary,
             params,
             id,
@@ -628,13 +635,15 @@ impl MarkerDetector {
         }
         refine_corners(&grey, &mut self.quad, self.marker_bits)?;
         let corners = quad_px(&self.quad, offset);
-        let width = edge_width_px(
-            self.grey[cam].data_bytes()?,
-            self.width as usize,
-            rect,
-            &corners,
-            f64::from(self.marker_bits + 2),
-        );
+        let modules = f64::from(self.marker_bits + 2);
+        let pixels = self.grey[cam].data_bytes()?;
+        let stride = self.width as usize;
+        // The corner window sees a few pixels of each edge; the fit sees all of them. When
+        // the fit fails (an edge without contrast, out of the converted region) or strays,
+        // the window's corners stand.
+        let corners = fit_edges(pixels, stride, rect, &corners, modules, &self.cameras[cam])
+            .unwrap_or(corners);
+        let width = edge_width_px(pixels, stride, rect, &corners, modules);
         self.refine_ns += clock.now_ns().saturating_sub(t0);
         Ok(Some(Found {
             corners,
@@ -672,6 +681,173 @@ fn refine_corners(
     )
 }
 
+/// Profiles across each outer edge the edge fit takes: enough that the sensor noise
+/// averages out (each profile's step is good to a few hundredths of a pixel).
+const FIT_SAMPLES: usize = 16;
+/// Part of each edge left out at either end by the edge fit, as a fraction of its length:
+/// near a corner the profile runs into the other edge's ramp (and blur rounds the corner).
+const FIT_END_FRACTION: f64 = 0.15;
+/// Half-length of the edge fit's profiles, in marker modules: the black border is one
+/// module wide (data bits, possibly white, begin beyond it) and the white quiet zone at
+/// least one, so half a module either side sees only the border's own step, while still
+/// reaching past the start corners' error (a fraction of a pixel after `cornerSubPix`) and
+/// half a blurred ramp (`TriangulatorParams::marker_max_edge_width_px`).
+const FIT_REACH_MODULES: f64 = 0.5;
+/// Spacing of the edge fit's profile samples, px.
+const FIT_STEP_PX: f64 = 0.25;
+const FIT_PROFILE_MAX: usize = (2.0 * PROFILE_REACH_MAX_PX / FIT_STEP_PX) as usize + 1;
+/// Fits per marker: the second one profiles straight across the lines the first one found.
+const FIT_PASSES: usize = 2;
+/// Largest move of a corner by the edge fit, in modules: further, the fit has locked onto
+/// something other than the border's edge and the `cornerSubPix` corner stands.
+const FIT_MAX_SHIFT_MODULES: f64 = 0.5;
+
+/// The marker's corners as the intersections of its four outer edges, each a line fitted
+/// through [`FIT_SAMPLES`] sub-pixel positions of the black border's step to the quiet
+/// zone (see `step_offset`), in undistorted pixels (under the pinhole model the edges are
+/// straight only there), then distorted back to raw pixels.
+///
+/// `cornerSubPix` locates each corner from the gradients in a window of a fraction of a
+/// module, a handful of noisy pixels right where the two edges' blur meet; the marker's
+/// pose hangs on those corners (the face centre is 0.2 m from the marker), so a few tenths
+/// of a pixel there are millimetres at the face. The edges' whole length pins them down
+/// several times better (over noise seeds on the rendered swing: 1.1-1.3 mm RMS at the face
+/// instead of 3.1), and a blur (defocus, motion) leaves each step at the blur's centre.
+/// `None` when an edge has too few usable profiles
+/// (no contrast, outside `valid`: the converted region), the lines do not meet, or a corner
+/// would move more than [`FIT_MAX_SHIFT_MODULES`] from `c`.
+fn fit_edges(
+    grey: &[u8],
+    stride: usize,
+    valid: Rect,
+    c: &[DVec2; 4],
+    modules: f64,
+    camera: &PinholeCamera,
+) -> Option<[DVec2; 4]> {
+    let sample = |q: DVec2| bilinear(grey, stride, valid, q);
+    let mut current = *c;
+    for _ in 0..FIT_PASSES {
+        let centre = (current[0] + current[1] + current[2] + current[3]) / 4.0;
+        // Each edge as a point and a unit direction, undistorted px.
+        let mut lines = [(DVec2::ZERO, DVec2::ZERO); 4];
+        for (e, line) in lines.iter_mut().enumerate() {
+            let (a, b) = (current[e], current[(e + 1) % 4]);
+            let across = (current[(e + 3) % 4] - a)
+                .length()
+                .min((current[(e + 2) % 4] - b).length());
+            let reach = (FIT_REACH_MODULES * across / modules).clamp(1.0, PROFILE_REACH_MAX_PX);
+            let mut normal = (b - a).normalize_or_zero().perp();
+            if normal.dot((a + b) / 2.0 - centre) < 0.0 {
+                normal = -normal;
+            }
+            let mut points = [DVec2::ZERO; FIT_SAMPLES];
+            let mut n = 0;
+            for i in 0..FIT_SAMPLES {
+                let f = FIT_END_FRACTION
+                    + (1.0 - 2.0 * FIT_END_FRACTION) * i as f64 / (FIT_SAMPLES - 1) as f64;
+                let p0 = a + (b - a) * f;
+                if let Some(s) = step_offset(&sample, p0, normal, reach) {
+                    points[n] = camera.undistort_pixel(p0 + normal * s);
+                    n += 1;
+                }
+            }
+            if n < FIT_SAMPLES / 2 {
+                return None;
+            }
+            *line = fit_line(&points[..n])?;
+        }
+        for (k, corner) in current.iter_mut().enumerate() {
+            // Corner k joins edge k - 1 (ending at it) and edge k (starting at it).
+            *corner = camera.distort_pixel(intersect(lines[(k + 3) % 4], lines[k])?);
+        }
+    }
+    let module = mean_side_px(c) / modules;
+    let stays = current
+        .iter()
+        .zip(c)
+        .all(|(p, q)| p.is_finite() && (*p - *q).length() <= FIT_MAX_SHIFT_MODULES * module);
+    stays.then_some(current)
+}
+
+/// Where, along `normal` from `p0` (dark side at negative offsets), the black-to-white
+/// step lies in the profile over `reach` px either side, px: the offset that leaves as much
+/// "missing white" below it as the profile has, the profile's area between its dark and its
+/// light level (both from its ends). Unlike the half-way crossing this is linear in the grey
+/// levels, so a pixel the edge cuts counts by the part it covers (a crossing interpolated
+/// between pixel centres is off by up to a tenth of a pixel, by an amount that drifts along
+/// a slightly slanted edge and so tilts the fitted line), and any blur leaves it at the
+/// blur's centre. `None` without [`MIN_EDGE_CONTRAST`] or with a sample outside.
+fn step_offset(
+    sample: &impl Fn(DVec2) -> Option<f64>,
+    p0: DVec2,
+    normal: DVec2,
+    reach: f64,
+) -> Option<f64> {
+    let n = ((2.0 * reach / FIT_STEP_PX) as usize + 1).min(FIT_PROFILE_MAX);
+    let mut p = [0.0; FIT_PROFILE_MAX];
+    for (k, v) in p.iter_mut().take(n).enumerate() {
+        *v = sample(p0 + normal * (-reach + k as f64 * FIT_STEP_PX))?;
+    }
+    let p = &p[..n];
+    let (dark, light) = ((p[0] + p[1]) / 2.0, (p[n - 1] + p[n - 2]) / 2.0);
+    if light - dark < MIN_EDGE_CONTRAST {
+        return None;
+    }
+    // Trapezoid rule over the samples: the white fraction's integral from the first sample.
+    let white: f64 = p
+        .windows(2)
+        .map(|w| ((w[0] + w[1]) / 2.0 - dark) / (light - dark))
+        .sum::<f64>()
+        * FIT_STEP_PX;
+    let span = (n - 1) as f64 * FIT_STEP_PX;
+    // An ideal step at offset e gives white = (-reach + span) - e.
+    Some(-reach + span - white)
+}
+
+/// Total-least-squares line through `points`: their centroid and principal direction.
+fn fit_line(points: &[DVec2]) -> Option<(DVec2, DVec2)> {
+    let m = points.iter().copied().sum::<DVec2>() / points.len() as f64;
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in points {
+        let d = *p - m;
+        sxx += d.x * d.x;
+        sxy += d.x * d.y;
+        syy += d.y * d.y;
+    }
+    if sxx + syy <= 0.0 {
+        return None;
+    }
+    let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    Some((m, DVec2::new(angle.cos(), angle.sin())))
+}
+
+/// Where two lines (point, unit direction) meet; `None` when (nearly) parallel.
+fn intersect((p, d): (DVec2, DVec2), (q, e): (DVec2, DVec2)) -> Option<DVec2> {
+    let det = d.perp_dot(e);
+    if det.abs() < 1e-6 {
+        return None;
+    }
+    Some(p + d * ((q - p).perp_dot(e) / det))
+}
+
+/// The grey level at `q` (px, pixel centres at integers), bilinear; `None` unless the 2 x 2
+/// pixels it reads lie inside `valid`.
+fn bilinear(grey: &[u8], stride: usize, valid: Rect, q: DVec2) -> Option<f64> {
+    let (x0, y0) = (q.x.floor(), q.y.floor());
+    let inside = x0 >= f64::from(valid.x)
+        && y0 >= f64::from(valid.y)
+        && x0 + 1.0 < f64::from(valid.x + valid.width)
+        && y0 + 1.0 < f64::from(valid.y + valid.height);
+    if !inside {
+        return None;
+    }
+    let (fx, fy) = (q.x - x0, q.y - y0);
+    let i = y0 as usize * stride + x0 as usize;
+    let px = |k: usize| grey.get(k).map(|v| f64::from(*v));
+    let (a, b, c, d) = (px(i)?, px(i + 1)?, px(i + stride)?, px(i + stride + 1)?);
+    Some((a * (1.0 - fx) + b * fx) * (1.0 - fy) + (c * (1.0 - fx) + d * fx) * fy)
+}
+
 /// Largest half-length of an edge profile, px.
 const PROFILE_REACH_MAX_PX: f64 = 15.0;
 /// Spacing of the profile samples, px.
@@ -689,21 +865,7 @@ const MIN_EDGE_CONTRAST: f64 = 20.0;
 /// contrast, NaN when no edge could be profiled inside `valid` (the converted region).
 fn edge_width_px(grey: &[u8], stride: usize, valid: Rect, c: &[DVec2; 4], modules: f64) -> f64 {
     let centre = (c[0] + c[1] + c[2] + c[3]) / 4.0;
-    let sample = |q: DVec2| -> Option<f64> {
-        let (x0, y0) = (q.x.floor(), q.y.floor());
-        let inside = x0 >= f64::from(valid.x)
-            && y0 >= f64::from(valid.y)
-            && x0 + 1.0 < f64::from(valid.x + valid.width)
-            && y0 + 1.0 < f64::from(valid.y + valid.height);
-        if !inside {
-            return None;
-        }
-        let (fx, fy) = (q.x - x0, q.y - y0);
-        let i = y0 as usize * stride + x0 as usize;
-        let px = |k: usize| grey.get(k).map(|v| f64::from(*v));
-        let (a, b, c, d) = (px(i)?, px(i + 1)?, px(i + stride)?, px(i + stride + 1)?);
-        Some((a * (1.0 - fx) + b * fx) * (1.0 - fy) + (c * (1.0 - fx) + d * fx) * fy)
-    };
+    let sample = |q: DVec2| bilinear(grey, stride, valid, q);
     let mut worst = f64::NAN;
     for e in 0..4 {
         let (a, b) = (c[e], c[(e + 1) % 4]);

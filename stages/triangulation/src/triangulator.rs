@@ -215,6 +215,7 @@ impl Triangulator {
             w,
             h,
             focal_px * racket.marker_side_m / params.racket_max_depth_m,
+            cameras,
         )
         .map_err(cv("setting up the ArUco detector"))?;
         let shuttle = ShuttleDetector::new(
@@ -438,7 +439,7 @@ impl Triangulator {
         let Some(fit) = geometry::fit_rigid(&self.racket.corners_marker, &corners) else {
             return obs;
         };
-        let Some(pose) = self.marker_pose(fit, &pixels) else {
+        let Some(pose) = self.marker_pose(fit, &pixels, &corners) else {
             return obs;
         };
         obs.position_m = pose.face.to_array();
@@ -451,7 +452,14 @@ impl Triangulator {
     /// target has two poses that explain its images almost equally: tilted towards or away
     /// from the line of sight), keeps the better, and vets it: reprojection, ambiguity and
     /// the expected error at the face centre. Fills the report's pose diagnostics.
-    fn marker_pose(&mut self, fit: Pose, pixels: &[[DVec2; 4]; 2]) -> Option<MarkerPose> {
+    /// `corners`: the four corners triangulated on their own (base frame, m), whose
+    /// reprojection error is the floor no pose can go under (see `ambiguity`).
+    fn marker_pose(
+        &mut self,
+        fit: Pose,
+        pixels: &[[DVec2; 4]; 2],
+        corners: &[DVec3; 4],
+    ) -> Option<MarkerPose> {
         let model = &self.racket.corners_marker;
         let offset = self.racket.face_offset_marker;
         let eyes = (self.cameras[0].centre() + self.cameras[1].centre()) / 2.0;
@@ -484,7 +492,8 @@ impl Triangulator {
         // somewhere else (when both starts converge to one pose it is not ambiguous).
         self.report.marker_ambiguity = match other {
             Some((o, e)) if (o.apply(offset) - face).length() > self.params.racket_max_sigma_m => {
-                reprojection_px / e
+                let floor = self.free_reprojection_px(corners, pixels);
+                ambiguity(reprojection_px, e, floor)
             }
             _ => 0.0,
         };
@@ -503,6 +512,23 @@ impl Triangulator {
             face,
             reprojection_px,
         })
+    }
+
+    /// Mean reprojection error of `corners` triangulated each on its own (base frame, m)
+    /// against `pixels` (undistorted), px: what the two images disagree by along the epipolar
+    /// direction (a calibration error, a shifted image), which no 3D point, so no pose,
+    /// explains away.
+    fn free_reprojection_px(&self, corners: &[DVec3; 4], pixels: &[[DVec2; 4]; 2]) -> f64 {
+        let mut sum = 0.0;
+        for (cam, obs) in self.cameras.iter().zip(pixels) {
+            for (c, u) in corners.iter().zip(obs) {
+                match cam.project_undistorted(*c) {
+                    Some(q) => sum += (q - *u).length(),
+                    None => return f64::NAN,
+                }
+            }
+        }
+        sum / 8.0
     }
 
     fn shuttle_observation(&mut self) -> Observation {
@@ -631,6 +657,21 @@ fn within(value: f64, max: f64) -> bool {
 }
 
 /// A rotation that drifted (a diverging refinement on a degenerate view) is not a pose.
+/// How nearly the other planar pose (reprojection error `other_px`) explains the pixels as
+/// well as the best one (`best_px`): the ratio of what each adds to the `floor_px` that the
+/// corners triangulated on their own already leave (in quadrature: a pose's residual is the
+/// floor's, across the epipolar lines, plus its own, along them). The plain ratio
+/// `best / other` tends to 1 as the floor grows: a fraction of a pixel of calibration error
+/// would make every marker look ambiguous, however clearly its shape picks one pose; the
+/// floor is not evidence for either pose. A NaN floor (a corner behind a camera) counts as
+/// none.
+fn ambiguity(best_px: f64, other_px: f64, floor_px: f64) -> f64 {
+    let floor = if floor_px.is_finite() { floor_px } else { 0.0 };
+    let excess = |e: f64| (e * e - floor * floor).max(0.0).sqrt();
+    let (b, o) = (excess(best_px), excess(other_px));
+    if o > 0.0 { b / o } else { best_px / other_px }
+}
+
 fn pose_is_sane(pose: &Pose) -> bool {
     let r = pose.rotation;
     pose.origin.is_finite()

@@ -47,7 +47,8 @@ fn depth_error_helper_matches_the_domain_table() {
 }
 
 /// The swing around the hit at 30 fps: every frame where the marker faces the eyes gives
-/// the face centre and the cork within the table's bounds.
+/// the face centre and the cork within the table's bounds, and over the swing they are as
+/// accurate as issue 16 requires (RMS and worst error).
 #[test]
 fn recovers_racket_face_and_shuttle_over_the_swing() {
     let mut fx = Fixture::new(1);
@@ -97,14 +98,40 @@ fn recovers_racket_face_and_shuttle_over_the_swing() {
         shuttle_max = shuttle_max.max(err);
         shuttle_n += 1;
     }
+    let racket_rms = (racket_sq / f64::from(racket_n)).sqrt();
+    let shuttle_rms = (shuttle_sq / f64::from(shuttle_n)).sqrt();
     eprintln!(
         "racket face: rms {:.2} mm, max {:.2} mm over {racket_n} frames; cork: rms {:.2} mm, max {:.2} mm",
-        (racket_sq / f64::from(racket_n)).sqrt() * 1e3,
+        racket_rms * 1e3,
         racket_max * 1e3,
-        (shuttle_sq / f64::from(shuttle_n)).sqrt() * 1e3,
+        shuttle_rms * 1e3,
         shuttle_max * 1e3,
     );
+    // Issue 16's accuracy floor, well inside the per-frame bounds above: a change to the
+    // detection or the corner refinement that gives accuracy back fails here, not only one
+    // that breaks the table's bounds. (The edge fit gives about 1.2 mm RMS, 2.6 mm worst over
+    // noise seeds; `cornerSubPix` corners alone gave 3.1 mm and 7 mm.)
+    assert!(
+        racket_rms <= RACKET_RMS_MAX_M && racket_max <= RACKET_WORST_MAX_M,
+        "racket face: rms {:.2} mm (at most {:.1}), worst {:.2} mm (at most {:.1})",
+        racket_rms * 1e3,
+        RACKET_RMS_MAX_M * 1e3,
+        racket_max * 1e3,
+        RACKET_WORST_MAX_M * 1e3,
+    );
+    assert!(
+        shuttle_rms <= SHUTTLE_RMS_MAX_M,
+        "cork: rms {:.3} mm (at most {:.1})",
+        shuttle_rms * 1e3,
+        SHUTTLE_RMS_MAX_M * 1e3,
+    );
 }
+
+/// Issue 16's accuracy over the swing: the face centre's RMS and worst error, m.
+const RACKET_RMS_MAX_M: f64 = 1.8e-3;
+const RACKET_WORST_MAX_M: f64 = 3.4e-3;
+/// And the cork's RMS error, m.
+const SHUTTLE_RMS_MAX_M: f64 = 0.4e-3;
 
 /// The fitted marker frame is the description's, not just its centre: its normal matches
 /// the true marker normal (a mirrored or rotated corner order would flip or turn it).
