@@ -693,11 +693,15 @@ const FIT_END_FRACTION: f64 = 0.15;
 /// reaching past the start corners' error (a fraction of a pixel after `cornerSubPix`) and
 /// half a blurred ramp (`TriangulatorParams::marker_max_edge_width_px`).
 const FIT_REACH_MODULES: f64 = 0.5;
-/// Spacing of the edge fit's profile samples, px.
-const FIT_STEP_PX: f64 = 0.25;
+/// Spacing of the edge fit's profile samples, px: the step's area is integrated over
+/// bilinear samples, which half a pixel apart already follow the pixels exactly (a quarter
+/// pixel measured no better, at twice the cost).
+const FIT_STEP_PX: f64 = 0.5;
 const FIT_PROFILE_MAX: usize = (2.0 * PROFILE_REACH_MAX_PX / FIT_STEP_PX) as usize + 1;
-/// Fits per marker: the second one profiles straight across the lines the first one found.
-const FIT_PASSES: usize = 2;
+/// Fits per marker: one. A second, profiling straight across the lines the first found,
+/// measured no more accurate on the rendered swing and doubles the cost (the `cornerSubPix`
+/// corners the first starts from are already within a fraction of a pixel).
+const FIT_PASSES: usize = 1;
 /// Largest move of a corner by the edge fit, in modules: further, the fit has locked onto
 /// something other than the border's edge and the `cornerSubPix` corner stands.
 const FIT_MAX_SHIFT_MODULES: f64 = 0.5;
@@ -711,7 +715,7 @@ const FIT_MAX_SHIFT_MODULES: f64 = 0.5;
 /// module, a handful of noisy pixels right where the two edges' blur meet; the marker's
 /// pose hangs on those corners (the face centre is 0.2 m from the marker), so a few tenths
 /// of a pixel there are millimetres at the face. The edges' whole length pins them down
-/// several times better (over noise seeds on the rendered swing: 1.1-1.3 mm RMS at the face
+/// several times better (on the rendered swing: about 1 mm RMS at the face
 /// instead of 3.1), and a blur (defocus, motion) leaves each step at the blur's centre.
 /// `None` when an edge has too few usable profiles
 /// (no contrast, outside `valid`: the converted region), the lines do not meet, or a corner

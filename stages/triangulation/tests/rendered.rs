@@ -109,8 +109,8 @@ fn recovers_racket_face_and_shuttle_over_the_swing() {
     );
     // Issue 16's accuracy floor, well inside the per-frame bounds above: a change to the
     // detection or the corner refinement that gives accuracy back fails here, not only one
-    // that breaks the table's bounds. (The edge fit gives about 1.2 mm RMS, 2.6 mm worst over
-    // noise seeds; `cornerSubPix` corners alone gave 3.1 mm and 7 mm.)
+    // that breaks the table's bounds. (The edge fit gives about 0.9 mm RMS, 1.4 mm worst;
+    // `cornerSubPix` corners alone gave 3.1 mm and 7 mm.)
     assert!(
         racket_rms <= RACKET_RMS_MAX_M && racket_max <= RACKET_WORST_MAX_M,
         "racket face: rms {:.2} mm (at most {:.1}), worst {:.2} mm (at most {:.1})",
