@@ -140,6 +140,50 @@ fn one_u64() -> u64 {
     1
 }
 
+/// The stage programs myoflow ships, known by their binary's file name. The one place their
+/// names are spelled: the in-process runner, the preflight, replay and the experiments ask
+/// a stage for its kind instead of comparing strings, so a renamed binary is one edit here.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StageKind {
+    FakeHardware,
+    Camera,
+    Triangulation,
+    Modifier,
+    Converter,
+    MotorDriver,
+}
+
+impl StageKind {
+    /// Every kind, in pipeline order.
+    pub const ALL: [StageKind; 6] = [
+        StageKind::FakeHardware,
+        StageKind::Camera,
+        StageKind::Triangulation,
+        StageKind::Modifier,
+        StageKind::Converter,
+        StageKind::MotorDriver,
+    ];
+
+    /// The binary's file name.
+    pub const fn binary(self) -> &'static str {
+        match self {
+            StageKind::FakeHardware => "myoflow-fake-hardware",
+            StageKind::Camera => "myoflow-camera",
+            StageKind::Triangulation => "myoflow-triangulation",
+            StageKind::Modifier => "myoflow-modifier",
+            StageKind::Converter => "myoflow-converter",
+            StageKind::MotorDriver => "myoflow-motor-driver",
+        }
+    }
+
+    /// The kind of a stage's `binary` (a file name or a path); `None` for a program
+    /// myoflow does not ship (the supervisor still runs it, with no in-process form).
+    pub fn of_binary(binary: impl AsRef<Path>) -> Option<Self> {
+        let name = binary.as_ref().file_name()?.to_str()?;
+        Self::ALL.into_iter().find(|k| k.binary() == name)
+    }
+}
+
 /// One `[[stage]]`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -4,7 +4,7 @@
 //! from the same schema as this `myoflow`.
 
 use crate::InputError;
-use crate::pipeline::Pipeline;
+use crate::pipeline::{Pipeline, StageKind};
 use crate::supervise::child::{describe, die_with_supervisor};
 use crate::supervise::{Plan, StagePlan};
 use anyhow::anyhow;
@@ -21,9 +21,6 @@ pub const CHECK_TIMEOUT: Duration = Duration::from_secs(60);
 pub const FAKE_NOT_BUILT: &str = "needs the fake hardware, which this build of myoflow leaves \
      out (built without the cargo feature `fake`): build with default features, \
      `cargo build --release`, to run simulated pipelines";
-
-/// The stage binary that is the simulator itself.
-const FAKE_HARDWARE_BINARY: &str = "myoflow-fake-hardware";
 
 /// Every problem of `plan` found before starting, all of them in one [`InputError`].
 pub fn check(pipeline: &Pipeline, plan: &Plan) -> anyhow::Result<()> {
@@ -49,7 +46,7 @@ pub fn check(pipeline: &Pipeline, plan: &Plan) -> anyhow::Result<()> {
             ));
         }
         if !cfg!(feature = "fake")
-            && s.binary.file_name().and_then(|f| f.to_str()) == Some(FAKE_HARDWARE_BINARY)
+            && StageKind::of_binary(&s.binary) == Some(StageKind::FakeHardware)
         {
             problems.push(format!("{file}: stage '{name}': {FAKE_NOT_BUILT}"));
             continue;

@@ -10,7 +10,7 @@
 
 use crate::InputError;
 use crate::inprocess::{Msg, Runner, StagePlan, outputs_of};
-use crate::pipeline::Pipeline;
+use crate::pipeline::{Pipeline, StageKind};
 use crate::record::{self, FrameRecording};
 use crate::supervise::Plan;
 use anyhow::{Result, anyhow, bail};
@@ -139,7 +139,7 @@ pub fn execute(args: &ReplayArgs) -> Result<Value> {
 
     let needs_frames = stages[from..]
         .iter()
-        .any(|s| s.binary.ends_with("myoflow-triangulation"));
+        .any(|s| StageKind::of_binary(&s.binary) == Some(StageKind::Triangulation));
     if needs_frames
         && !replayed.contains(&Service::StereoFrame)
         && recording.frames == FrameRecording::Off

@@ -32,7 +32,7 @@ pub use badminton::{SwingResult, badminton};
 
 use crate::InputError;
 use crate::inprocess::stages;
-use crate::pipeline::{ClockMode, Pipeline};
+use crate::pipeline::{ClockMode, Pipeline, StageKind};
 use crate::record::{self, FrameRecording, Recording};
 use crate::run_cmd::{self, RunArgs};
 use anyhow::{Context, Result, anyhow, bail};
@@ -386,7 +386,7 @@ fn execute(opts: &Options, pipeline: &Path, trials: u32) -> Result<Run> {
         scaled_pipeline(pipeline, opts.duration_scale, &opts.out)?
     };
     let mut overrides = vec![StageOverride {
-        binary: "myoflow-fake-hardware".into(),
+        binary: StageKind::FakeHardware.binary().into(),
         flag: "--identity".into(),
         value: opts.identity.to_string(),
     }];
@@ -428,15 +428,15 @@ fn execute(opts: &Options, pipeline: &Path, trials: u32) -> Result<Run> {
 /// stage parses them (`None` without a modifier stage), so that the report says which law
 /// ran.
 fn modifier_antagonist(spec: &Pipeline, robot: &Robot) -> Result<Option<AntagonistParams>> {
-    let modifier = "myoflow-modifier";
+    let modifier = StageKind::Modifier;
     let Some(stage) = spec
         .stages
         .iter()
-        .find(|s| stages::base_name(&s.binary) == modifier)
+        .find(|s| StageKind::of_binary(&s.binary) == Some(modifier))
     else {
         return Ok(None);
     };
-    let args: myoflow_modifier::Args = stages::parse(modifier, &stage.args)?;
+    let args: myoflow_modifier::Args = stages::parse(modifier.binary(), &stage.args)?;
     Ok(Some(args.params(robot)?.antagonist))
 }
 

@@ -687,7 +687,7 @@ mod tests {
     #[test]
     fn stage_args_name_stage_flag_and_value() {
         let o = parse_stage_arg("modifier:--antagonist-pose-hold=false").unwrap();
-        assert_eq!(o.binary, "myoflow-modifier");
+        assert_eq!(o.binary, crate::pipeline::StageKind::Modifier.binary());
         assert_eq!(o.flag, "--antagonist-pose-hold");
         assert_eq!(o.value, "false");
         assert!(parse_stage_arg("modifier--x=1").is_err());

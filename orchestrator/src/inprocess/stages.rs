@@ -4,6 +4,7 @@
 
 use super::inbox::{Inbox, Slice};
 use super::{Msg, Schedule};
+use crate::pipeline::StageKind;
 use anyhow::{Context, Result};
 use clap::Parser;
 use myoflow_camera::{CaptureStatus, FrameLayout, FrameSource, open};
@@ -64,25 +65,33 @@ pub(crate) fn base_name(binary: &str) -> &str {
 
 /// The services a stage binary publishes (each service has one producer in a pipeline).
 pub fn outputs_of(binary: &str) -> &'static [Service] {
-    match base_name(binary) {
-        "myoflow-fake-hardware" => &[Service::SensorReading, Service::WorldState],
-        "myoflow-camera" => &[Service::StereoFrame],
-        "myoflow-triangulation" => &[Service::Targets],
-        "myoflow-modifier" => &[Service::Corrections],
-        "myoflow-converter" => &[Service::MuscleRef, Service::MotionEvent],
-        "myoflow-motor-driver" => &[Service::MotorCommand, Service::MuscleState],
-        _ => &[],
+    match StageKind::of_binary(binary) {
+        Some(StageKind::FakeHardware) => &[Service::SensorReading, Service::WorldState],
+        Some(StageKind::Camera) => &[Service::StereoFrame],
+        Some(StageKind::Triangulation) => &[Service::Targets],
+        Some(StageKind::Modifier) => &[Service::Corrections],
+        Some(StageKind::Converter) => &[Service::MuscleRef, Service::MotionEvent],
+        Some(StageKind::MotorDriver) => &[Service::MotorCommand, Service::MuscleState],
+        None => &[],
     }
 }
 
 /// Builds the node for a stage binary, from the arguments the pipeline file gives it.
 pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>> {
-    let base = base_name(binary);
-    Ok(match base {
+    let Some(kind) = StageKind::of_binary(binary) else {
+        let known: Vec<&str> = StageKind::ALL.iter().map(|k| k.binary()).collect();
+        anyhow::bail!(
+            "stage '{name}': binary '{}' has no in-process form (known: {})",
+            base_name(binary),
+            known.join(", ")
+        );
+    };
+    let base = kind.binary();
+    Ok(match kind {
         #[cfg(not(feature = "fake"))]
-        "myoflow-fake-hardware" => anyhow::bail!("{}", crate::preflight::FAKE_NOT_BUILT),
+        StageKind::FakeHardware => anyhow::bail!("{}", crate::preflight::FAKE_NOT_BUILT),
         #[cfg(feature = "fake")]
-        "myoflow-fake-hardware" => {
+        StageKind::FakeHardware => {
             let a: myoflow_fake_hardware::Args = parse(base, args)?;
             let robot = Robot::load(&a.robot)?;
             let motion = Motion::load(&a.motion, &robot)?;
@@ -98,7 +107,7 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
                 sample_due: false,
             })
         }
-        "myoflow-camera" => {
+        StageKind::Camera => {
             let a: myoflow_camera::Args = parse(base, args)?;
             let source = open(&a.source_config()?)?;
             let layout = source.layout();
@@ -113,7 +122,7 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
                 ended: false,
             })
         }
-        "myoflow-triangulation" => {
+        StageKind::Triangulation => {
             let a: myoflow_triangulation::Args = parse(base, args)?;
             let tri =
                 Triangulator::from_files(&a.calibration, &a.robot, TriangulatorParams::default())?;
@@ -124,7 +133,7 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
                 seq: 0,
             })
         }
-        "myoflow-modifier" => {
+        StageKind::Modifier => {
             let a: myoflow_modifier::Args = parse(base, args)?;
             let robot = Robot::load(&a.robot)?;
             let motion = Motion::load(&a.motion, &robot)?;
@@ -137,7 +146,7 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
                 seq: 0,
             })
         }
-        "myoflow-converter" => {
+        StageKind::Converter => {
             let a: myoflow_converter::Args = parse(base, args)?;
             let robot = Robot::load(&a.robot)?;
             let motion = Motion::load(&a.motion, &robot)?;
@@ -151,7 +160,7 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
                 event_seq: 0,
             })
         }
-        "myoflow-motor-driver" => {
+        StageKind::MotorDriver => {
             let a: myoflow_motor_driver::Args = parse(base, args)?;
             let robot = Robot::load(&a.robot)?;
             let driver_params = a.params();
@@ -168,11 +177,6 @@ pub fn build(name: &str, binary: &str, args: &[String]) -> Result<Box<dyn Node>>
                 seq: 0,
             })
         }
-        other => anyhow::bail!(
-            "stage '{name}': binary '{other}' has no in-process form (known: myoflow-fake-hardware, \
-             myoflow-camera, myoflow-triangulation, myoflow-modifier, myoflow-converter, \
-             myoflow-motor-driver)"
-        ),
     })
 }
 
