@@ -270,17 +270,7 @@ impl BoardRenderer {
         left: &mut [u8],
         right: &mut [u8],
     ) -> Result<(), RenderError> {
-        for (camera, buf) in [("left", &*left), ("right", &*right)] {
-            if buf.len() != self.image_bytes() {
-                return Err(RenderError::BufferSize {
-                    camera,
-                    expected: self.image_bytes(),
-                    got: buf.len(),
-                    width: self.width as u32,
-                    height: self.height as u32,
-                });
-            }
-        }
+        super::render::check_buffers(self.width, self.height, left, right)?;
         for (index, out) in [(0, left), (1, right)] {
             out.copy_from_slice(&self.backgrounds[index]);
             let cam = self.cameras[index];
@@ -403,29 +393,15 @@ fn paint_board(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use myoflow_camera_model::{KENGORO_FOCAL_PX, KENGORO_IMAGE_HEIGHT, KENGORO_IMAGE_WIDTH};
 
+    /// Kengoro's head rig with some lens distortion, at the base origin.
     fn rig() -> StereoCalibration {
-        let k = DMat3::from_cols(
-            DVec3::new(KENGORO_FOCAL_PX, 0.0, 0.0),
-            DVec3::new(0.0, KENGORO_FOCAL_PX, 0.0),
-            DVec3::new(
-                f64::from(KENGORO_IMAGE_WIDTH) / 2.0,
-                f64::from(KENGORO_IMAGE_HEIGHT) / 2.0,
-                1.0,
-            ),
-        );
         StereoCalibration {
-            image_width: KENGORO_IMAGE_WIDTH,
-            image_height: KENGORO_IMAGE_HEIGHT,
-            k1: k,
             d1: [-0.05, 0.01, 0.0, 0.0, 0.0],
-            k2: k,
             d2: [-0.05, 0.01, 0.0, 0.0, 0.0],
-            r: DMat3::IDENTITY,
-            t: DVec3::new(-0.065, 0.0, 0.0),
             r_base_left: DMat3::IDENTITY,
             t_base_left: DVec3::ZERO,
+            ..StereoCalibration::kengoro_head()
         }
     }
 

@@ -292,17 +292,7 @@ impl StereoRenderer {
         left: &mut [u8],
         right: &mut [u8],
     ) -> Result<(), RenderError> {
-        for (camera, buf) in [("left", &*left), ("right", &*right)] {
-            if buf.len() != self.image_bytes() {
-                return Err(RenderError::BufferSize {
-                    camera,
-                    expected: self.image_bytes(),
-                    got: buf.len(),
-                    width: self.width as u32,
-                    height: self.height as u32,
-                });
-            }
-        }
+        check_buffers(self.width, self.height, left, right)?;
         self.ensure_marker(scene.marker.id)?;
         self.render_one(0, scene, left)?;
         self.render_one(1, scene, right)
@@ -816,6 +806,29 @@ fn paint_shuttle(
         imgproc::LINE_AA,
         SHIFT,
     )
+}
+
+/// Both output images hold exactly `width x height` BGR8 pixels, else the error naming the
+/// camera: the one size check of every renderer (the stereo pair and the calibration board).
+pub(crate) fn check_buffers(
+    width: usize,
+    height: usize,
+    left: &[u8],
+    right: &[u8],
+) -> Result<(), RenderError> {
+    let expected = width * height * 3;
+    for (camera, buf) in [("left", left), ("right", right)] {
+        if buf.len() != expected {
+            return Err(RenderError::BufferSize {
+                camera,
+                expected,
+                got: buf.len(),
+                width: width as u32,
+                height: height as u32,
+            });
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
