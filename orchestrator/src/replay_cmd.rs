@@ -9,13 +9,13 @@
 //! its configuration, or the seed) is not the one recorded.
 
 use crate::InputError;
-use crate::inprocess::{Msg, Runner, StagePlan, outputs_of};
+use crate::inprocess::{self, StagePlan, WireMsg, task_error};
 use crate::pipeline::{Pipeline, StageKind};
 use crate::record::{self, FrameRecording};
 use crate::supervise::Plan;
 use anyhow::{Result, anyhow, bail};
 use clap::Args;
-use myoflow_schema::{MotorCommand, Service};
+use myoflow_schema::{MotorCommand, Service, WorldState};
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -46,17 +46,15 @@ pub struct ReplayArgs {
 }
 
 /// Moves every position of a ground-truth message by `dx` along x, m.
-fn perturb(msg: &mut Msg, dx: f64) {
-    if let Msg::WorldState(w) = msg {
-        for p in [&mut w.racket_face_m, &mut w.racket_grip_m, &mut w.shuttle_m]
-            .into_iter()
-            .chain(w.marker_corners_m.iter_mut())
-        {
-            p[0] += dx;
-        }
-        for q in w.joint_angles_rad.iter_mut() {
-            *q += dx;
-        }
+fn perturb(w: &mut WorldState, dx: f64) {
+    for p in [&mut w.racket_face_m, &mut w.racket_grip_m, &mut w.shuttle_m]
+        .into_iter()
+        .chain(w.marker_corners_m.iter_mut())
+    {
+        p[0] += dx;
+    }
+    for q in w.joint_angles_rad.iter_mut() {
+        *q += dx;
     }
 }
 
@@ -132,9 +130,9 @@ pub fn execute(args: &ReplayArgs) -> Result<Value> {
         args.seed.unwrap_or(pipeline.section.seed),
     );
     let stages = StagePlan::all_of(&plan);
-    let replayed: Vec<Service> = stages[from..]
-        .iter()
-        .flat_map(|s| outputs_of(&s.binary).iter().copied())
+    let mut runner = inprocess::runner(&stages, |i| i >= from)?;
+    let replayed: Vec<Service> = (from..stages.len())
+        .flat_map(|i| runner.outputs(i).to_vec())
         .collect();
 
     let needs_frames = stages[from..]
@@ -151,16 +149,24 @@ pub fn execute(args: &ReplayArgs) -> Result<Value> {
         )));
     }
     // The recorded messages: compared (outputs of the stages that run) or fed (the others).
-    let mut feed: BTreeMap<u64, Vec<Msg>> = BTreeMap::new();
+    let mut feed: BTreeMap<u64, Vec<WireMsg>> = BTreeMap::new();
     let mut compare: BTreeMap<Service, Compare> = BTreeMap::new();
     let mut last_tick = 0;
     let mut after_stop = 0usize;
     for m in &recording.messages {
-        let Some(mut msg) = Msg::from_recorded(m) else {
+        // The runtime's own services (heartbeats, the lockstep gate) are not the stages'.
+        if matches!(
+            m.service,
+            Service::Heartbeat | Service::LockstepTick | Service::LockstepDone
+        ) {
             continue;
-        };
-        if args.perturb_truth_m != 0.0 {
-            perturb(&mut msg, args.perturb_truth_m);
+        }
+        let mut msg = WireMsg::recorded(m.service, &m.bytes);
+        if args.perturb_truth_m != 0.0
+            && m.service == Service::WorldState
+            && let Some(moved) = msg.map(|w: &mut WorldState| perturb(w, args.perturb_truth_m))
+        {
+            msg = moved;
         }
         last_tick = last_tick.max(msg.tick());
         if replayed.contains(&m.service) {
@@ -192,19 +198,23 @@ pub fn execute(args: &ReplayArgs) -> Result<Value> {
         after_stop += 1;
     }
 
-    let mut runner = Runner::new(&stages, |i| i >= from)?;
     let empty = Vec::new();
     for tick in 1..=last_tick {
-        runner.tick(feed.get(&tick).unwrap_or(&empty), |_, msg| {
-            let c = compare.entry(msg.service()).or_default();
-            let i = c.replayed;
-            c.replayed += 1;
-            if c.recorded.get(i).is_some_and(|r| *r == msg.bytes()) {
-                c.equal += 1;
-            } else if c.first_difference.is_none() {
-                c.first_difference = Some((i, tick));
-            }
-        })?;
+        runner
+            .tick(feed.get(&tick).unwrap_or(&empty), |_, msg| {
+                let c = compare.entry(msg.service).or_default();
+                let i = c.replayed;
+                c.replayed += 1;
+                if c.recorded
+                    .get(i)
+                    .is_some_and(|r| r.as_slice() == msg.bytes())
+                {
+                    c.equal += 1;
+                } else if c.first_difference.is_none() {
+                    c.first_difference = Some((i, tick));
+                }
+            })
+            .map_err(task_error)?;
     }
     let identical = compare
         .values()

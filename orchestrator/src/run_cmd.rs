@@ -347,8 +347,7 @@ fn in_process(args: &RunArgs) -> Result<Value> {
         trials,
         seed,
     } = prepare(args)?;
-    let stages = inprocess::StagePlan::all_of(&plan);
-    let r = inprocess::run(&stages, StopRule::new(args.duration, trials))?;
+    let r = inprocess::run(&plan, StopRule::new(args.duration, trials))?;
     let sim_s = r.ticks as f64 * TICK_NS as f64 * 1e-9;
     Ok(json!({
         "pipeline": pipeline.section.name,

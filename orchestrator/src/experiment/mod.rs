@@ -31,7 +31,7 @@ pub use antagonist::{MotionResult, antagonist};
 pub use badminton::{SwingResult, badminton};
 
 use crate::InputError;
-use crate::inprocess::stages;
+use crate::inprocess;
 use crate::pipeline::{ClockMode, Pipeline, StageKind};
 use crate::record::{self, FrameRecording, Recording};
 use crate::run_cmd::{self, RunArgs};
@@ -436,7 +436,7 @@ fn modifier_antagonist(spec: &Pipeline, robot: &Robot) -> Result<Option<Antagoni
     else {
         return Ok(None);
     };
-    let args: myoflow_modifier::Args = stages::parse(modifier.binary(), &stage.args)?;
+    let args: myoflow_modifier::Args = inprocess::parse(modifier.binary(), &stage.args)?;
     Ok(Some(args.params(robot)?.antagonist))
 }
 
@@ -520,7 +520,7 @@ fn overridden_pipeline(
         let mut found = false;
         for stage in stages.iter_mut() {
             let binary = stage.get("binary").and_then(|b| b.as_str()).unwrap_or("");
-            if stages::base_name(binary) != o.binary {
+            if inprocess::base_name(binary) != o.binary {
                 continue;
             }
             found = true;

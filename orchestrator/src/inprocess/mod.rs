@@ -1,152 +1,38 @@
-//! `myoflow run --in-process`: the same stage libraries in one process and one thread, in
-//! the pipeline file's order, with the lockstep rules of the multi-process run (a stage at
-//! tick k sees only what was published before tick k). Its `log_hash` equals the
-//! multi-process lockstep run's: that equality is the test that the stage binaries are thin
-//! shells over their libraries.
-
-mod inbox;
-pub(crate) mod stages;
+//! `myoflow run --in-process`: the same stage definitions the binaries run
+//! ([`myoflow_runtime::StageDef`]), in one process and one thread, in the pipeline file's
+//! order, driven by the runtime's in-process executor under the lockstep rules of the
+//! multi-process run (a stage at tick k sees only what was published before tick k). Its
+//! `log_hash` equals the multi-process lockstep run's.
 
 use crate::lockstep::{StopRule, TICK_NS};
-use crate::record::RecordedMessage;
+use crate::pipeline::StageKind;
 use anyhow::{Context, Result};
-use myoflow_runtime::{LogHash, Schedule as RtSchedule, bytes_of, sim_deadline, slice_bytes};
-use myoflow_schema::{
-    CorrectionsHeader, FrameHeader, MotionEvent, MotorCommand, MuscleRef, MuscleState,
-    SensorReading, Service, Targets, WorldState,
-};
+use clap::Parser;
+use myoflow_runtime::TaskError;
+use myoflow_runtime::inprocess::Runner;
+use myoflow_schema::MotionEvent;
 use serde_json::Value;
 use std::time::Instant;
 
-pub use inbox::Slice;
-pub use stages::outputs_of;
+pub use myoflow_runtime::inprocess::WireMsg;
 
-/// A message on the in-process bus.
-// By value: each lives for a tick or two in an inbox, and boxing would only add an
-// allocation per message to a mode that exists to be simple.
-#[allow(clippy::large_enum_variant)]
-#[derive(Debug, Clone)]
-pub enum Msg {
-    MuscleRef(MuscleRef),
-    MotorCommand(MotorCommand),
-    SensorReading(SensorReading),
-    MuscleState(MuscleState),
-    WorldState(WorldState),
-    Targets(Targets),
-    MotionEvent(MotionEvent),
-    Frame(Slice<u8, FrameHeader>),
-    Corrections(Slice<f64, CorrectionsHeader>),
+/// A task error as an anyhow error, its causes kept.
+pub(crate) fn task_error(e: TaskError) -> anyhow::Error {
+    anyhow::Error::from_boxed(e)
 }
 
-impl Msg {
-    /// The service the message goes out on.
-    pub fn service(&self) -> Service {
-        match self {
-            Msg::MuscleRef(_) => Service::MuscleRef,
-            Msg::MotorCommand(_) => Service::MotorCommand,
-            Msg::SensorReading(_) => Service::SensorReading,
-            Msg::MuscleState(_) => Service::MuscleState,
-            Msg::WorldState(_) => Service::WorldState,
-            Msg::Targets(_) => Service::Targets,
-            Msg::MotionEvent(_) => Service::MotionEvent,
-            Msg::Frame(_) => Service::StereoFrame,
-            Msg::Corrections(_) => Service::Corrections,
-        }
-    }
-
-    /// The wire bytes: the message (a slice's user header), and a slice's payload.
-    fn parts(&self) -> (&[u8], &[u8]) {
-        match self {
-            Msg::MuscleRef(m) => (bytes_of(m), &[]),
-            Msg::MotorCommand(m) => (bytes_of(m), &[]),
-            Msg::SensorReading(m) => (bytes_of(m), &[]),
-            Msg::MuscleState(m) => (bytes_of(m), &[]),
-            Msg::WorldState(m) => (bytes_of(m), &[]),
-            Msg::Targets(m) => (bytes_of(m), &[]),
-            Msg::MotionEvent(m) => (bytes_of(m), &[]),
-            Msg::Frame(f) => (bytes_of(&f.header), slice_bytes(&f.payload)),
-            Msg::Corrections(c) => (bytes_of(&c.header), slice_bytes(&c.payload)),
-        }
-    }
-
-    /// The wire bytes in one piece (what a recording holds).
-    pub fn bytes(&self) -> Vec<u8> {
-        let (h, p) = self.parts();
-        [h, p].concat()
-    }
-
-    /// A recorded message back as a bus message (None: not a data service or malformed).
-    pub fn from_recorded(m: &RecordedMessage) -> Option<Msg> {
-        Some(match m.service {
-            Service::MuscleRef => Msg::MuscleRef(m.decode()?),
-            Service::MotorCommand => Msg::MotorCommand(m.decode()?),
-            Service::SensorReading => Msg::SensorReading(m.decode()?),
-            Service::MuscleState => Msg::MuscleState(m.decode()?),
-            Service::WorldState => Msg::WorldState(m.decode()?),
-            Service::Targets => Msg::Targets(m.decode()?),
-            Service::MotionEvent => Msg::MotionEvent(m.decode()?),
-            Service::StereoFrame => {
-                let (header, payload) = m.split::<FrameHeader>()?;
-                Msg::Frame(Slice {
-                    header,
-                    payload: payload.to_vec(),
-                })
-            }
-            Service::Corrections => {
-                let (header, payload) = m.split::<CorrectionsHeader>()?;
-                if payload.len() % 8 != 0 {
-                    return None;
-                }
-                Msg::Corrections(Slice {
-                    header,
-                    payload: payload
-                        .chunks_exact(8)
-                        .map(|b| f64::from_le_bytes(b.try_into().unwrap_or([0; 8])))
-                        .collect(),
-                })
-            }
-            _ => return None,
-        })
-    }
-
-    /// The tick stamped in the message's header: every schema message starts with its
-    /// `Header`, whose first field is the tick (schema/src/header.rs).
-    pub fn tick(&self) -> u64 {
-        let (h, _) = self.parts();
-        h.get(..8)
-            .and_then(|b| b.try_into().ok())
-            .map_or(0, u64::from_le_bytes)
-    }
-
-    /// Folds the message into a stage's log hash exactly as the runtime's publishers do.
-    fn mix_into(&self, h: &mut LogHash) {
-        let (header, payload) = self.parts();
-        h.mix_parts(self.service(), header, payload);
-    }
+/// A stage's arguments parsed as its binary parses them.
+pub(crate) fn parse<A: Parser>(binary: &str, args: &[String]) -> Result<A> {
+    A::try_parse_from(std::iter::once(binary.to_owned()).chain(args.iter().cloned()))
+        .with_context(|| format!("{binary}: arguments {args:?}"))
 }
 
-/// A stage's schedule on simulated time, as the runtime evaluates it in lockstep.
-pub struct Schedule {
-    period_ns: u64,
-    reached: u64,
-}
-
-impl Schedule {
-    fn new(s: RtSchedule) -> Self {
-        let period_ns = match s {
-            RtSchedule::Periodic { period } => period.as_nanos() as u64,
-            RtSchedule::Event => 0,
-        };
-        Self {
-            period_ns,
-            reached: 0,
-        }
-    }
-
-    /// A deadline was reached at `sim_ns` (each deadline counts once), as the runtime decides.
-    fn periodic_due(&mut self, sim_ns: u64) -> bool {
-        sim_deadline(self.period_ns, &mut self.reached, sim_ns).is_some()
-    }
+/// The binary's file name (pipeline files may give a path).
+pub(crate) fn base_name(binary: &str) -> &str {
+    std::path::Path::new(binary)
+        .file_name()
+        .and_then(|f| f.to_str())
+        .unwrap_or(binary)
 }
 
 /// One stage of the pipeline file, its arguments already substituted.
@@ -181,111 +67,95 @@ pub struct Report {
     pub trials: Value,
 }
 
-/// The stages of a pipeline in one thread, stepped tick by tick.
-pub struct Runner {
-    names: Vec<String>,
-    /// None: a stage that does not run (replay feeds its outputs from a recording).
-    nodes: Vec<Option<Box<dyn stages::Node>>>,
-    hashes: Vec<LogHash>,
-    published: Vec<u64>,
-    tick: u64,
-    out: Vec<Msg>,
+/// A runner with the stages of `plan` that `active` selects (by position); the others
+/// hold their place without running (replay feeds their outputs).
+pub fn runner(plan: &[StagePlan], active: impl Fn(usize) -> bool) -> Result<Runner> {
+    let mut runner = Runner::new(TICK_NS);
+    for (i, p) in plan.iter().enumerate() {
+        if active(i) {
+            add(&mut runner, p).with_context(|| format!("stage '{}'", p.name))?;
+        } else {
+            runner.add_idle(&p.name);
+        }
+    }
+    Ok(runner)
 }
 
-impl Runner {
-    /// Builds the stages `active` selects (by position in `plan`).
-    pub fn new(plan: &[StagePlan], active: impl Fn(usize) -> bool) -> Result<Self> {
-        let mut nodes = Vec::with_capacity(plan.len());
-        for (i, p) in plan.iter().enumerate() {
-            nodes.push(if active(i) {
-                Some(
-                    stages::build(&p.name, &p.binary, &p.args)
-                        .with_context(|| format!("stage '{}'", p.name))?,
-                )
-            } else {
-                None
-            });
+/// Adds the stage definition of the plan's binary: the one place a stage kind becomes the
+/// library type its binary runs.
+fn add(runner: &mut Runner, p: &StagePlan) -> Result<()> {
+    let Some(kind) = StageKind::of_binary(&p.binary) else {
+        let known: Vec<&str> = StageKind::ALL.iter().map(|k| k.binary()).collect();
+        anyhow::bail!(
+            "binary '{}' has no in-process form (known: {})",
+            base_name(&p.binary),
+            known.join(", ")
+        );
+    };
+    let (name, args) = (p.name.as_str(), p.args.as_slice());
+    match kind {
+        #[cfg(not(feature = "fake"))]
+        StageKind::FakeHardware => anyhow::bail!("{}", crate::preflight::FAKE_NOT_BUILT),
+        #[cfg(feature = "fake")]
+        StageKind::FakeHardware => {
+            runner.add::<myoflow_fake_hardware::FakeHardwareStage>(name, args)
         }
-        Ok(Self {
-            names: plan.iter().map(|p| p.name.clone()).collect(),
-            hashes: vec![LogHash::EMPTY; nodes.len()],
-            published: vec![0; nodes.len()],
-            nodes,
-            tick: 0,
-            out: Vec::new(),
-        })
-    }
-
-    /// One tick: `feed` (messages of stages that do not run, stamped with this tick) is
-    /// delivered first, then every running stage that is due steps in file order;
-    /// `published` sees each output with its stage's index.
-    pub fn tick(&mut self, feed: &[Msg], mut published: impl FnMut(usize, &Msg)) -> Result<u64> {
-        self.tick += 1;
-        let (tick, now_ns) = (self.tick, self.tick * TICK_NS);
-        for msg in feed {
-            for node in self.nodes.iter_mut().flatten() {
-                node.deliver(msg);
-            }
+        StageKind::Camera => runner.add::<myoflow_camera::CameraStage>(name, args),
+        StageKind::Triangulation => {
+            runner.add::<myoflow_triangulation::TriangulationStage>(name, args)
         }
-        for i in 0..self.nodes.len() {
-            let Some(node) = self.nodes[i].as_mut() else {
-                continue;
-            };
-            if !node.due(tick, now_ns) {
-                continue;
-            }
-            self.out.clear();
-            node.step(tick, now_ns, &mut self.out)
-                .with_context(|| format!("stage '{}' at tick {tick}", self.names[i]))?;
-            for msg in &self.out {
-                msg.mix_into(&mut self.hashes[i]);
-                self.published[i] += 1;
-                published(i, msg);
-                for node in self.nodes.iter_mut().flatten() {
-                    node.deliver(msg);
-                }
-            }
-        }
-        Ok(tick)
+        StageKind::Modifier => runner.add::<myoflow_modifier::ModifierStage>(name, args),
+        StageKind::Converter => runner.add::<myoflow_converter::ConverterStage>(name, args),
+        StageKind::MotorDriver => runner.add::<myoflow_motor_driver::MotorDriverStage>(name, args),
     }
-
-    /// The fake hardware's trial outcomes (null without one).
-    pub fn trials(&self) -> Value {
-        self.nodes
-            .iter()
-            .flatten()
-            .map(|n| n.summary())
-            .find_map(|s| s.get("trials").cloned())
-            .unwrap_or(Value::Null)
-    }
+    .map_err(task_error)
 }
 
-/// Runs the pipeline's stages in one thread until `stop` says so.
-pub fn run(plan: &[StagePlan], mut stop: StopRule) -> Result<Report> {
-    let mut runner = Runner::new(plan, |_| true)?;
+/// The fake hardware's trial outcomes (null without one).
+pub fn trials(runner: &Runner) -> Value {
+    runner
+        .summaries()
+        .into_iter()
+        .find_map(|s| s.get("trials").cloned())
+        .unwrap_or(Value::Null)
+}
+
+/// The order the stages shut down in: the supervisor's (`stop_order`, then file order).
+fn stop_order(plan: &crate::supervise::Plan) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..plan.stages.len()).collect();
+    order.sort_by_key(|&i| (plan.stages[i].spec.stop_order, i));
+    order
+}
+
+/// Runs the pipeline's stages in one thread until `stop` says so, then shuts them down in
+/// the supervisor's order (the motor driver's safe stop before the hardware's last look).
+pub fn run(plan: &crate::supervise::Plan, mut stop: StopRule) -> Result<Report> {
+    let stages = StagePlan::all_of(plan);
+    let mut runner = runner(&stages, |_| true)?;
     let started = Instant::now();
-    let mut events = Vec::new();
+    let mut events: Vec<MotionEvent> = Vec::new();
     loop {
         events.clear();
-        let tick = runner.tick(&[], |_, msg| {
-            if let Msg::MotionEvent(e) = msg {
-                events.push(*e);
-            }
-        })?;
+        let tick = runner
+            .tick(&[], |_, msg| {
+                if let Some(e) = msg.decode::<MotionEvent>()
+                    && msg.service == myoflow_schema::Service::MotionEvent
+                {
+                    events.push(e);
+                }
+            })
+            .map_err(task_error)?;
         if stop.after_tick(tick, events.iter()) {
             break;
         }
     }
+    let (log_hash, ticks, per_stage) = (runner.log_hash(), runner.ticks(), runner.stages());
+    runner.shutdown(&stop_order(plan)).map_err(task_error)?;
     Ok(Report {
-        log_hash: LogHash::combine(runner.hashes.iter().map(|h| h.value())),
-        ticks: runner.tick,
+        log_hash,
+        ticks,
         wall_s: started.elapsed().as_secs_f64(),
-        stages: plan
-            .iter()
-            .zip(&runner.published)
-            .zip(&runner.hashes)
-            .map(|((p, n), h)| (p.name.clone(), *n, h.value()))
-            .collect(),
-        trials: runner.trials(),
+        stages: per_stage,
+        trials: trials(&runner),
     })
 }

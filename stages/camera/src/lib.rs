@@ -24,6 +24,7 @@ mod error;
 mod fake;
 mod file;
 mod frame;
+mod stage;
 mod thin;
 mod v4l2;
 mod video;
@@ -35,6 +36,7 @@ pub use error::CameraError;
 pub use fake::{FakeSource, scene_from_world};
 pub use file::FileSource;
 pub use frame::{EYE_HEIGHT, EYE_STRIDE, EYE_WIDTH, FrameLayout, SENSOR_HEIGHT, SENSOR_WIDTH};
+pub use stage::{CameraStage, CameraSummary, CameraTask};
 pub use v4l2::{FIRST_RETRY_NS, MAX_RETRY_NS, V4l2Source};
 
 use myoflow_schema::{FrameHeader, WorldState};

@@ -23,6 +23,7 @@ mod converter;
 mod corrections;
 mod error;
 mod params;
+mod stage;
 
 pub use args::*;
 pub use converter::{Converter, Phase, StepOutput};
@@ -30,3 +31,4 @@ pub use corrections::CorrectionsDisposition;
 pub use error::ConverterError;
 pub use myoflow_model::wire_fit::MAX_MOTION_CYCLES;
 pub use params::ConverterParams;
+pub use stage::{ConverterStage, ConverterSummary, ConverterTask};

@@ -13,9 +13,11 @@ mod error;
 mod hardware;
 mod outcome;
 mod scene;
+mod stage;
 
 pub use args::*;
 pub use error::FakeHardwareError;
 pub use hardware::{FakeHardware, LastCommand, SETTLE_S};
 pub use outcome::TrialOutcome;
 pub use scene::SceneFile;
+pub use stage::{FakeHardwareStage, FakeHardwareSummary, FakeHardwareTask};

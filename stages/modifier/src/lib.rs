@@ -28,6 +28,7 @@ mod error;
 mod modifier;
 mod params;
 mod report;
+mod stage;
 mod vision;
 
 pub use args::*;
@@ -38,3 +39,4 @@ pub use report::{
     AgonistEstimate, AgonistOutcome, AgonistSkip, AntagonistOutcome, AntagonistSkip, FinishCause,
     StartSource, TrialReport,
 };
+pub use stage::{ModifierStage, ModifierSummary, ModifierTask, TrialLine};

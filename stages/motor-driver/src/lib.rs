@@ -19,6 +19,7 @@ mod driver;
 mod fault;
 mod pace;
 mod params;
+mod stage;
 
 pub use args::*;
 pub use backend::{BackendError, MotorBackend};
@@ -26,3 +27,6 @@ pub use driver::{DriverError, DriverMode, MotorDriver, StepReport};
 pub use fault::{Fault, FaultKind};
 pub use pace::{Pace, ReadingWatch};
 pub use params::MotorDriverParams;
+pub use stage::{
+    DriverSetup, FakeBackend, MotorDriverStage, MotorDriverSummary, MotorDriverTask, SafeStop,
+};

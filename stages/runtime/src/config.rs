@@ -16,6 +16,16 @@ pub enum Schedule {
     Event,
 }
 
+impl Schedule {
+    /// The period, ns (0: event-driven).
+    pub fn period_ns(self) -> u64 {
+        match self {
+            Schedule::Periodic { period } => u64::try_from(period.as_nanos()).unwrap_or(u64::MAX),
+            Schedule::Event => 0,
+        }
+    }
+}
+
 /// Which clock drives the schedule.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Clock {

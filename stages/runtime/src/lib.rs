@@ -49,6 +49,7 @@ mod cleanup;
 mod config;
 mod error;
 mod guard;
+pub mod inprocess;
 mod log_hash;
 mod ports;
 mod qos;
@@ -58,6 +59,7 @@ mod signals;
 mod stage;
 mod stats;
 mod summary;
+pub mod task;
 mod throttle;
 mod waker;
 mod wire;
@@ -80,6 +82,11 @@ pub use services::{file_prefix, iceoryx_config};
 pub use signals::{last_signal, termination_requested};
 pub use stage::{InputId, Inputs, MAX_INPUTS, Stage, Tick, Wake, sim_deadline};
 pub use summary::{SUMMARY_PREFIX, print_summary};
+pub use task::io::{
+    Ports, Reader, Sendable, SliceLoanMut, SliceReader, SliceView, SliceWriter, StagePorts,
+    Trigger, UninitSliceLoan, Writer,
+};
+pub use task::{Ctx, Flow, Host, StageDef, Task, TaskError, is_lockstep, run_stage};
 pub use throttle::ErrorThrottle;
 pub use waker::{StopHandle, monotonic_ns};
 pub use wire::{Element, Message, UserHeader, zeroed};

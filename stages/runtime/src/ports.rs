@@ -186,7 +186,7 @@ impl<P: RawPort> Gate<P> {
         }
     }
 
-    fn receive(&self) -> Result<Option<P::Sample>, ReceiveError> {
+    pub(crate) fn receive(&self) -> Result<Option<P::Sample>, ReceiveError> {
         let Some(tick) = self.shared.step_tick.get() else {
             return self.port.recv();
         };
@@ -209,7 +209,7 @@ impl<P: RawPort> Gate<P> {
 
     /// Lockstep: samples from before the current tick are queued (pulls one into the slot
     /// to look at its tick). Real time: anything is queued.
-    fn pending(&self) -> bool {
+    pub(crate) fn pending(&self) -> bool {
         let Some(tick) = self.shared.step_tick.get() else {
             return self.port.queued();
         };

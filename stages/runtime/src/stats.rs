@@ -145,17 +145,16 @@ impl Histograms {
     }
 
     /// p50, p99, p99.9, max (ns) and count of `h`, as the summary line's JSON array.
-    pub(crate) fn percentiles_json(h: &Histogram<u64>) -> String {
+    pub(crate) fn percentiles(h: &Histogram<u64>) -> serde_json::Value {
         if h.is_empty() {
-            return "[0,0,0,0,0]".into();
+            return serde_json::json!([0, 0, 0, 0, 0]);
         }
-        format!(
-            "[{},{},{},{},{}]",
+        serde_json::json!([
             h.value_at_quantile(0.5),
             h.value_at_quantile(0.99),
             h.value_at_quantile(0.999),
             h.max(),
             h.len()
-        )
+        ])
     }
 }

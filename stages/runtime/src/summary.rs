@@ -2,18 +2,19 @@
 
 use crate::Stage;
 use crate::stats::Histograms;
-use std::fmt::Write;
+use serde_json::{Map, Value, json};
 
 /// Prefix of the summary line; the supervisor reads the JSON object after it.
 pub const SUMMARY_PREFIX: &str = "MYOFLOW-SUMMARY ";
 
-/// Prints `MYOFLOW-SUMMARY {…}` with the stage's final statistics and `extra_json` (a JSON
-/// value the stage adds: trial outcomes, counters) to stdout.
-/// A closed stdout (the supervisor gone) is ignored: the stage is stopping anyway.
-pub fn print_summary(stage: &Stage, extra_json: &str) {
+/// Prints `MYOFLOW-SUMMARY {…}` with the stage's final statistics and `extra` (what the
+/// stage adds: trial outcomes, counters; serialised, so any value makes valid JSON: a NaN
+/// becomes null) to stdout. A closed stdout (the supervisor gone) is ignored: the stage is
+/// stopping anyway.
+pub fn print_summary(stage: &Stage, extra: Value) {
     use std::io::Write;
     let mut out = std::io::stdout().lock();
-    let _ = writeln!(out, "{SUMMARY_PREFIX}{}", summary_json(stage, extra_json));
+    let _ = writeln!(out, "{SUMMARY_PREFIX}{}", summary_json(stage, extra));
     let _ = out.flush();
 }
 
@@ -26,91 +27,80 @@ pub fn print_summary(stage: &Stage, extra_json: &str) {
 /// time: wake-up minus deadline)
 /// and `hops` (real time: per input service suffix, take time minus the sample's
 /// `publish_ns`), the arrays being `[p50, p99, p99.9, max, count]` in ns. The supervisor
-/// keeps only `extra` of the stage's own fields, so the same object is also put first into
+/// keeps only `extra` of the stage's own fields, so the same object is also put into
 /// `extra` as `"runtime"` (with `input_age_ns`): `myoflow run --json` then carries it.
-pub fn summary_json(stage: &Stage, extra_json: &str) -> String {
+pub fn summary_json(stage: &Stage, extra: Value) -> Value {
     let hb = stage.stats();
-    let runtime = runtime_json(stage);
-    format!(
-        "{{\"stage\":\"{}\",\"pid\":{},\"messages_in\":{},\"messages_out\":{},\"deadline_misses\":{},\"processing_ns\":[{},{},{}],\"input_age_ns\":[{},{},{}],{},\"extra\":{}}}",
-        hb.stage_name().replace('"', "'"),
-        hb.pid,
-        hb.messages_in,
-        hb.messages_out,
-        hb.deadline_misses,
-        hb.processing_ns[0],
-        hb.processing_ns[1],
-        hb.processing_ns[2],
-        hb.input_age_ns[0],
-        hb.input_age_ns[1],
-        hb.input_age_ns[2],
-        &runtime[1..runtime.len() - 1],
-        with_runtime(extra_json, &runtime, hb.input_age_ns),
-    )
+    let Value::Object(runtime) = runtime_json(stage) else {
+        unreachable!("runtime_json builds an object")
+    };
+    let mut top = Map::new();
+    top.insert("stage".into(), json!(hb.stage_name()));
+    top.insert("pid".into(), json!(hb.pid));
+    top.insert("messages_in".into(), json!(hb.messages_in));
+    top.insert("messages_out".into(), json!(hb.messages_out));
+    top.insert("deadline_misses".into(), json!(hb.deadline_misses));
+    top.insert("processing_ns".into(), json!(hb.processing_ns));
+    top.insert("input_age_ns".into(), json!(hb.input_age_ns));
+    top.extend(runtime.clone());
+    top.insert(
+        "extra".into(),
+        with_runtime(extra, runtime, hb.input_age_ns),
+    );
+    Value::Object(top)
 }
 
 /// `{"steps":…,"deadlines":…,"period_ns":…,"overruns":…,"late_half_period":…,"wake_late_ns":[…],"hops":{…},
 /// "dropped":{service: samples lost},"realtime":{"pinned_cpu":…,"fifo_priority":…,
 /// "memory_locked":…}}`.
-fn runtime_json(stage: &Stage) -> String {
+fn runtime_json(stage: &Stage) -> Value {
     let (hist, shared, steps, deadlines, period_ns, late) = stage.summary_stats();
-    let mut s = format!(
-        "{{\"steps\":{steps},\"deadlines\":{deadlines},\"period_ns\":{period_ns},\"overruns\":{},\
-         \"late_half_period\":{},\"wake_late_ns\":{},\"hops\":{{",
-        late.overran,
-        late.late_half,
-        Histograms::percentiles_json(&hist.wake_late)
-    );
-    for (i, (service, h)) in shared.hops.borrow().iter().enumerate() {
-        let _ = write!(
-            s,
-            "{}\"{}\":{}",
-            if i == 0 { "" } else { "," },
-            service.suffix(),
-            Histograms::percentiles_json(h)
-        );
-    }
+    let hops: Map<String, Value> = shared
+        .hops
+        .borrow()
+        .iter()
+        .map(|(service, h)| (service.suffix().to_owned(), Histograms::percentiles(h)))
+        .collect();
     // Samples lost per input service (publisher seq gaps): loss is counted, never silent.
-    s.push_str("},\"dropped\":{");
-    for (i, (service, n)) in shared.dropped.borrow().iter().enumerate() {
-        let _ = write!(
-            s,
-            "{}\"{}\":{n}",
-            if i == 0 { "" } else { "," },
-            service.suffix()
-        );
-    }
+    let dropped: Map<String, Value> = shared
+        .dropped
+        .borrow()
+        .iter()
+        .map(|(service, n)| (service.suffix().to_owned(), json!(n)))
+        .collect();
     // What of the configured real-time settings is in force (null: not asked for, or refused).
     let rt = stage.realtime();
-    let opt = |v: Option<i64>| v.map_or_else(|| "null".to_owned(), |v| v.to_string());
-    let _ = write!(
-        s,
-        "}},\"realtime\":{{\"pinned_cpu\":{},\"fifo_priority\":{},\"memory_locked\":{}}}}}",
-        opt(rt.pinned_cpu.map(|c| c as i64)),
-        opt(rt.fifo_priority.map(i64::from)),
-        rt.memory_locked
-    );
-    s
+    json!({
+        "steps": steps,
+        "deadlines": deadlines,
+        "period_ns": period_ns,
+        "overruns": late.overran,
+        "late_half_period": late.late_half,
+        "wake_late_ns": Histograms::percentiles(&hist.wake_late),
+        "hops": hops,
+        "dropped": dropped,
+        "realtime": {
+            "pinned_cpu": rt.pinned_cpu,
+            "fifo_priority": rt.fifo_priority,
+            "memory_locked": rt.memory_locked,
+        },
+    })
 }
 
-/// The stage's `extra` object with `"runtime"` as its first member (a non-object extra is
-/// left as it is).
-fn with_runtime(extra_json: &str, runtime: &str, input_age_ns: [u64; 3]) -> String {
-    let runtime = format!(
-        "\"runtime\":{},\"input_age_ns\":[{},{},{}]}}",
-        &runtime[..runtime.len() - 1],
-        input_age_ns[0],
-        input_age_ns[1],
-        input_age_ns[2]
-    );
-    let extra = extra_json.trim();
-    if extra.is_empty() || extra == "null" {
-        return format!("{{{runtime}}}");
-    }
-    match extra.strip_prefix('{') {
-        Some(rest) if rest.trim_start().starts_with('}') => format!("{{{runtime}}}"),
-        Some(rest) => format!("{{{runtime},{rest}"),
-        None => extra.to_owned(),
+/// The stage's `extra` object with `"runtime"` added (a non-object extra is left as it is;
+/// null becomes an object of its own).
+fn with_runtime(extra: Value, runtime: Map<String, Value>, input_age_ns: [u64; 3]) -> Value {
+    let mut runtime = runtime;
+    runtime.insert("input_age_ns".into(), json!(input_age_ns));
+    let mut out = Map::new();
+    out.insert("runtime".into(), Value::Object(runtime));
+    match extra {
+        Value::Null => Value::Object(out),
+        Value::Object(fields) => {
+            out.extend(fields);
+            Value::Object(out)
+        }
+        other => other,
     }
 }
 
@@ -153,26 +143,40 @@ mod tests {
         );
         assert_eq!(stage.overruns(), before + 1);
         let json = runtime_json(&stage);
-        assert!(
-            json.contains(&format!("\"overruns\":{},", before + 1)),
-            "{json}"
-        );
-        assert!(!json.contains("\"late_half_period\":0,"), "{json}");
+        assert_eq!(json["overruns"], before + 1, "{json}");
+        assert_ne!(json["late_half_period"], 0, "{json}");
         assert!(stage.deadline_misses() >= next.missed);
     }
 
     #[test]
-    fn runtime_goes_first_into_any_extra_object() {
-        let rt = "{\"steps\":3,\"hops\":{}}";
+    fn runtime_goes_into_any_extra_object() {
+        let rt = |steps| {
+            let Value::Object(m) = json!({"steps": steps, "hops": {}}) else {
+                unreachable!()
+            };
+            m
+        };
         let age = [1, 2, 3];
-        let want = "\"runtime\":{\"steps\":3,\"hops\":{},\"input_age_ns\":[1,2,3]}";
-        assert_eq!(with_runtime("", rt, age), format!("{{{want}}}"));
-        assert_eq!(with_runtime("null", rt, age), format!("{{{want}}}"));
-        assert_eq!(with_runtime("{ }", rt, age), format!("{{{want}}}"));
+        let want = json!({"steps": 3, "hops": {}, "input_age_ns": [1, 2, 3]});
         assert_eq!(
-            with_runtime("{\"echoed\":4}", rt, age),
-            format!("{{{want},\"echoed\":4}}")
+            with_runtime(Value::Null, rt(3), age),
+            json!({ "runtime": want })
         );
-        assert_eq!(with_runtime("[1]", rt, age), "[1]");
+        assert_eq!(
+            with_runtime(json!({}), rt(3), age),
+            json!({ "runtime": want })
+        );
+        let merged = with_runtime(json!({"echoed": 4}), rt(3), age);
+        assert_eq!(merged, json!({"runtime": want, "echoed": 4}));
+        assert_eq!(with_runtime(json!([1]), rt(3), age), json!([1]));
+    }
+
+    #[test]
+    fn a_nan_or_a_quote_in_a_summary_is_still_json() {
+        let extra = serde_json::to_value(json!({"ratio": f64::NAN, "name": "a \"b\""})).unwrap();
+        let text = with_runtime(extra, Map::new(), [0; 3]).to_string();
+        let back: Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(back["ratio"], Value::Null);
+        assert_eq!(back["name"], "a \"b\"");
     }
 }

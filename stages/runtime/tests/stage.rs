@@ -774,12 +774,6 @@ fn command_line_arguments() {
     );
 }
 
-/// `n` of the `"extra":{"echoed":n}` member.
-fn echoed_count(summary: &str) -> u64 {
-    let tail = summary.split("\"echoed\":").nth(1).expect("echoed count");
-    tail.trim_end_matches(['}', ' ']).parse().expect("a number")
-}
-
 #[test]
 fn cross_process_echo_and_clean_stop_on_sigterm() {
     let ns = unique_ns("process");
@@ -843,19 +837,13 @@ fn cross_process_echo_and_clean_stop_on_sigterm() {
         .lines()
         .find_map(|l| l.strip_prefix(myoflow_runtime::SUMMARY_PREFIX))
         .expect("summary line");
-    assert!(summary.starts_with("{\"stage\":\"pong\","), "{summary}");
-    assert!(
-        summary.contains(&format!("\"pid\":{},", child.id())),
-        "{summary}"
-    );
-    let echoed = echoed_count(summary);
+    let summary: serde_json::Value = serde_json::from_str(summary).expect("summary JSON");
+    assert_eq!(summary["stage"], "pong", "{summary}");
+    assert_eq!(summary["pid"], child.id(), "{summary}");
+    let echoed = summary["extra"]["echoed"].as_u64().expect("echoed count");
     assert!(echoed >= 1);
-    assert!(
-        summary.contains(&format!(
-            "\"messages_in\":{echoed},\"messages_out\":{echoed},"
-        )),
-        "{summary}"
-    );
+    assert_eq!(summary["messages_in"], echoed, "{summary}");
+    assert_eq!(summary["messages_out"], echoed, "{summary}");
     let nodes = list_nodes(&ns).unwrap();
     assert_eq!(nodes.len(), 1, "the child removed its node: {nodes:?}");
     assert_eq!(nodes[0].name, format!("myoflow/{ns}/ping"));

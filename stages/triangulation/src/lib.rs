@@ -35,6 +35,7 @@ mod marker;
 mod racket;
 mod search;
 mod shuttle;
+mod stage;
 mod triangulator;
 
 pub use args::*;
@@ -42,6 +43,7 @@ pub use cost::{Clock, PartCosts};
 pub use myoflow_camera_model::{CalibrationError, PinholeCamera, StereoCalibration};
 pub use racket::{RacketError, RacketGeometry};
 pub use search::Search;
+pub use stage::{PerTarget, TriangulationStage, TriangulationSummary, TriangulationTask};
 pub use triangulator::{
     StepReport, TrackCounts, TriangulationError, Triangulator, TriangulatorParams,
 };

@@ -51,6 +51,6 @@ fn run(cli: &Cli) -> Result<(), Error> {
             echoed += 1;
         }
     }
-    print_summary(&stage, &format!("{{\"echoed\":{echoed}}}"));
+    print_summary(&stage, serde_json::json!({ "echoed": echoed }));
     Ok(())
 }

@@ -55,7 +55,7 @@ impl InputId {
 
 /// The set of inputs that have new samples.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct Inputs(u64);
+pub struct Inputs(pub(crate) u64);
 
 impl Inputs {
     pub fn contains(self, id: InputId) -> bool {
