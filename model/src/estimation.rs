@@ -172,7 +172,7 @@ impl JointEstimator {
 
 /// Solves `a x = b` in place (`b` becomes x) for a symmetric positive-definite n x n `a`
 /// (row-major, overwritten by its Cholesky factor). False when `a` is not positive definite.
-fn cholesky_solve(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
+pub(crate) fn cholesky_solve(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
     for j in 0..n {
         let mut d = a[j * n + j];
         for k in 0..j {

@@ -1,11 +1,12 @@
 //! The robot as pure math: its description file, kinematics, tendon paths, the muscle and
-//! racket Jacobians, joint estimation from muscle lengths, and the paper's control laws.
+//! racket Jacobians, rigid-body dynamics, joint estimation from muscle lengths, and the paper's control laws.
 //!
 //! Nothing here does I/O beyond reading a description file, and nothing reads a clock: the
 //! stages call these functions at their own rates, and the fake hardware builds its "true"
 //! robot from the same types with perturbed tendon paths.
 
 pub mod description;
+pub mod dynamics;
 pub mod estimation;
 mod file_error;
 pub mod ik;

@@ -22,7 +22,8 @@
 //! FNV-1a over the bit patterns of the whole state.
 
 mod config;
-pub mod dynamics;
+/// The arm's rigid-body dynamics, the model crate's (the plant and the modifier share it).
+pub use myoflow_model::dynamics;
 mod errors;
 pub mod muscle;
 pub mod sensors;

@@ -79,6 +79,15 @@ pub struct AntagonistParams {
     /// hold less stiffly than this are not compensated. Default 1, against k r^2 of about
     /// 30 N m/rad for one muscle of the shipped arm.
     pub pose_hold_regularization_n_m_per_rad: f64,
+    /// Raise each muscle's threshold, cycle by cycle, to the tension the planned motion
+    /// needs from it ([`super::need`]: inverse dynamics on the model spread over the
+    /// muscles as the least tensions above offset), so that Eq. (1) takes off only the
+    /// tension above what the motion needs. Default true; false is the paper's fixed
+    /// T_threshold.
+    pub need_threshold: bool,
+    /// The need solve's weight w of tension against torque error, m (> 0). Default
+    /// [`super::need::DEFAULT_NEED_WEIGHT_M`].
+    pub need_weight_m: f64,
 }
 
 impl Default for AntagonistParams {
@@ -90,6 +99,8 @@ impl Default for AntagonistParams {
             hold_edges: true,
             pose_hold: true,
             pose_hold_regularization_n_m_per_rad: 1.0,
+            need_threshold: true,
+            need_weight_m: super::need::DEFAULT_NEED_WEIGHT_M,
         }
     }
 }
@@ -118,6 +129,13 @@ impl AntagonistParams {
                 item: ITEM,
                 param: "pose_hold_regularization_n_m_per_rad",
                 problem: format!("must be finite and > 0 N m/rad, got {lambda}"),
+            });
+        }
+        if !(self.need_weight_m.is_finite() && self.need_weight_m > 0.0) {
+            return Err(LawError::InvalidParameter {
+                item: ITEM,
+                param: "need_weight_m",
+                problem: format!("must be finite and > 0 m, got {}", self.need_weight_m),
             });
         }
         check_window(ITEM, self.window_cycles)
@@ -698,6 +716,10 @@ mod tests {
         assert_eq!(p.window_cycles, 21);
         assert_eq!(p.threshold_n, 9.80665);
         assert_eq!(p.gain_m_per_n, 6e-5);
+        assert!(
+            p.need_threshold,
+            "Eq. (1) leaves what the motion needs by default"
+        );
         assert!(toml::from_str::<AntagonistParams>("windw = 3").is_err());
         p.validate().unwrap();
     }

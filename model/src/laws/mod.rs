@@ -32,6 +32,7 @@ pub mod agonist;
 pub mod antagonist;
 mod error;
 pub mod motor;
+pub mod need;
 pub mod pose_hold;
 pub mod racket_error;
 pub mod roles;
@@ -46,6 +47,7 @@ pub use antagonist::{
 };
 pub use error::LawError;
 pub use motor::{clamp_tension, clamp_tensions, target_tension, target_tensions};
+pub use need::{DEFAULT_NEED_WEIGHT_M, NeededTensions};
 pub use pose_hold::PoseHold;
 pub use racket_error::{RacketErrorFit, RacketErrorParams, fit_racket_error};
 pub use roles::{

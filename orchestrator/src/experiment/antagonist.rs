@@ -34,6 +34,10 @@ pub struct MotionResult {
     /// RMS distance of the true hand (racket grip) from the planned one, m; null without
     /// world states.
     pub hand_rms_error_m: Option<f64>,
+    /// The muscle whose tension is the antagonist peak, by name; null without antagonists.
+    pub antagonist_peak_muscle: Option<String>,
+    /// When the antagonist peak is, s after the motion's start.
+    pub antagonist_peak_s: Option<f64>,
 }
 
 impl Trial for MotionResult {
@@ -53,7 +57,7 @@ impl Trial for MotionResult {
         Table {
             header: std::iter::once("motion")
                 .chain(RoleTensions::HEADER)
-                .chain(["hand RMS error mm"])
+                .chain(["hand RMS error mm", "antagonist peak at"])
                 .map(String::from)
                 .collect(),
             rows: motions
@@ -61,7 +65,13 @@ impl Trial for MotionResult {
                 .map(|m| {
                     std::iter::once(m.trial.to_string())
                         .chain(m.tensions.cells())
-                        .chain([num(m.error(), 1)])
+                        .chain([
+                            num(m.error(), 1),
+                            match (&m.antagonist_peak_muscle, m.antagonist_peak_s) {
+                                (Some(name), Some(t)) => format!("{name}, {t:.2} s"),
+                                _ => "—".into(),
+                            },
+                        ])
                         .collect()
                 })
                 .collect(),
@@ -112,10 +122,15 @@ pub fn analyse_antagonist(
                     kin.racket_grip(robot)
                 },
             );
+            let peak = metrics::antagonist_peak(t);
             MotionResult {
                 trial: t.trial,
                 tensions: RoleTensions::of(t),
                 hand_rms_error_m: rms,
+                antagonist_peak_muscle: peak
+                    .and_then(|(i, _)| robot.muscles.get(i))
+                    .map(|mu| mu.name.clone()),
+                antagonist_peak_s: peak.map(|(_, c)| t.cycle_time_s(c)),
             }
         })
         .collect();

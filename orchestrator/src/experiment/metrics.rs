@@ -239,10 +239,10 @@ pub fn hand_rms_error(
     (n > 0).then(|| (sum / n as f64).sqrt())
 }
 
-/// The muscles experiment 1's figure shows: the antagonist with the highest peak in `trial`
-/// and up to `agonists` muscles that were agonists at the cycle of that peak, the most
-/// loaded first (the ones pulling against it). `None` when no muscle was an antagonist.
-pub fn featured_muscles(trial: &TrialData, agonists: usize) -> Option<(usize, Vec<usize>)> {
+/// Where `trial`'s antagonist peak is: the muscle and the cycle of the highest measured
+/// tension of a muscle while an antagonist (the first of equal ones). `None` when no
+/// muscle was an antagonist.
+pub fn antagonist_peak(trial: &TrialData) -> Option<(usize, usize)> {
     let mut best: Option<(f64, usize, usize)> = None;
     for (c, s) in trial.states.iter().enumerate() {
         let Some(s) = s else { continue };
@@ -253,7 +253,14 @@ pub fn featured_muscles(trial: &TrialData, agonists: usize) -> Option<(usize, Ve
             }
         }
     }
-    let (_, ant, cycle) = best?;
+    best.map(|(_, i, c)| (i, c))
+}
+
+/// The muscles experiment 1's figure shows: the antagonist with the highest peak in `trial`
+/// and up to `agonists` muscles that were agonists at the cycle of that peak, the most
+/// loaded first (the ones pulling against it). `None` when no muscle was an antagonist.
+pub fn featured_muscles(trial: &TrialData, agonists: usize) -> Option<(usize, Vec<usize>)> {
+    let (ant, cycle) = antagonist_peak(trial)?;
     let s = trial.states[cycle].as_ref()?;
     let mut ago: Vec<usize> = (0..(s.count as usize).min(MAX_MUSCLES))
         .filter(|&i| !is_antagonist(s, i) && s.tension_n[i].is_finite())

@@ -451,9 +451,15 @@ fn antagonist_law(p: Option<&AntagonistParams>) -> String {
     } else {
         "Eq. 1 alone, without the pose hold"
     };
+    let need = if p.need_threshold {
+        "; each muscle's threshold raised, cycle by cycle, to the tension the planned motion \
+         needs (inverse dynamics on the model), so Eq. 1 takes off only the tension above it"
+    } else {
+        ""
+    };
     format!(
         "the antagonist modifier (Eq. 1, C = {:e} m/N, T_threshold = {:.2} N, a {}-cycle \
-         moving average; {hold})",
+         moving average; {hold}{need})",
         p.gain_m_per_n, p.threshold_n, p.window_cycles
     )
 }

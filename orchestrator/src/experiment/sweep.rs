@@ -191,7 +191,11 @@ const DEPARTURES: &str = "Departures from the paper, each with its switch (the R
      the racket at the hit taken as the model's racket plus its model error fitted to every \
      frame that saw the marker (`--agonist-racket bracket`: the two frames around the hit); \
      (6) the joint state theta_hat of Eq. 5 estimated by Gauss-Newton on the model from the \
-     measured muscle lengths (the converter; no switch). Experiment 2's antagonist modifier \
+     measured muscle lengths (the converter; no switch); (7) Eq. 1's threshold raised per \
+     muscle and cycle to the tension the planned motion needs (inverse dynamics on the model \
+     spread over the muscles as the least tensions above offset), so only the tension above \
+     it is loosened (`--antagonist-need-threshold false`: the paper's fixed 1 kgf). \
+     Experiment 2's antagonist modifier \
      learns from swing 2 on as in the paper (`--antagonist-from-trial 2` in its pipeline).";
 
 pub fn run(args: &SweepArgs) -> Result<()> {

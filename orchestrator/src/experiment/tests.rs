@@ -496,6 +496,17 @@ fn the_report_names_the_antagonist_law_the_modifier_stage_ran() {
     let p = modifier_antagonist(&shipped, &robot).unwrap().unwrap();
     assert!(p.pose_hold, "the shipped experiment runs the pose hold");
     assert!(antagonist_law(Some(&p)).contains("with the pose hold"));
+    assert!(p.need_threshold, "and leaves what the motion needs");
+    assert!(antagonist_law(Some(&p)).contains("the tension the planned motion needs"));
+    let mut paper_threshold = shipped.clone();
+    modifier_of(&mut paper_threshold)
+        .args
+        .extend(["--antagonist-need-threshold".into(), "false".into()]);
+    let p = modifier_antagonist(&paper_threshold, &robot)
+        .unwrap()
+        .unwrap();
+    assert!(!p.need_threshold);
+    assert!(!antagonist_law(Some(&p)).contains("needs"));
     let mut eq1_alone = shipped.clone();
     modifier_of(&mut eq1_alone)
         .args

@@ -50,6 +50,11 @@ pub struct Args {
     /// average (default true; false = the moving average over the raw Eq. (1) record).
     #[arg(long)]
     pub antagonist_hold_edges: Option<bool>,
+    /// Raise Eq. (1)'s threshold per muscle and cycle to the tension the planned motion
+    /// needs (inverse dynamics on the model, least tensions above offset), so only the
+    /// tension above it is loosened (default true; false = the paper's fixed T_threshold).
+    #[arg(long)]
+    pub antagonist_need_threshold: Option<bool>,
     /// Where Eq. (3)'s racket comes from: `model-error` (default: the model's racket plus
     /// its error fitted to every frame that saw the marker) or `bracket` (the two frames
     /// around the hit, interpolated; none when the marker was not seen there).
@@ -118,6 +123,9 @@ impl Args {
         }
         if let Some(h) = self.antagonist_hold_edges {
             p.antagonist.hold_edges = h;
+        }
+        if let Some(h) = self.antagonist_need_threshold {
+            p.antagonist.need_threshold = h;
         }
         if let Some(r) = self.agonist_racket {
             p.racket_estimate = r;

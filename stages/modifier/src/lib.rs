@@ -5,7 +5,11 @@
 //!   of the motion, indexed by the cycle the motor driver reports (so a dropped or repeated
 //!   sample neither shifts nor stretches the record), with the roles the converter
 //!   classified for that cycle. At the end of the motion the laws' recorder turns it into
-//!   `C max(T - T_threshold, 0)` on antagonists and smooths it. With the pose hold (on by
+//!   `C max(T - T_threshold, 0)` on antagonists and smooths it; with the need threshold (on
+//!   by default, `myoflow_model::laws::need`) T_threshold is, per muscle and cycle, at least
+//!   the tension the planned motion needs from that muscle (inverse dynamics on the model,
+//!   computed once at start-up), so a muscle that carries the arm while the motion
+//!   lengthens it keeps that load. With the pose hold (on by
 //!   default, `myoflow_model::laws::pose_hold`) the loaded agonists of each cycle are
 //!   lengthened too, by what keeps the model's joint torques unchanged, so that the
 //!   loosening cuts the internal force instead of turning the joints. The result is added

@@ -1,6 +1,7 @@
 //! Recording a trial and turning it into the next trial's corrections.
 
 use glam::DVec3;
+use myoflow_model::dynamics::needed_tensions_along;
 use myoflow_model::laws::{
     AntagonistRecorder, CorrectionTrajectory, LawError, PoseHold, Role, fit_racket_error,
     moving_average, position_error, roles_from_mask, theta_diff,
@@ -164,6 +165,12 @@ struct HoldWork {
     racket_errors: Vec<(f64, DVec3)>,
     /// A pose, rad (joints).
     q: Vec<f64>,
+    /// The tension the plan needs per cycle, N, cycle-major; empty without
+    /// `need_threshold` ([`myoflow_model::dynamics::needed_tensions_along`]).
+    need_n: Vec<f64>,
+    /// One cycle's tensions less what the plan needs above T_threshold, N: what Eq. (1)
+    /// sees with `need_threshold`.
+    above_need_n: Vec<f64>,
 }
 
 impl HoldWork {
@@ -191,6 +198,8 @@ impl HoldWork {
             source: vec![0; cycles],
             racket_errors: Vec::with_capacity(vision_capacity),
             q: vec![0.0; n],
+            need_n: Vec::new(),
+            above_need_n: vec![0.0; m],
         }
     }
 
@@ -248,6 +257,19 @@ impl Modifier {
             kin.update(robot, &q);
             kin.racket_jacobian(robot, &mut j_hit);
         }
+        let mut hold = HoldWork::new(
+            robot,
+            motion,
+            cycles,
+            params.period_ns,
+            params.vision_capacity,
+        );
+        if params.antagonist.need_threshold {
+            let period_s = params.period_ns as f64 / 1e9;
+            hold.need_n =
+                needed_tensions_along(robot, motion, period_s, params.antagonist.need_weight_m)?;
+            hold.need_n.resize(cycles * m, 0.0);
+        }
         Ok(Self {
             hit_offset_ns: motion.hit_time_s.map(|h| (h * 1e9).round() as u64),
             j_hit,
@@ -261,13 +283,7 @@ impl Modifier {
             agonist_trace: Trace::ZERO,
             last_done: 0,
             ignored: Ignored::default(),
-            hold: HoldWork::new(
-                robot,
-                motion,
-                cycles,
-                params.period_ns,
-                params.vision_capacity,
-            ),
+            hold,
             params,
             muscles: m,
             joints: n,
@@ -563,7 +579,16 @@ impl Modifier {
             }
             roles_from_mask(self.rec.masks[source], &mut self.roles);
             self.hold.source[c] = source;
-            let t = &self.rec.tension_n[source * m..(source + 1) * m];
+            let mut t = &self.rec.tension_n[source * m..(source + 1) * m];
+            if let Some(need) = self.hold.need_n.get(c * m..(c + 1) * m) {
+                // Eq. (1) on what is above max(T_threshold, need): T less the need's part
+                // above the threshold.
+                let threshold = self.params.antagonist.threshold_n;
+                for ((a, &ti), &ni) in self.hold.above_need_n.iter_mut().zip(t).zip(need) {
+                    *a = ti - (ni - threshold).max(0.0);
+                }
+                t = &self.hold.above_need_n;
+            }
             if let Err(e) = self.recorder.record(&self.roles, t) {
                 self.recorder.clear();
                 return AntagonistOutcome::Skipped(AntagonistSkip::Law(e));

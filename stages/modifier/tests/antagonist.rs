@@ -46,6 +46,8 @@ fn params() -> ModifierParams {
             hold_edges: true,
             // Eq. (1) alone: these tests compare the payload with the laws' recorder.
             pose_hold: false,
+            // The paper's fixed threshold, as the laws' recorder has it.
+            need_threshold: false,
             ..AntagonistParams::default()
         },
         agonist_enabled: false,

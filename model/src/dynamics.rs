@@ -1,5 +1,10 @@
 //! Rigid-body dynamics of the arm tree: mass matrix (CRBA), gravity torque, velocity
-//! product terms (RNEA with zero acceleration), kinetic and potential energy.
+//! product terms (RNEA with zero acceleration), kinetic and potential energy, and the
+//! joint torque a planned motion needs ([`Dynamics::needed_torque`]).
+//!
+//! Pure robot math, here rather than in the fake hardware: the plant integrates the arm
+//! with it, and the antagonist modifier asks it what the muscles must carry along the
+//! plan (`laws::need`), so both use one copy of the equations.
 //!
 //! Everything is computed in the base frame from the frames a [`Kinematics`] cache holds,
 //! with `glam` 3-vectors; the tree has a handful of links, so plain loops over links beat
@@ -7,7 +12,10 @@
 //! [`Dynamics::new`]; [`Dynamics::update`] and [`Cholesky`] do not allocate.
 
 use glam::{DMat3, DVec3};
-use myoflow_model::{Kinematics, Robot};
+use nalgebra::DMatrix;
+
+use crate::laws::{LawError, NeededTensions};
+use crate::{Kinematics, Motion, Robot};
 
 /// Inertia tensor of a point mass `m` at offset `d` about the origin (parallel axis term).
 fn parallel_axis(m: f64, d: DVec3) -> DMat3 {
@@ -48,6 +56,7 @@ pub struct Dynamics {
 }
 
 impl Dynamics {
+    /// Buffers for `robot`'s links and joints; call [`Dynamics::update`] before reading.
     pub fn new(robot: &Robot) -> Self {
         let l = robot.links.len();
         let n = robot.dof();
@@ -174,6 +183,29 @@ impl Dynamics {
         }
     }
 
+    /// The joint torque the actuators must apply for the accelerations `qdd` (rad/s^2) at
+    /// the pose and velocities of the last [`Dynamics::update`], with the joints' viscous
+    /// `damping_n_m_s_per_rad` (N m s/rad, per joint) at velocities `qd` (rad/s), into
+    /// `out`, N m: `M qdd + C qd + D qd - g`, the inverse of the plant's equation of
+    /// motion. Does not allocate.
+    pub fn needed_torque(
+        &self,
+        qd: &[f64],
+        qdd: &[f64],
+        damping_n_m_s_per_rad: &[f64],
+        out: &mut [f64],
+    ) {
+        let n = self.n;
+        for (j, o) in out.iter_mut().enumerate().take(n) {
+            let inertial: f64 = (0..n)
+                .map(|k| self.mass_matrix[j * n + k] * qdd.get(k).copied().unwrap_or(0.0))
+                .sum();
+            let d = damping_n_m_s_per_rad.get(j).copied().unwrap_or(0.0)
+                * qd.get(j).copied().unwrap_or(0.0);
+            *o = inertial + self.bias[j] + d - self.gravity_torque[j];
+        }
+    }
+
     /// Kinetic energy at the pose `kin` holds and velocities `qd` (rad/s), J.
     /// Allocates: for tests and diagnostics.
     pub fn kinetic_energy(&self, kin: &Kinematics, qd: &[f64]) -> f64 {
@@ -203,6 +235,59 @@ impl Dynamics {
             .map(|i| -self.mass[i] * self.gravity.dot(kin.point(i, self.com_local[i])))
             .sum()
     }
+}
+
+/// The tensions the model needs for `motion` at every control cycle (period `period_s`,
+/// s), N, cycle-major (`cycle * muscles + i`): the plan's joint torque from inverse
+/// dynamics ([`Dynamics::needed_torque`]; velocities and accelerations by central
+/// differences of the motion over 1 ms, one-sided at its ends where the motion is held;
+/// a passively stiff joint's share of it taken off, below)
+/// spread over the muscles by [`NeededTensions`] with weight `weight_m` (m). Allocates:
+/// once per motion, at start-up.
+pub fn needed_tensions_along(
+    robot: &Robot,
+    motion: &Motion,
+    period_s: f64,
+    weight_m: f64,
+) -> Result<Vec<f64>, LawError> {
+    let (m, n) = (robot.muscle_count(), robot.dof());
+    let cycles = motion.cycles(period_s) as usize;
+    let mut out = vec![0.0; cycles * m];
+    let (mut kin, mut dynamics) = (Kinematics::new(robot), Dynamics::new(robot));
+    let mut solver = NeededTensions::new(m, n);
+    let mut g = DMatrix::zeros(m, n);
+    let damping: Vec<f64> = robot.joints.iter().map(|j| j.damping).collect();
+    let t_offset: Vec<f64> = robot.muscles.iter().map(|mu| mu.t_offset).collect();
+    let (mut q, mut qm, mut qp) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let (mut qd, mut qdd, mut tau) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    const H_S: f64 = 1e-3;
+    for (c, need) in out.chunks_exact_mut(m.max(1)).enumerate() {
+        let t = c as f64 * period_s;
+        motion.sample(t, &mut q);
+        motion.sample(t - H_S, &mut qm);
+        motion.sample(t + H_S, &mut qp);
+        for j in 0..n {
+            qd[j] = (qp[j] - qm[j]) / (2.0 * H_S);
+            qdd[j] = (qp[j] - 2.0 * q[j] + qm[j]) / (H_S * H_S);
+        }
+        kin.update(robot, &q);
+        kin.muscle_jacobian(robot, &mut g);
+        dynamics.update(&kin, &qd);
+        dynamics.needed_torque(&qd, &qdd, &damping, &mut tau);
+        // A passively stiff joint (the braced scapula) takes its share of the load by
+        // deflecting: its spring and the muscles' Eq. (2) springs about it, k g^2 summed,
+        // deflect together, so the muscles carry K_muscles / (K_muscles + K_passive) of it
+        // (all of it on a joint without passive stiffness), plus the spring's own torque
+        // at the planned angle.
+        for (j, joint) in robot.joints.iter().enumerate() {
+            let k_muscles: f64 = (0..m).map(|i| robot.muscles[i].k * g[(i, j)].powi(2)).sum();
+            let total = k_muscles + joint.stiffness;
+            let share = if total > 0.0 { k_muscles / total } else { 1.0 };
+            tau[j] = share * tau[j] + joint.stiffness * q[j];
+        }
+        solver.solve(&g, &tau, &t_offset, weight_m, need)?;
+    }
+    Ok(out)
 }
 
 /// In-place Cholesky factorisation and solve of a small dense SPD matrix (row-major),
@@ -259,6 +344,87 @@ impl Cholesky {
                     .map(|(k, x)| self.l[k * n + i] * x)
                     .sum::<f64>();
             b[i] = s / self.l[i * n + i];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shipped() -> Robot {
+        Robot::load(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/robots/kengoro-right-arm.toml"
+        ))
+        .unwrap()
+    }
+
+    /// At rest the needed torque is the gradient of the potential energy (what holds the
+    /// arm against gravity), and the needed tensions produce it through G.
+    #[test]
+    fn holding_a_pose_needs_the_potential_energy_gradient_and_the_tensions_supply_it() {
+        let robot = shipped();
+        let n = robot.dof();
+        let q: Vec<f64> = robot
+            .joints
+            .iter()
+            .map(|j| {
+                // The braced scapula stays at 0, as the shipped motions keep it.
+                if j.stiffness > 0.0 {
+                    0.0
+                } else {
+                    0.3 * j.lower + 0.7 * j.upper
+                }
+            })
+            .collect();
+        let (mut kin, mut d) = (Kinematics::new(&robot), Dynamics::new(&robot));
+        kin.update(&robot, &q);
+        d.update(&kin, &vec![0.0; n]);
+        let mut tau = vec![0.0; n];
+        d.needed_torque(&vec![0.0; n], &vec![0.0; n], &vec![0.0; n], &mut tau);
+        let h = 1e-6;
+        for j in 0..n {
+            let mut qp = q.clone();
+            qp[j] += h;
+            kin.update(&robot, &qp);
+            let up = d.potential_energy(&kin);
+            qp[j] -= 2.0 * h;
+            kin.update(&robot, &qp);
+            let down = d.potential_energy(&kin);
+            let grad = (up - down) / (2.0 * h);
+            assert!(
+                (tau[j] - grad).abs() < 1e-5 * (1.0 + grad.abs()),
+                "joint {j}: {tau:?}"
+            );
+        }
+        assert!(
+            tau.iter().any(|t| t.abs() > 0.5),
+            "the arm's weight needs torque"
+        );
+        // A motion that holds this pose: its needed tensions apply -G^T T = tau.
+        let names: Vec<&str> = robot.joints.iter().map(|j| j.name.as_str()).collect();
+        let keys = format!(
+            "[motion]\nname = \"hold\"\njoints = {names:?}\n[[keyframe]]\nt = 0.0\nq = {q:?}\n\
+             [[keyframe]]\nt = 0.01\nq = {q:?}\n"
+        );
+        let motion =
+            Motion::from_toml_str(&keys, std::path::Path::new("hold.toml"), &robot).unwrap();
+        let need = needed_tensions_along(&robot, &motion, 1e-3, 1e-3).unwrap();
+        let m = robot.muscle_count();
+        kin.update(&robot, &q);
+        let mut g = DMatrix::zeros(m, n);
+        kin.muscle_jacobian(&robot, &mut g);
+        for (i, mu) in robot.muscles.iter().enumerate() {
+            assert!(need[i] >= mu.t_offset - 1e-9, "{}: below offset", mu.name);
+        }
+        for j in (0..n).filter(|&j| robot.joints[j].stiffness == 0.0) {
+            let applied: f64 = -(0..m).map(|i| g[(i, j)] * need[i]).sum::<f64>();
+            assert!(
+                (applied - tau[j]).abs() < 0.05,
+                "joint {j}: {applied} vs {}",
+                tau[j]
+            );
         }
     }
 }
