@@ -194,7 +194,9 @@ const DEPARTURES: &str = "Departures from the paper, each with its switch (the R
      measured muscle lengths (the converter; no switch); (7) Eq. 1's threshold raised per \
      muscle and cycle to the tension the planned motion needs (inverse dynamics on the model \
      spread over the muscles as the least tensions above offset), so only the tension above \
-     it is loosened (`--antagonist-need-threshold false`: the paper's fixed 1 kgf). \
+     it is loosened (`--antagonist-need-threshold false`: the paper's fixed 1 kgf; measured \
+     on robots 1-100, experiment 1 met on 34 with it and 23 without, the hand error within \
+     +10 % on 89 and 67, the peak halved on 41 and 43). \
      Experiment 2's antagonist modifier \
      learns from swing 2 on as in the paper (`--antagonist-from-trial 2` in its pipeline).";
 
