@@ -106,6 +106,8 @@ struct PongArgs {
     tag: String,
     #[arg(long)]
     verify: bool,
+    #[arg(long, default_value_t = 0)]
+    port: u16,
     #[arg(long)]
     cpu: Option<usize>,
 }
@@ -121,6 +123,7 @@ fn main() -> ExitCode {
                 size: args.size,
                 tag: args.tag.clone(),
                 verify: args.verify,
+                port: args.port,
             },
             args.cpu,
         )

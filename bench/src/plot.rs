@@ -19,6 +19,7 @@ fn colour(kind: Kind) -> RGBColor {
         Kind::RuntimeEvent => RGBColor(214, 39, 40),
         Kind::Socket => RGBColor(148, 103, 189),
         Kind::Channel => RGBColor(140, 86, 75),
+        Kind::Zenoh => RGBColor(23, 190, 207),
     }
 }
 

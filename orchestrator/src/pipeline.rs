@@ -21,6 +21,26 @@
 //! backoff_ms = 100                  # before restart n: backoff_ms * 2^(n-1), at most 5 s
 //! ```
 //!
+//!
+//! A pipeline split over two computers has one file per computer, each with the stages that
+//! run there and `[[bridge]]` sections naming what crosses (see `config/pipelines/split-*.toml`):
+//!
+//! ```toml
+//! [[bridge]]
+//! services = ["targets", "heartbeat"]   # sent: this computer -> the other
+//! direction = "out"                     # listens on the endpoint
+//! endpoint = "tcp/0.0.0.0:7447"
+//!
+//! [[bridge]]
+//! services = ["world_state", "motion_event", "heartbeat"]
+//! direction = "in"                      # connects to the other computer's endpoint
+//! endpoint = "tcp/control-pc:7448"
+//! remote_namespace = "kengoro-control"  # the other file's namespace (default: this one's)
+//! ```
+//!
+//! All sections together are one stage, `bridge-<namespace>`, of the binary `myoflow-bridge`
+//! (real time only), started, checked, restarted and stopped like any other.
+//!
 //! The supervisor appends `--namespace <ns> --stage-name <name> --restarts <n>` (and
 //! `--cpu`, `--priority`, `--lock-memory`, `--require-realtime` when given,
 //! `--lockstep-index <i>` in lockstep mode, i = the stage's position in the file) to each
@@ -93,6 +113,107 @@ pub const HEARTBEAT_TIMEOUT_MS: std::ops::RangeInclusive<u64> = 150..=60_000;
 struct RawFile {
     pipeline: PipelineSection,
     stage: Vec<StageSpec>,
+    #[serde(default)]
+    bridge: Vec<BridgeSpec>,
+}
+
+/// The bridge stage's binary (not a [`StageKind`]: it has no in-process form, since it
+/// runs in real time only).
+pub const BRIDGE_BINARY: &str = "myoflow-bridge";
+
+/// Which way a `[[bridge]]` forwards.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BridgeDirection {
+    /// This computer's services to the other; the bridge listens on `endpoint`.
+    Out,
+    /// The other computer's services into this pipeline; the bridge connects to `endpoint`.
+    In,
+}
+
+/// One `[[bridge]]`: services that cross to or from the other computer over Zenoh.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BridgeSpec {
+    /// Service names (`targets`, `world_state`, `heartbeat`, …).
+    pub services: Vec<String>,
+    pub direction: BridgeDirection,
+    /// Zenoh endpoint `tcp/HOST:PORT`: listened on (out) or connected to (in).
+    pub endpoint: String,
+    /// The other computer's pipeline namespace (in only; default: this file's).
+    pub remote_namespace: Option<String>,
+    /// Stop order of the bridge stage (the smallest of the sections; default 0).
+    #[serde(default)]
+    pub stop_order: i32,
+}
+
+/// The stage that runs a file's `[[bridge]]` sections: one `myoflow-bridge` process.
+fn bridge_stage(
+    namespace: &str,
+    bridges: &[BridgeSpec],
+) -> Result<Option<StageSpec>, (String, String)> {
+    if bridges.is_empty() {
+        return Ok(None);
+    }
+    let name = format!("bridge-{namespace}");
+    if name.len() > myoflow_schema::STAGE_NAME_LEN {
+        return Err((
+            "pipeline.namespace".into(),
+            format!(
+                "with [[bridge]] sections the bridge stage is named '{name}', longer than {}                  bytes: shorten the namespace",
+                myoflow_schema::STAGE_NAME_LEN
+            ),
+        ));
+    }
+    let mut args = Vec::new();
+    let mut remote: Option<&str> = None;
+    for (i, b) in bridges.iter().enumerate() {
+        let item = format!("bridge[{i}]");
+        if b.services.is_empty() {
+            return Err((format!("{item}.services"), "names no service".into()));
+        }
+        let flag = match b.direction {
+            BridgeDirection::Out => {
+                if b.remote_namespace.is_some() {
+                    return Err((
+                        format!("{item}.remote_namespace"),
+                        "only a direction = \"in\" section names the other computer's namespace"
+                            .into(),
+                    ));
+                }
+                "--out"
+            }
+            BridgeDirection::In => "--in",
+        };
+        if let Some(r) = &b.remote_namespace {
+            myoflow_schema::ServiceName::new(r)
+                .map_err(|e| (format!("{item}.remote_namespace"), e.to_string()))?;
+            if remote.is_some_and(|o| o != r) {
+                return Err((
+                    format!("{item}.remote_namespace"),
+                    format!("'{r}' differs from another section's: one bridge, one other computer"),
+                ));
+            }
+            remote = Some(r);
+        }
+        args.push(flag.to_owned());
+        args.push(format!("{}={}", b.services.join(","), b.endpoint));
+    }
+    if let Some(r) = remote {
+        args.extend(["--remote-namespace".to_owned(), r.to_owned()]);
+    }
+    Ok(Some(StageSpec {
+        name,
+        binary: BRIDGE_BINARY.into(),
+        args,
+        stop_order: bridges.iter().map(|b| b.stop_order).min().unwrap_or(0),
+        cpu: None,
+        priority: None,
+        lock_memory: false,
+        restart: RestartPolicy::OnFailure,
+        max_restarts: three(),
+        backoff_ms: hundred(),
+    }))
 }
 
 /// `[pipeline]`.
@@ -228,7 +349,10 @@ impl StageSpec {
 pub struct Pipeline {
     pub file: PathBuf,
     pub section: PipelineSection,
+    /// The stages in file order, the bridge stage (from the `[[bridge]]` sections) last.
     pub stages: Vec<StageSpec>,
+    /// The file has `[[bridge]]` sections: it is one computer's part of a split pipeline.
+    pub bridged: bool,
 }
 
 impl Pipeline {
@@ -272,8 +396,13 @@ impl Pipeline {
                 ),
             ));
         }
+        let mut stages = raw.stage;
+        let bridge = bridge_stage(&raw.pipeline.namespace, &raw.bridge)
+            .map_err(|(item, problem)| invalid(item, problem))?;
+        let bridged = bridge.is_some();
+        stages.extend(bridge);
         let mut names = std::collections::BTreeSet::new();
-        for s in &raw.stage {
+        for s in &stages {
             check_stage(s).map_err(|(field, problem)| {
                 invalid(format!("stage '{}': {field}", s.name), problem)
             })?;
@@ -296,7 +425,8 @@ impl Pipeline {
         Ok(Pipeline {
             file: file.to_owned(),
             section: raw.pipeline,
-            stages: raw.stage,
+            stages,
+            bridged,
         })
     }
 

@@ -34,6 +34,12 @@ pub fn check(pipeline: &Pipeline, plan: &Plan) -> anyhow::Result<()> {
     } else {
         cpus
     };
+    if pipeline.bridged && plan.lockstep {
+        problems.push(format!(
+            "{file}: [[bridge]]: a pipeline split over two computers runs in real time (clock = \
+             \"realtime\"): the lockstep clock is a tick gate inside one namespace"
+        ));
+    }
     let mut runnable = Vec::new();
     for s in &plan.stages {
         let name = &s.spec.name;

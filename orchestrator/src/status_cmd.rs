@@ -62,6 +62,7 @@ fn health_name(h: StageHealth) -> String {
         StageHealth::WATCHDOG_HOLD => "WATCHDOG_HOLD".into(),
         StageHealth::WATCHDOG_RAMP => "WATCHDOG_RAMP".into(),
         StageHealth::STOPPING => "STOPPING".into(),
+        StageHealth::LINK_DOWN => "LINK_DOWN".into(),
         StageHealth(n) => format!("UNKNOWN({n})"),
     }
 }

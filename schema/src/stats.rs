@@ -21,6 +21,10 @@ impl StageHealth {
     /// The motor driver's watchdog ramps to offset tension.
     pub const WATCHDOG_RAMP: Self = Self(3);
     pub const STOPPING: Self = Self(4);
+    /// A bridge stage whose Zenoh link to the other computer is down: what crosses it is
+    /// lost (and counted) until the link is back. A new value, not a new layout: older
+    /// readers show it as an unknown health.
+    pub const LINK_DOWN: Self = Self(5);
 }
 
 /// Periodic heartbeat with the stage's statistics (every stage -> supervisor, status).

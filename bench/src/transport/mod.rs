@@ -28,6 +28,7 @@ mod peer;
 mod raw;
 mod runtime;
 mod socket;
+mod zenoh;
 
 use crate::Error;
 use hdrhistogram::Histogram;
@@ -70,17 +71,22 @@ pub enum Kind {
     /// A crossbeam channel between two threads passing ownership of one preallocated buffer.
     #[value(name = "crossbeam")]
     Channel,
+    /// Zenoh over TCP on the loopback interface, with the bridge stage's session and QoS:
+    /// the network part of a bridged hop (stages on two computers).
+    #[value(name = "zenoh-tcp")]
+    Zenoh,
 }
 
 impl Kind {
     /// Every transport, in the order of the report.
-    pub const ALL: [Kind; 6] = [
+    pub const ALL: [Kind; 7] = [
         Kind::RawPoll,
         Kind::RuntimePoll,
         Kind::RawEvent,
         Kind::RuntimeEvent,
         Kind::Socket,
         Kind::Channel,
+        Kind::Zenoh,
     ];
 
     /// The command-line and file name.
@@ -92,6 +98,7 @@ impl Kind {
             Kind::RuntimeEvent => "rt-event",
             Kind::Socket => "uds",
             Kind::Channel => "crossbeam",
+            Kind::Zenoh => "zenoh-tcp",
         }
     }
 
@@ -104,6 +111,7 @@ impl Kind {
             Kind::RuntimeEvent => "stage runtime, event",
             Kind::Socket => "unix socket copy",
             Kind::Channel => "crossbeam, in-process",
+            Kind::Zenoh => "zenoh, tcp loopback (bridged)",
         }
     }
 
@@ -157,6 +165,9 @@ pub struct HopSpec {
     pub tag: String,
     /// Fill, echo and check every payload byte.
     pub verify: bool,
+    /// The TCP port of the Zenoh hop on 127.0.0.1 (free when the spec was made; 0 for the
+    /// other transports).
+    pub port: u16,
 }
 
 impl HopSpec {
@@ -172,6 +183,7 @@ impl HopSpec {
                 NEXT.fetch_add(1, Ordering::Relaxed)
             ),
             verify,
+            port: if kind == Kind::Zenoh { free_port() } else { 0 },
         }
     }
 
@@ -209,9 +221,17 @@ impl HopSpec {
             Kind::RuntimePoll | Kind::RuntimeEvent => {
                 vec![format!("{base}-f"), format!("{base}-b")]
             }
-            Kind::Socket | Kind::Channel => Vec::new(),
+            Kind::Socket | Kind::Channel | Kind::Zenoh => Vec::new(),
         }
     }
+}
+
+/// A TCP port on 127.0.0.1 that is free now (the kernel's pick; 0 if none could be bound,
+/// which the Zenoh side then reports).
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map_or(0, |a| a.port())
 }
 
 /// Where the pong side runs.
@@ -362,6 +382,14 @@ pub fn measure(spec: &HopSpec, cfg: &RunConfig) -> Result<HopResult, Error> {
             let s = spec.clone();
             let peer = Peer::start(spec, cfg, pong_cpu, move || {
                 socket::SocketEndpoint::connect(&s)
+            })?;
+            drive(ping, peer, spec, cfg)
+        }
+        Kind::Zenoh => {
+            let ping = zenoh::ZenohEndpoint::new(spec, Side::Ping)?;
+            let s = spec.clone();
+            let peer = Peer::start(spec, cfg, pong_cpu, move || {
+                zenoh::ZenohEndpoint::new(&s, Side::Pong)
             })?;
             drive(ping, peer, spec, cfg)
         }
@@ -593,6 +621,12 @@ pub fn serve_process(spec: &HopSpec, cpu: Option<usize>) -> Result<(), Error> {
             release,
         ),
         Kind::Socket => session(socket::SocketEndpoint::connect(spec)?, spec, ready, release),
+        Kind::Zenoh => session(
+            zenoh::ZenohEndpoint::new(spec, Side::Pong)?,
+            spec,
+            ready,
+            release,
+        ),
         Kind::Channel => Err(Error::Usage(
             "crossbeam runs between two threads of one process: there is no pong process".into(),
         )),

@@ -61,6 +61,8 @@ impl Peer {
             &spec.size.to_string(),
             "--tag",
             &spec.tag,
+            "--port",
+            &spec.port.to_string(),
         ]);
         if spec.verify {
             cmd.arg("--verify");
