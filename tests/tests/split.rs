@@ -81,6 +81,9 @@ fn the_split_pipeline_swings_as_the_single_host_one_through_two_bridges() {
     let t0 = Instant::now();
     let (mut remote_vision, mut remote_control) = (false, false);
     while !(remote_vision && remote_control) && t0.elapsed() < Duration::from_secs(20) {
+        // Each status is a process that joins the namespace: a few, not a busy loop (the
+        // swings run in real time on this machine's two cores).
+        std::thread::sleep(Duration::from_secs(1));
         let c = status(&control_ns);
         remote_vision |= shows(&c, "triangulation") && shows(&c, "camera");
         let v = status(&vision_ns);
@@ -107,13 +110,18 @@ fn the_split_pipeline_swings_as_the_single_host_one_through_two_bridges() {
         remote_control,
         "vision's status never showed the control stages"
     );
-    let swings: Vec<bool> = c["trials"]
+    let swings: Vec<(u64, bool)> = c["trials"]
         .as_array()
         .unwrap()
         .iter()
-        .map(|t| t["hit"].as_bool().unwrap())
+        .map(|t| (t["trial"].as_u64().unwrap(), t["hit"].as_bool().unwrap()))
         .collect();
-    assert_eq!(swings, [false, true, true], "{}", c["trials"]);
+    assert_eq!(
+        swings,
+        [(1, false), (2, true), (3, true)],
+        "{}",
+        c["trials"]
+    );
     // The vision side saw the trials end through the bridged motion events.
     assert_eq!(v["trials_ended"], 3, "{v}");
     let bridge = |r: &Value, ns: &str| -> Value {
