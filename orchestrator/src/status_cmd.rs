@@ -99,6 +99,12 @@ impl StageView {
         }
     }
 
+    /// A stage of the other computer: its heartbeat came through a bridge, and this
+    /// computer has no node of it.
+    fn remote(&self) -> bool {
+        self.last.is_some() && self.node_alive.is_none()
+    }
+
     fn pid(&self) -> Option<i64> {
         self.last
             .as_ref()
@@ -114,6 +120,7 @@ impl StageView {
             "pid": self.pid(),
             "health": self.shown_health(now_mono_ns, stale_after_ns),
             "node_alive": self.node_alive,
+            "remote": self.remote(),
             "schema_version": hb.map(|h| h.schema_version),
             "rate_hz": self.rate_hz(),
             "messages_in": hb.map(|h| h.messages_in),
@@ -230,7 +237,11 @@ fn table(board: &Board, namespace: &str, now_mono_ns: u64, stale_after_ns: u64) 
         let _ = writeln!(
             s,
             "{:<16} {:>8} {:<13} {:>3} {:>9} {:>10} {:>10} {:>6} {:>7} {:>26} {:>26} {:>4} {:>8}",
-            name,
+            if v.remote() {
+                format!("{name}*")
+            } else {
+                name.clone()
+            },
             opt(v.pid().map(|p| p.to_string())),
             v.shown_health(now_mono_ns, stale_after_ns),
             opt(hb.map(|h| h.schema_version.to_string())),
@@ -245,6 +256,12 @@ fn table(board: &Board, namespace: &str, now_mono_ns: u64, stale_after_ns: u64) 
             opt(v
                 .age_ns(now_mono_ns)
                 .map(|a| format!("{:.0}", a as f64 / 1e6))),
+        );
+    }
+    if board.stages.values().any(StageView::remote) {
+        let _ = writeln!(
+            s,
+            "* on the other computer (its heartbeat came through a bridge)"
         );
     }
     s

@@ -45,7 +45,7 @@ fn status(ns: &str) -> Value {
 fn shows(status: &Value, stage: &str) -> bool {
     status["stages"].as_array().is_some_and(|s| {
         s.iter()
-            .any(|s| s["stage"] == stage && s["health"] == "RUNNING")
+            .any(|s| s["stage"] == stage && s["health"] == "RUNNING" && s["remote"] == true)
     })
 }
 

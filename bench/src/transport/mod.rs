@@ -111,7 +111,7 @@ impl Kind {
             Kind::RuntimeEvent => "stage runtime, event",
             Kind::Socket => "unix socket copy",
             Kind::Channel => "crossbeam, in-process",
-            Kind::Zenoh => "zenoh, tcp loopback (bridged)",
+            Kind::Zenoh => "zenoh tcp loopback, bridged",
         }
     }
 

@@ -62,23 +62,25 @@ pub fn peers(session: &zenoh::Session) -> usize {
     session.info().peers_zid().wait().count()
 }
 
-/// A publisher on `key` as the bridge declares them: large samples (frames) are dropped
-/// rather than stall the link and go behind the control streams; small ones wait for room
-/// and go unbatched (`express`), for latency.
+/// A publisher on `key` as the bridge declares them. Every sample waits for room on the
+/// link (Zenoh's drop-on-congestion drops a 3.1 MB frame whole as soon as it does not fit
+/// the transmit queue's few 64 kB batches, i.e. always): a link that cannot keep up backs up
+/// into the bridge's subscriber queue, whose overflow the runtime counts as dropped. Large
+/// samples (frames) go behind the control streams; small ones go unbatched (`express`).
 pub fn declare_publisher(
     session: &zenoh::Session,
     key: String,
     large: bool,
 ) -> Result<zenoh::pubsub::Publisher<'static>, BridgeError> {
     use zenoh::qos::{CongestionControl, Priority};
-    let (congestion, priority, express) = if large {
-        (CongestionControl::Drop, Priority::DataLow, false)
+    let (priority, express) = if large {
+        (Priority::DataLow, false)
     } else {
-        (CongestionControl::Block, Priority::RealTime, true)
+        (Priority::RealTime, true)
     };
     session
         .declare_publisher(key)
-        .congestion_control(congestion)
+        .congestion_control(CongestionControl::Block)
         .priority(priority)
         .express(express)
         .wait()
