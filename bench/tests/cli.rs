@@ -22,7 +22,7 @@ fn transport_runs_every_transport_across_processes_and_writes_its_files() {
         &out,
     );
     let results = report["results"].as_array().expect("results");
-    assert_eq!(results.len(), 12, "6 transports x 2 sizes:\n{stderr}");
+    assert_eq!(results.len(), 14, "7 transports x 2 sizes:\n{stderr}");
     for r in results {
         assert_eq!(r["hops"], 40, "{r}");
         assert_eq!(r["round_trips"], 20, "{r}");

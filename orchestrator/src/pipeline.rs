@@ -522,6 +522,52 @@ mod tests {
     }
 
     #[test]
+    fn bridge_sections_become_one_bridge_stage() {
+        let dir = std::env::temp_dir().join(format!("myoflow-bridge-spec-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let write = |name: &str, text: &str| {
+            let p = dir.join(name);
+            std::fs::write(&p, text).unwrap();
+            p
+        };
+        let head = "[pipeline]\nname = \"v\"\nnamespace = \"lab-v\"\n\n[[stage]]\nname = \"camera\"\nbinary = \"myoflow-camera\"\n";
+        let ok = write(
+            "ok.toml",
+            &format!(
+                "{head}\n[[bridge]]\nservices = [\"targets\", \"heartbeat\"]\ndirection = \"out\"\nendpoint = \"tcp/0.0.0.0:7447\"\n\n[[bridge]]\nservices = [\"world_state\"]\ndirection = \"in\"\nendpoint = \"tcp/robot:7448\"\nremote_namespace = \"lab-c\"\n"
+            ),
+        );
+        let p = Pipeline::load(&ok).unwrap();
+        assert!(p.bridged);
+        let b = p.stages.last().unwrap();
+        assert_eq!(
+            (b.name.as_str(), b.binary.as_str()),
+            ("bridge-lab-v", BRIDGE_BINARY)
+        );
+        assert_eq!(
+            b.args,
+            [
+                "--out",
+                "targets,heartbeat=tcp/0.0.0.0:7447",
+                "--in",
+                "world_state=tcp/robot:7448",
+                "--remote-namespace",
+                "lab-c"
+            ]
+        );
+        let bad = write(
+            "bad.toml",
+            &format!(
+                "{head}\n[[bridge]]\nservices = [\"targets\"]\ndirection = \"out\"\nendpoint = \"tcp/a:1\"\nremote_namespace = \"x\"\n"
+            ),
+        );
+        let e = Pipeline::load(&bad).unwrap_err().to_string();
+        assert!(e.contains("bridge[0].remote_namespace"), "{e}");
+        assert!(!Pipeline::load(&write("plain.toml", head)).unwrap().bridged);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
     fn policies_restart_what_they_say() {
         use RestartPolicy::*;
         assert_eq!(
