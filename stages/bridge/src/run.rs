@@ -160,7 +160,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             })
             .collect(),
     };
-    print_summary(&stage, &serde_json::to_string(&json!({"bridge": report}))?);
+    print_summary(&stage, json!({ "bridge": report }));
     drop(stage);
     drop(session);
     result?;
