@@ -85,6 +85,17 @@ pub struct AntagonistParams {
     /// tension above what the motion needs. Default true; false is the paper's fixed
     /// T_threshold.
     pub need_threshold: bool,
+    /// Eq. (1) on every muscle, against the least tensions that apply the joint torque the
+    /// measured ones applied ([`super::internal`]): only internal force is taken off,
+    /// whatever the muscle's role, a slack muscle is shortened by its slack where that
+    /// lets it share a load, and the correction turns no joint, so neither the pose hold
+    /// nor the need threshold is used. Default true; false gives the role-gated Eq. (1)
+    /// with `pose_hold` and `need_threshold`.
+    pub internal_force: bool,
+    /// With `internal_force`: how many times an antagonist's tension weighs an agonist's in
+    /// the least equivalent tensions (factor, >= 1), so that a load both can carry goes to
+    /// the agonists. Default 10 (measured on robots 1-40: 3 met experiment 1 on 23, 10 on 25, 30 on 24, 1 on 20).
+    pub internal_antagonist_weight: f64,
     /// The need solve's weight w of tension against torque error, m (> 0). Default
     /// [`super::need::DEFAULT_NEED_WEIGHT_M`].
     pub need_weight_m: f64,
@@ -100,6 +111,8 @@ impl Default for AntagonistParams {
             pose_hold: true,
             pose_hold_regularization_n_m_per_rad: 1.0,
             need_threshold: true,
+            internal_force: true,
+            internal_antagonist_weight: 10.0,
             need_weight_m: super::need::DEFAULT_NEED_WEIGHT_M,
         }
     }
@@ -129,6 +142,14 @@ impl AntagonistParams {
                 item: ITEM,
                 param: "pose_hold_regularization_n_m_per_rad",
                 problem: format!("must be finite and > 0 N m/rad, got {lambda}"),
+            });
+        }
+        let w = self.internal_antagonist_weight;
+        if !(w.is_finite() && w >= 1.0) {
+            return Err(LawError::InvalidParameter {
+                item: ITEM,
+                param: "internal_antagonist_weight",
+                problem: format!("must be finite and >= 1, got {w}"),
             });
         }
         if !(self.need_weight_m.is_finite() && self.need_weight_m > 0.0) {
@@ -458,14 +479,35 @@ impl AntagonistRecorder {
         const ITEM: &str = "antagonist::AntagonistRecorder::record";
         check_len(ITEM, "roles", roles.len(), self.muscles)?;
         check_len(ITEM, "tensions_n", tensions_n.len(), self.muscles)?;
+        let params = self.params;
+        self.push_row(|row| antagonist_corrections(roles, tensions_n, &params, row))
+    }
+
+    /// Records one cycle's corrections as the caller computed them, m (e.g.
+    /// [`super::internal::InternalForce::corrections`]). Errors (nothing recorded) on a
+    /// length mismatch or when the capacity is reached.
+    pub fn record_corrections(&mut self, corrections_m: &[f64]) -> Result<(), LawError> {
+        const ITEM: &str = "antagonist::AntagonistRecorder::record_corrections";
+        check_len(ITEM, "corrections_m", corrections_m.len(), self.muscles)?;
+        self.push_row(|row| {
+            row.copy_from_slice(corrections_m);
+            Ok(())
+        })
+    }
+
+    /// Fills the next cycle's row with `fill` and counts it; nothing is recorded when the
+    /// capacity is reached or `fill` fails.
+    fn push_row(
+        &mut self,
+        fill: impl FnOnce(&mut [f64]) -> Result<(), LawError>,
+    ) -> Result<(), LawError> {
         if self.cycles >= self.capacity_cycles {
             return Err(LawError::RecorderFull {
                 capacity: self.capacity_cycles,
             });
         }
         let start = self.cycles * self.muscles;
-        let row = &mut self.raw_m[start..start + self.muscles];
-        antagonist_corrections(roles, tensions_n, &self.params, row)?;
+        fill(&mut self.raw_m[start..start + self.muscles])?;
         self.cycles += 1;
         Ok(())
     }

@@ -31,6 +31,7 @@
 pub mod agonist;
 pub mod antagonist;
 mod error;
+pub mod internal;
 pub mod motor;
 pub mod need;
 pub mod pose_hold;

@@ -44,6 +44,8 @@ pub struct NeededTensions {
     idx: Vec<usize>,
     sub_h: Vec<f64>,
     sub_f: Vec<f64>,
+    /// Each muscle's weight w_i, m.
+    weights: Vec<f64>,
 }
 
 impl NeededTensions {
@@ -62,6 +64,7 @@ impl NeededTensions {
             idx: Vec::with_capacity(muscles),
             sub_h: vec![0.0; muscles * muscles],
             sub_f: vec![0.0; muscles],
+            weights: vec![0.0; muscles],
         }
     }
 
@@ -80,6 +83,37 @@ impl NeededTensions {
         weight_m: f64,
         out: &mut [f64],
     ) -> Result<(), LawError> {
+        self.weights.fill(weight_m);
+        self.solve_inner(g, torque_n_m, t_offset_n, out)
+    }
+
+    /// [`Self::solve`] with a weight per muscle, `weights_m[i]` (> 0), m: a muscle of
+    /// larger weight is given less of a load that others can share.
+    pub fn solve_weighted(
+        &mut self,
+        g: &DMatrix<f64>,
+        torque_n_m: &[f64],
+        t_offset_n: &[f64],
+        weights_m: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), LawError> {
+        check_len(
+            "need::NeededTensions::solve_weighted",
+            "weights_m",
+            weights_m.len(),
+            self.muscles,
+        )?;
+        self.weights.copy_from_slice(weights_m);
+        self.solve_inner(g, torque_n_m, t_offset_n, out)
+    }
+
+    fn solve_inner(
+        &mut self,
+        g: &DMatrix<f64>,
+        torque_n_m: &[f64],
+        t_offset_n: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), LawError> {
         const ITEM: &str = "need::NeededTensions::solve";
         let (m, n) = (self.muscles, self.joints);
         check_len(ITEM, "g rows", g.nrows(), m)?;
@@ -87,11 +121,11 @@ impl NeededTensions {
         check_len(ITEM, "torque_n_m", torque_n_m.len(), n)?;
         check_len(ITEM, "t_offset_n", t_offset_n.len(), m)?;
         check_len(ITEM, "out", out.len(), m)?;
-        if !(weight_m.is_finite() && weight_m > 0.0) {
+        if let Some(w) = self.weights.iter().find(|w| !(w.is_finite() && **w > 0.0)) {
             return Err(LawError::InvalidParameter {
                 item: ITEM,
                 param: "weight_m",
-                problem: format!("must be finite and > 0 m, got {weight_m}"),
+                problem: format!("must be finite and > 0 m, got {w}"),
             });
         }
         // b = -tau - G^T T_offset: the torque the tensions above offset must add.
@@ -106,7 +140,7 @@ impl NeededTensions {
                 self.h[i * m + k] = v;
                 self.h[k * m + i] = v;
             }
-            self.h[i * m + i] += weight_m * weight_m;
+            self.h[i * m + i] += self.weights[i] * self.weights[i];
         }
         if self.h.iter().chain(&self.f).any(|v| !v.is_finite()) {
             return Err(LawError::InvalidParameter {

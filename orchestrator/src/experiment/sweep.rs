@@ -181,7 +181,12 @@ const EXPERIMENTS: [&str; 2] = ["badminton", "antagonist"];
 /// turns it off (`--stage-arg modifier:FLAG=VALUE` on a sweep); the README gives what a
 /// sweep measured with each off.
 const DEPARTURES: &str = "Departures from the paper, each with its switch (the README has the \
-     effect a sweep measured with it off): (1) the pose hold, the loaded agonists lengthened \
+     effect a sweep measured with it off): (0) the internal-force law, Eq. 1 on every muscle \
+     towards the least tensions (antagonists weighted 10 times) that apply the joint torque \
+     the measured ones applied, a slack muscle shortened by its slack where those load it \
+     (`--antagonist-internal-force false`: the role-gated Eq. 1 with items 1 and 7; \
+     measured on robots 1-100, experiment 1 met on 55 with it and 34 without); with the \
+     role-gated law, (1) the pose hold, the loaded agonists lengthened \
      with Eq. 1's antagonists so the model's joint torques stay (`--antagonist-pose-hold \
      false`: Eq. 1 alone); (2) the held edges, each antagonist phase's corrections held W/2 \
      cycles past its ends before the moving average (`--antagonist-hold-edges false`); (3) \

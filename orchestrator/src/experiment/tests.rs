@@ -494,7 +494,18 @@ fn the_report_names_the_antagonist_law_the_modifier_stage_ran() {
     let (robot, _) = robot_and_motion("reach");
     let shipped = Pipeline::load(&root().join(antagonist::ANTAGONIST_PIPELINE)).unwrap();
     let p = modifier_antagonist(&shipped, &robot).unwrap().unwrap();
-    assert!(p.pose_hold, "the shipped experiment runs the pose hold");
+    assert!(
+        p.internal_force,
+        "the shipped experiment runs the internal-force law"
+    );
+    assert!(antagonist_law(Some(&p)).contains("internal-force law"));
+    let mut shipped = shipped.clone();
+    modifier_of(&mut shipped)
+        .args
+        .extend(["--antagonist-internal-force".into(), "false".into()]);
+    let p = modifier_antagonist(&shipped, &robot).unwrap().unwrap();
+    assert!(!antagonist_law(Some(&p)).contains("internal-force"));
+    assert!(p.pose_hold, "the role-gated law runs the pose hold");
     assert!(antagonist_law(Some(&p)).contains("with the pose hold"));
     assert!(p.need_threshold, "and leaves what the motion needs");
     assert!(antagonist_law(Some(&p)).contains("the tension the planned motion needs"));

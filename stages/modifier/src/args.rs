@@ -14,6 +14,12 @@ use std::time::Duration;
 /// states in real time.) A loss would still be counted, per service, in the stage summary.
 pub const STATE_QUEUE: myoflow_runtime::Keep = myoflow_runtime::Keep::All(1024);
 
+/// The converter's references the modifier keeps unread, for each muscle's slack at the end
+/// of a motion: the service's deepest queue, a quarter second at 1 kHz. The modifier reads
+/// them with the states, which it never leaves for long during a motion; a reference lost
+/// leaves its cycle's slack muscles as measured (and is counted in the stage summary).
+pub const REF_QUEUE: myoflow_runtime::Keep = myoflow_runtime::Keep::All(256);
+
 /// The stage's schedule unless its arguments set one: every 10 ms besides waking on
 /// its inputs, so that a trial that ended without its last state is still noticed.
 pub const DEFAULT_SCHEDULE: Schedule = Schedule::Periodic {
@@ -55,6 +61,16 @@ pub struct Args {
     /// tension above it is loosened (default true; false = the paper's fixed T_threshold).
     #[arg(long)]
     pub antagonist_need_threshold: Option<bool>,
+    /// Eq. (1) on every muscle against the least tensions with the measured joint torque:
+    /// only internal force is taken off, whatever the role, slack twins are shortened by
+    /// their slack, and no pose hold is needed (default true; false = the role-gated Eq. (1)
+    /// with the pose hold and the need threshold).
+    #[arg(long)]
+    pub antagonist_internal_force: Option<bool>,
+    /// With the internal-force law: how many times an antagonist's tension weighs an
+    /// agonist's where a load can go to either (>= 1; default 10).
+    #[arg(long)]
+    pub antagonist_internal_weight: Option<f64>,
     /// Where Eq. (3)'s racket comes from: `model-error` (default: the model's racket plus
     /// its error fitted to every frame that saw the marker) or `bracket` (the two frames
     /// around the hit, interpolated; none when the marker was not seen there).
@@ -123,6 +139,12 @@ impl Args {
         }
         if let Some(h) = self.antagonist_hold_edges {
             p.antagonist.hold_edges = h;
+        }
+        if let Some(h) = self.antagonist_internal_force {
+            p.antagonist.internal_force = h;
+        }
+        if let Some(w) = self.antagonist_internal_weight {
+            p.antagonist.internal_antagonist_weight = w;
         }
         if let Some(h) = self.antagonist_need_threshold {
             p.antagonist.need_threshold = h;

@@ -2,13 +2,15 @@
 
 use glam::DVec3;
 use myoflow_model::dynamics::needed_tensions_along;
+use myoflow_model::laws::internal::InternalForce;
 use myoflow_model::laws::{
     AntagonistRecorder, CorrectionTrajectory, LawError, PoseHold, Role, fit_racket_error,
     moving_average, position_error, roles_from_mask, theta_diff,
 };
 use myoflow_model::{Kinematics, Motion, Robot, wire_fit};
 use myoflow_schema::{
-    CorrectionsHeader, MAX_JOINTS, MotionEvent, MotionEventKind, MuscleState, Targets, Trace,
+    CorrectionsHeader, MAX_JOINTS, MotionEvent, MotionEventKind, MuscleRef, MuscleState, Targets,
+    Trace,
 };
 use nalgebra::DMatrix;
 
@@ -27,6 +29,8 @@ struct Recording {
     trial: u32,
     /// Measured tension, N, cycle-major.
     tension_n: Vec<f64>,
+    /// Measured wire length L, m, cycle-major.
+    length_m: Vec<f64>,
     /// Antagonist mask per cycle, as the driver reported it.
     masks: Vec<u32>,
     have: Vec<bool>,
@@ -52,6 +56,7 @@ impl Recording {
         Self {
             trial: 0,
             tension_n: vec![0.0; cycles * muscles],
+            length_m: vec![0.0; cycles * muscles],
             masks: vec![0; cycles],
             have: vec![false; cycles],
             recorded: 0,
@@ -171,6 +176,25 @@ struct HoldWork {
     /// One cycle's tensions less what the plan needs above T_threshold, N: what Eq. (1)
     /// sees with `need_threshold`.
     above_need_n: Vec<f64>,
+    /// The internal-force law's workspace ([`myoflow_model::laws::internal`]).
+    internal: InternalForce,
+    /// Each muscle's offset tension, N.
+    t_offset_n: Vec<f64>,
+    /// One cycle's signed Eq. (2) spring, `T_offset + k (L - L_ref)`, N.
+    spring_n: Vec<f64>,
+    /// One cycle's corrections from the internal-force law, m.
+    internal_m: Vec<f64>,
+    /// The references of the trial being recorded, by their cycle.
+    refs: RefLog,
+}
+
+/// The converter's references of one trial, m, cycle-major, filed by their cycle: with the
+/// measured wire lengths they give each muscle's slack (Eq. (2)'s spring with its sign).
+#[derive(Debug, Clone)]
+struct RefLog {
+    trial: u32,
+    length_ref_m: Vec<f64>,
+    have: Vec<bool>,
 }
 
 impl HoldWork {
@@ -200,6 +224,15 @@ impl HoldWork {
             q: vec![0.0; n],
             need_n: Vec::new(),
             above_need_n: vec![0.0; m],
+            internal: InternalForce::new(m, n),
+            t_offset_n: robot.muscles.iter().map(|mu| mu.t_offset).collect(),
+            spring_n: vec![0.0; m],
+            internal_m: vec![0.0; m],
+            refs: RefLog {
+                trial: 0,
+                length_ref_m: vec![0.0; cycles * m],
+                have: vec![false; cycles],
+            },
         }
     }
 
@@ -264,7 +297,9 @@ impl Modifier {
             params.period_ns,
             params.vision_capacity,
         );
-        if params.antagonist.need_threshold {
+        // The plan's need is the role-gated law's threshold; the internal-force law does not
+        // use it, so its start-up inverse dynamics is skipped.
+        if params.antagonist.need_threshold && !params.antagonist.internal_force {
             let period_s = params.period_ns as f64 / 1e9;
             hold.need_n =
                 needed_tensions_along(robot, motion, period_s, params.antagonist.need_weight_m)?;
@@ -377,6 +412,7 @@ impl Modifier {
         let (m, c) = (self.muscles, c as usize);
         let rec = &mut self.rec;
         rec.tension_n[c * m..(c + 1) * m].copy_from_slice(&s.tension_n[..m]);
+        rec.length_m[c * m..(c + 1) * m].copy_from_slice(&s.length_m[..m]);
         rec.masks[c] = s.antagonist_mask;
         if rec.have[c] {
             rec.repeats += 1;
@@ -396,6 +432,23 @@ impl Modifier {
             report = Some(self.finish(FinishCause::LastCycle));
         }
         report
+    }
+
+    /// Files one reference of the converter under its trial and cycle, for the slack of each
+    /// muscle at the end of the motion. References outside a trial or past the motion's
+    /// last cycle are not kept. Does not allocate.
+    pub fn on_ref(&mut self, r: &MuscleRef) {
+        let (m, c) = (self.muscles, r.cycle as usize);
+        if r.trial == 0 || c >= self.cycles || r.count as usize != m {
+            return;
+        }
+        let log = &mut self.hold.refs;
+        if r.trial != log.trial {
+            log.trial = r.trial;
+            log.have.fill(false);
+        }
+        log.length_ref_m[c * m..(c + 1) * m].copy_from_slice(&r.length_ref_m[..m]);
+        log.have[c] = true;
     }
 
     /// Keeps a vision observation (racket and/or shuttle with its capture time).
@@ -570,6 +623,7 @@ impl Modifier {
         let first = self.rec.have.iter().position(|&h| h).unwrap_or(0);
         let mut source = first;
         let mut filled = 0u64;
+        let mut unreferenced = 0u64;
         self.recorder.clear();
         for c in 0..self.cycles {
             if self.rec.have[c] {
@@ -580,6 +634,16 @@ impl Modifier {
             roles_from_mask(self.rec.masks[source], &mut self.roles);
             self.hold.source[c] = source;
             let mut t = &self.rec.tension_n[source * m..(source + 1) * m];
+            if self.params.antagonist.internal_force {
+                match self.internal_cycle(c, source) {
+                    Ok(referenced) => unreferenced += u64::from(!referenced),
+                    Err(e) => {
+                        self.recorder.clear();
+                        return AntagonistOutcome::Skipped(AntagonistSkip::Law(e));
+                    }
+                }
+                continue;
+            }
             if let Some(need) = self.hold.need_n.get(c * m..(c + 1) * m) {
                 // Eq. (1) on what is above max(T_threshold, need): T less the need's part
                 // above the threshold.
@@ -596,13 +660,14 @@ impl Modifier {
         }
         let mut trajectory = self.recorder.finish();
         let mut max_pose_hold_m = 0.0;
-        if self.params.antagonist.pose_hold {
+        if self.params.antagonist.pose_hold && !self.params.antagonist.internal_force {
             match self.pose_hold(&mut trajectory) {
                 Ok(max) => max_pose_hold_m = max,
                 Err(e) => return AntagonistOutcome::Skipped(AntagonistSkip::Law(e)),
             }
         }
         let max_correction_m = trajectory.as_slice().iter().copied().fold(0.0, f64::max);
+        let max_shortening_m = -trajectory.as_slice().iter().copied().fold(0.0, f64::min);
         if self.params.accumulate_antagonist {
             if let Err(e) = self.antagonist_total.accumulate(&trajectory) {
                 return AntagonistOutcome::Skipped(AntagonistSkip::Law(e));
@@ -612,9 +677,45 @@ impl Modifier {
         }
         AntagonistOutcome::Updated {
             max_correction_m,
+            max_shortening_m,
             max_pose_hold_m,
             filled_cycles: filled,
+            unreferenced_cycles: unreferenced,
         }
+    }
+
+    /// Records cycle `c`'s corrections from the internal-force law, with the tensions and
+    /// wire lengths measured at cycle `source` and the model at the cycle's planned pose.
+    /// Returns whether the cycle's reference was known (without it a slack muscle's slack
+    /// is not, and it is left as measured).
+    fn internal_cycle(&mut self, c: usize, source: usize) -> Result<bool, LawError> {
+        let (m, n) = (self.muscles, self.joints);
+        let h = &mut self.hold;
+        h.kin.update(&h.robot, &h.q_plan[c * n..(c + 1) * n]);
+        h.kin.muscle_jacobian(&h.robot, &mut h.g);
+        let tensions = &self.rec.tension_n[source * m..(source + 1) * m];
+        let spring = if h.refs.trial == self.rec.trial && h.refs.have[source] {
+            let lengths = &self.rec.length_m[source * m..(source + 1) * m];
+            let refs = &h.refs.length_ref_m[source * m..(source + 1) * m];
+            for i in 0..m {
+                h.spring_n[i] = h.t_offset_n[i] + h.stiffness_n_per_m[i] * (lengths[i] - refs[i]);
+            }
+            Some(&h.spring_n[..])
+        } else {
+            None
+        };
+        let referenced = spring.is_some();
+        h.internal.corrections(
+            &h.g,
+            tensions,
+            spring,
+            &self.roles,
+            &h.t_offset_n,
+            &self.params.antagonist,
+            &mut h.internal_m,
+        )?;
+        self.recorder.record_corrections(&h.internal_m)?;
+        Ok(referenced)
     }
 
     /// Adds the pose hold to Eq. (1)'s smoothed corrections: per cycle from the model at the

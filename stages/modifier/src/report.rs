@@ -56,11 +56,17 @@ pub enum AntagonistOutcome {
     Updated {
         /// Largest smoothed correction of this trial alone (Eq. 1 and pose hold), m.
         max_correction_m: f64,
+        /// Largest shortening in it, m (>= 0; the internal-force law shortens the muscles
+        /// that its least tensions load more than they carried, slack ones by their slack).
+        max_shortening_m: f64,
         /// Largest agonist lengthening of the pose hold in it, m (0 with it off).
         max_pose_hold_m: f64,
         /// Cycles without a state, filled from the nearest earlier recorded cycle (the
         /// first recorded one for a leading gap).
         filled_cycles: u64,
+        /// Cycles the internal-force law had no reference for (lost or not sent), whose
+        /// slack muscles it left as measured.
+        unreferenced_cycles: u64,
     },
     Skipped(AntagonistSkip),
 }
@@ -73,16 +79,34 @@ impl AntagonistOutcome {
             AntagonistOutcome::Skipped(why) => format!("antagonist skipped: {why}"),
             AntagonistOutcome::Updated {
                 max_correction_m,
+                max_shortening_m,
                 max_pose_hold_m,
                 filled_cycles,
+                unreferenced_cycles,
             } => {
                 let mut line = format!(
-                    "antagonist: loosening up to {:.2} mm (pose hold up to {:.2} mm on agonists)",
-                    max_correction_m * 1e3,
-                    max_pose_hold_m * 1e3
+                    "antagonist: loosening up to {:.2} mm",
+                    max_correction_m * 1e3
                 );
+                if *max_shortening_m > 0.0 {
+                    line.push_str(&format!(
+                        ", shortening up to {:.2} mm",
+                        max_shortening_m * 1e3
+                    ));
+                }
+                if *max_pose_hold_m > 0.0 {
+                    line.push_str(&format!(
+                        " (pose hold up to {:.2} mm on agonists)",
+                        max_pose_hold_m * 1e3
+                    ));
+                }
                 if *filled_cycles > 0 {
                     line.push_str(&format!(", {filled_cycles} cycles without a state filled"));
+                }
+                if *unreferenced_cycles > 0 {
+                    line.push_str(&format!(
+                        ", {unreferenced_cycles} cycles without a reference (slack left as measured)"
+                    ));
                 }
                 line
             }
@@ -309,8 +333,10 @@ mod tests {
     fn the_antagonist_line_gives_the_loosening_in_millimetres() {
         let updated = AntagonistOutcome::Updated {
             max_correction_m: 0.00842,
+            max_shortening_m: 0.0,
             max_pose_hold_m: 0.0051,
             filled_cycles: 0,
+            unreferenced_cycles: 0,
         };
         assert_eq!(
             updated.describe(),
@@ -318,14 +344,18 @@ mod tests {
         );
         let filled = AntagonistOutcome::Updated {
             max_correction_m: 0.001,
+            max_shortening_m: 0.0032,
             max_pose_hold_m: 0.0,
             filled_cycles: 3,
+            unreferenced_cycles: 2,
         };
-        assert!(
-            filled
-                .describe()
-                .ends_with(", 3 cycles without a state filled")
+        assert_eq!(
+            filled.describe(),
+            "antagonist: loosening up to 1.00 mm, shortening up to 3.20 mm, \
+             3 cycles without a state filled, 2 cycles without a reference (slack left as \
+             measured)"
         );
+
         let skipped = AntagonistOutcome::Skipped(AntagonistSkip::Disabled).describe();
         assert!(skipped.starts_with("antagonist skipped: "), "{skipped}");
     }

@@ -2,13 +2,13 @@
 //! publishes the antagonist (Eq. 1) and agonist (Eqs. 3-4) corrections for the next trial.
 //! One definition for the process (`main.rs`) and the in-process runner.
 
-use crate::{Args, DEFAULT_SCHEDULE, Modifier, STATE_QUEUE, TrialReport};
+use crate::{Args, DEFAULT_SCHEDULE, Modifier, REF_QUEUE, STATE_QUEUE, TrialReport};
 use myoflow_model::{Motion, Robot};
 use myoflow_runtime::{
     Ctx, Flow, Keep, Ports, Reader, Schedule, Sendable, SliceLoanMut, SliceWriter, StageArgs,
     StageDef, Task, TaskError, Trigger,
 };
-use myoflow_schema::{CorrectionsHeader, MotionEvent, MuscleState, Service, Targets};
+use myoflow_schema::{CorrectionsHeader, MotionEvent, MuscleRef, MuscleState, Service, Targets};
 use serde::Serialize;
 
 /// The modifier stage (`myoflow-modifier`).
@@ -19,6 +19,7 @@ pub struct ModifierTask<P: Ports> {
     robot: Robot,
     modifier: Modifier,
     states: P::Sub<MuscleState>,
+    refs: P::Sub<MuscleRef>,
     targets: P::Sub<Targets>,
     events: P::Sub<MotionEvent>,
     out: P::SlicePub<f64, CorrectionsHeader>,
@@ -79,6 +80,7 @@ impl StageDef for ModifierStage {
     ) -> Result<ModifierTask<P>, TaskError> {
         Ok(ModifierTask {
             states: ports.subscriber(Service::MuscleState, STATE_QUEUE, Trigger::Wake)?,
+            refs: ports.subscriber(Service::MuscleRef, REF_QUEUE, Trigger::Poll)?,
             targets: ports.subscriber(Service::Targets, Keep::All(16), Trigger::Wake)?,
             events: ports.subscriber(Service::MotionEvent, Keep::All(16), Trigger::Wake)?,
             out: ports.slice_publisher(Service::Corrections, modifier.corrections_len())?,
@@ -146,6 +148,10 @@ impl<P: Ports> Task for ModifierTask<P> {
         let mut finished = std::mem::take(&mut self.finished);
         while let Some(t) = self.targets.take()? {
             self.modifier.on_targets(&t);
+        }
+        // References before states: a state's cycle finds its reference filed.
+        while let Some(r) = self.refs.take()? {
+            self.modifier.on_ref(&r);
         }
         while let Some(s) = self.states.take()? {
             finished.extend(self.modifier.on_state(&s));

@@ -12,7 +12,7 @@ use myoflow_modifier::{
     AntagonistOutcome, AntagonistSkip, FinishCause, Modifier, ModifierError, ModifierParams,
     TrialReport,
 };
-use myoflow_schema::{CorrectionsHeader, MotionEventKind as K};
+use myoflow_schema::{CorrectionsHeader, MotionEventKind as K, MuscleRef};
 
 /// Hand-built tensions and roles of one trial: 21 cycles x m muscles.
 struct Trial {
@@ -48,6 +48,8 @@ fn params() -> ModifierParams {
             pose_hold: false,
             // The paper's fixed threshold, as the laws' recorder has it.
             need_threshold: false,
+            // The role-gated Eq. (1), not the internal-force law.
+            internal_force: false,
             ..AntagonistParams::default()
         },
         agonist_enabled: false,
@@ -470,4 +472,79 @@ fn the_pose_hold_lengthens_loaded_agonists_on_top_of_eq_1() {
         }
     }
     assert!(extra > 0.0);
+}
+
+/// The internal-force law in the modifier: the converter's references are filed by cycle
+/// and, with the measured wire lengths, give a slack twin's slack, so that the twin is
+/// shortened to share its loaded twin's load; without the references it is left alone.
+#[test]
+fn a_slack_twin_is_shortened_when_its_references_are_known() {
+    let robot = robot();
+    let m = robot.muscle_count();
+    let (a, b) = (
+        robot.muscle_index("deltoid_anterior").unwrap(),
+        robot.muscle_index("deltoid_anterior_2").unwrap(),
+    );
+    let offsets: Vec<f64> = robot.muscles.iter().map(|mu| mu.t_offset).collect();
+    let (k, slack_m) = (robot.muscles[b].k, 0.005);
+    let run = |with_refs: bool| {
+        let p = ModifierParams {
+            antagonist: AntagonistParams {
+                window_cycles: 1,
+                ..AntagonistParams::default()
+            },
+            agonist_enabled: false,
+            ..ModifierParams::default()
+        };
+        assert!(p.antagonist.internal_force, "the default law");
+        let mut md = Modifier::new(&robot, &short_motion(&robot), p).unwrap();
+        let start = 10_000 * MS;
+        md.on_event(&event(K::STARTED, 1, 21, start)).unwrap();
+        for c in 0..21u64 {
+            // Every muscle at its offset but the loaded twin.
+            let mut t = offsets.clone();
+            t[a] = 120.0;
+            let s = state(1, c, 0, &t, start + (c + 1) * MS);
+            if with_refs {
+                // The slack twin's wire is 5 mm shorter than its reference.
+                let mut r = MuscleRef::zeroed();
+                (r.trial, r.cycle, r.count) = (1, c, m as u32);
+                r.length_ref_m[..m].copy_from_slice(&s.length_m[..m]);
+                r.length_ref_m[b] += slack_m;
+                md.on_ref(&r);
+            }
+            assert!(md.on_state(&s).is_none());
+        }
+        let report = md
+            .on_event(&event(K::ENDED, 1, 21, start + 20 * MS))
+            .unwrap()
+            .expect("the trial ends");
+        let AntagonistOutcome::Updated {
+            unreferenced_cycles,
+            ..
+        } = report.antagonist
+        else {
+            panic!("{report:?}");
+        };
+        (payload(&md).1, unreferenced_cycles)
+    };
+    let (known, none_missing) = run(true);
+    let (unknown, all_missing) = run(false);
+    assert_eq!(
+        (none_missing, all_missing),
+        (0, 21),
+        "cycles without a reference are counted"
+    );
+    for c in known.chunks(m) {
+        assert!(c[a] > 0.0, "the loaded twin is loosened: {}", c[a]);
+        // Shortened by more than its slack: it is taut again and takes load.
+        assert!(c[b] < -slack_m * k * 6e-5, "{}", c[b]);
+    }
+    for (c, u) in known.chunks(m).zip(unknown.chunks(m)) {
+        assert_eq!(
+            u[b], 0.0,
+            "without a reference the slack twin is left alone"
+        );
+        assert!(u[a] < c[a], "and its loaded twin keeps more of the load");
+    }
 }

@@ -1,0 +1,291 @@
+//! The internal force in measured tensions: what is above the least tensions that give the
+//! same joint torque.
+//!
+//! Why: the paper's roles come from the reference-length velocity, and Eq. (1) loosens the
+//! stretched muscles only. Internal force is not tied to a role: two muscles that both
+//! shorten can pull against each other about a joint the motion does not turn (a shoulder
+//! flexor and an adductor both shortening during a reach), and a muscle that carries the
+//! arm while the motion lengthens it is an "antagonist" whose load is needed. On the fake
+//! robots whose experiment 1 fell short, the peak of the corrected motion was a muscle
+//! loaded 100 N above its need during an *agonist* phase just before it became an
+//! antagonist: Eq. (1) never saw that phase, and the load carried over.
+//!
+//! What: the joint torque the muscles applied at a cycle, `-G^T T` (model moment arms at
+//! the planned pose, measured tensions), is what moved the arm the way it moved. Any other
+//! set of tensions with the same torque moves it the same way; the least of them
+//! (`T* = T_offset + x`, `x >= 0`, weighted least squares, [`super::need`]'s solve, an
+//! antagonist's tension weighing `internal_antagonist_weight` times an agonist's so that a
+//! load either could carry goes to the muscles that make the motion) holds no internal
+//! force. `T - T*` is the internal force, per muscle and cycle, and it has no
+//! torque: changing every muscle's reference by `(T - T*) / k` (Eq. 1's C for 1/k) removes
+//! it without turning a joint, so no pose hold is needed.
+//!
+//! T* may load a muscle more than it measured, and then its reference is shortened. That is
+//! what the fake robots' twin wires need (Kengoro's strongest muscles have two motors on one
+//! route): with different path errors one twin carries the whole load while the other hangs
+//! slack, several millimetres below its reference, at offset tension. Loosening the loaded
+//! twin alone only lets the arm give way until the slack one takes up (half of the load
+//! goes, per motion); T* shares it between the two, and the slack twin is shortened by its
+//! slack, which Eq. (2)'s spring with its sign kept, `T_offset + k (L - L_ref)`, measures.
+//!
+//! What it cannot remove: torque that the arm's actual motion needs. The model error moves
+//! the arm off its plan (up to 130 mm at the hand on the fake robots), and the torque of
+//! that trajectory stays until the pose is corrected, which needs vision.
+
+use nalgebra::DMatrix;
+
+use super::antagonist::AntagonistParams;
+use super::error::{LawError, check_len};
+use super::need::NeededTensions;
+use super::roles::Role;
+
+/// Workspace of the internal-force law for one robot, allocated once.
+#[derive(Debug, Clone)]
+pub struct InternalForce {
+    muscles: usize,
+    joints: usize,
+    need: NeededTensions,
+    /// Moment arms with the rows of held muscles zeroed, m/rad.
+    g_free: DMatrix<f64>,
+    /// The torque the free muscles must apply, N m.
+    tau_free: Vec<f64>,
+    /// Lower bounds: the offset, or the measured tension of a held muscle, N.
+    floor: Vec<f64>,
+    /// The least equivalent tensions of the last cycle, N.
+    least: Vec<f64>,
+    /// Each muscle's weight in the solve, m.
+    weights: Vec<f64>,
+}
+
+impl InternalForce {
+    /// A workspace for `muscles` muscles on `joints` joints.
+    pub fn new(muscles: usize, joints: usize) -> Self {
+        Self {
+            muscles,
+            joints,
+            need: NeededTensions::new(muscles, joints),
+            g_free: DMatrix::zeros(muscles, joints),
+            tau_free: vec![0.0; joints],
+            floor: vec![0.0; muscles],
+            least: vec![0.0; muscles],
+            weights: vec![0.0; muscles],
+        }
+    }
+
+    /// The least equivalent tensions of the last [`Self::corrections`], N.
+    pub fn least(&self) -> &[f64] {
+        &self.least
+    }
+
+    /// One cycle's length corrections, m, into `out`: `C (T - max(T*, T_threshold))` per
+    /// muscle, T* the least tensions (each at least its offset) that apply the joint torque
+    /// the measured ones applied through `g`.
+    ///
+    /// - `g`: model moment arms at the cycle's pose, muscles x joints, m/rad;
+    /// - `tensions_n`: measured tensions, N (non-finite: the muscle is held as measured and
+    ///   gets no correction);
+    /// - `spring_n`: Eq. (2)'s spring with its sign kept, `T_offset + k (L - L_ref)`, N, or
+    ///   `None` where the reference is not known. A muscle at or below T_threshold is slack
+    ///   or nearly so and its tension does not say by how much; with its spring it may take
+    ///   load in T* and is shortened by its slack plus what T* gives it (a negative
+    ///   correction), without it is held at its measured tension;
+    /// - `roles`: the cycle's roles. An antagonist's tension weighs
+    ///   `internal_antagonist_weight` times an agonist's in T*, so a load that both could
+    ///   share goes to the agonists, the muscles that make the motion;
+    /// - `t_offset_n`: offsets, N.
+    ///
+    /// A muscle above T_threshold that T* loads more than it measured gets a negative
+    /// correction too: the torque it takes over is what lets the others be loosened
+    /// without turning the joint. Does not allocate.
+    #[allow(clippy::too_many_arguments)]
+    pub fn corrections(
+        &mut self,
+        g: &DMatrix<f64>,
+        tensions_n: &[f64],
+        spring_n: Option<&[f64]>,
+        roles: &[Role],
+        t_offset_n: &[f64],
+        params: &AntagonistParams,
+        out: &mut [f64],
+    ) -> Result<(), LawError> {
+        const ITEM: &str = "internal::InternalForce::corrections";
+        let (m, n) = (self.muscles, self.joints);
+        check_len(ITEM, "g rows", g.nrows(), m)?;
+        check_len(ITEM, "g columns", g.ncols(), n)?;
+        check_len(ITEM, "tensions_n", tensions_n.len(), m)?;
+        if let Some(s) = spring_n {
+            check_len(ITEM, "spring_n", s.len(), m)?;
+        }
+        check_len(ITEM, "roles", roles.len(), m)?;
+        check_len(ITEM, "t_offset_n", t_offset_n.len(), m)?;
+        check_len(ITEM, "out", out.len(), m)?;
+        for (w, &r) in self.weights.iter_mut().zip(roles) {
+            *w = params.need_weight_m
+                * match r {
+                    Role::Antagonist => params.internal_antagonist_weight,
+                    Role::Agonist => 1.0,
+                };
+        }
+        let threshold = params.threshold_n;
+        let slack = |i: usize| tensions_n[i] <= threshold;
+        let spring = |i: usize| spring_n.map(|s| s[i]).filter(|v| v.is_finite());
+        let held = |i: usize| !tensions_n[i].is_finite() || (slack(i) && spring(i).is_none());
+        self.g_free.copy_from(g);
+        for j in 0..n {
+            // The muscles' torque is -G^T T; the held muscles keep their share of it.
+            self.tau_free[j] = -(0..m)
+                .filter(|&i| !held(i))
+                .map(|i| g[(i, j)] * tensions_n[i])
+                .sum::<f64>();
+        }
+
+        for i in 0..m {
+            if held(i) {
+                // Out of the solve: a zero row, and a finite floor (an unread tension would
+                // make every torque NaN through 0 * NaN).
+                self.g_free.row_mut(i).fill(0.0);
+                self.floor[i] = if tensions_n[i].is_finite() {
+                    tensions_n[i]
+                } else {
+                    0.0
+                };
+            } else {
+                self.floor[i] = t_offset_n[i];
+            }
+        }
+        self.need.solve_weighted(
+            &self.g_free,
+            &self.tau_free,
+            &self.floor,
+            &self.weights,
+            &mut self.least,
+        )?;
+        let c = params.gain_m_per_n;
+        for i in 0..m {
+            let target = self.least[i].max(threshold);
+            out[i] = if held(i) {
+                self.least[i] = tensions_n[i];
+                0.0
+            } else if !slack(i) {
+                c * (tensions_n[i] - target)
+            } else if self.least[i] > threshold {
+                // Slack: its own spring (below offset by the slack) to what T* gives it.
+                spring(i).map_or(0.0, |s| c * (s.min(tensions_n[i]) - target))
+            } else {
+                0.0
+            };
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const C: f64 = 6e-5;
+    const AG2: [Role; 2] = [Role::Agonist; 2];
+
+    fn params() -> AntagonistParams {
+        AntagonistParams::default()
+    }
+
+    fn close(a: f64, b: f64, tol: f64) -> bool {
+        (a - b).abs() <= tol
+    }
+
+    #[test]
+    fn a_co_contracted_pair_keeps_only_its_net_torque() {
+        // One joint, flexor +r and extensor -r at 100 N and 60 N: the net torque
+        // -0.02 * 100 + 0.02 * 60 = -0.8 N m is carried by the flexor alone, 5 + 40 N.
+        let g = DMatrix::from_row_slice(2, 1, &[0.02, -0.02]);
+        let mut law = InternalForce::new(2, 1);
+        let mut out = [0.0; 2];
+        law.corrections(
+            &g,
+            &[100.0, 60.0],
+            None,
+            &AG2,
+            &[5.0, 5.0],
+            &params(),
+            &mut out,
+        )
+        .unwrap();
+        let least = law.least();
+        // The tension weight w = 1 mm costs w^2 / r^2 = 0.25 % of the torque: 0.1 N here.
+        assert!(
+            close(least[0], 45.0, 0.2) && close(least[1], 5.0, 1e-9),
+            "{least:?}"
+        );
+        let torque = |t: &[f64]| -0.02 * t[0] + 0.02 * t[1];
+        assert!(close(torque(least), -0.8, 0.01), "the excess is internal");
+        // Both loosened, each down to max(T*, T_threshold).
+        assert!(close(out[0], C * 55.0, C * 0.2), "{out:?}");
+        assert!(close(out[1], C * (60.0 - 9.80665), 1e-12), "{out:?}");
+    }
+
+    #[test]
+    fn a_slack_twin_is_shortened_by_its_slack_and_takes_half_of_the_load() {
+        // Two wires on one route (0.02 m/rad): one carries 100 N, the other hangs 6 mm
+        // slack at its 8 N offset (its signed spring 8 + 18000 * -0.006 = -100 N).
+        let g = DMatrix::from_row_slice(2, 1, &[0.02, 0.02]);
+        let (t, spring) = ([100.0, 8.0], [100.0, -100.0]);
+        let mut law = InternalForce::new(2, 1);
+        let mut out = [0.0; 2];
+        law.corrections(
+            &g,
+            &t,
+            Some(&spring),
+            &AG2,
+            &[8.0, 8.0],
+            &params(),
+            &mut out,
+        )
+        .unwrap();
+        // Torque -0.02 * 108 shared: 54 N each.
+        let least = law.least().to_vec();
+        assert!(
+            close(least[0], 54.0, 0.2) && close(least[1], 54.0, 0.2),
+            "{least:?}"
+        );
+        assert!(close(out[0], C * 46.0, C * 0.2), "loosened: {out:?}");
+        assert!(
+            close(out[1], C * (-100.0 - 54.0), C * 0.2),
+            "shortened: {out:?}"
+        );
+        // Without the reference the slack twin's slack is unknown: it is held, and the
+        // loaded one carries the whole torque, so neither changes.
+        law.corrections(&g, &t, None, &AG2, &[8.0, 8.0], &params(), &mut out)
+            .unwrap();
+        assert!(out[0].abs() < C * 0.5 && out[1] == 0.0, "{out:?}");
+    }
+
+    #[test]
+    fn unread_muscles_are_left_alone_and_shapes_checked() {
+        let g = DMatrix::from_row_slice(3, 1, &[0.02, -0.02, -0.02]);
+        let mut law = InternalForce::new(3, 1);
+        let mut out = [1.0; 3];
+        law.corrections(
+            &g,
+            &[90.0, 50.0, f64::NAN],
+            None,
+            &[Role::Agonist; 3],
+            &[5.0; 3],
+            &params(),
+            &mut out,
+        )
+        .unwrap();
+        assert_eq!(out[2], 0.0);
+        assert!(out[0] > 0.0 && out[1] > 0.0, "{out:?}");
+        let short = law.corrections(
+            &g,
+            &[1.0; 2],
+            None,
+            &[Role::Agonist; 3],
+            &[5.0; 3],
+            &params(),
+            &mut out,
+        );
+        assert!(short.is_err());
+    }
+}
