@@ -7,6 +7,8 @@
 //! * Eq. (2) over all muscles, then the tension clamp (motor driver, 1 kHz).
 //! * Triangulation of one rendered stereo pair: its own bench, `benches/triangulate.rs`
 //!   (`cargo bench -p myoflow-bench -- triangulate`).
+//! * The internal-force law on one cycle: G at the planned pose and the least tensions with
+//!   the measured torque (modifier, once per cycle of the motion after each trial).
 //! * Rendering one stereo pair (fake camera, 30 Hz).
 //! * The plant step: 1 ms of simulated arm (fake hardware, 1 kHz).
 //!
@@ -17,7 +19,9 @@ use glam::DVec3;
 use myoflow_fakehw::camera::{RenderOptions, Scene, Shuttle, StereoCalibration, StereoRenderer};
 use myoflow_fakehw::plant::{Plant, PlantConfig};
 use myoflow_fakehw::truth::scene_from_kinematics;
+use myoflow_model::laws::internal::InternalForce;
 use myoflow_model::laws::motor::{clamp_tensions, target_tensions};
+use myoflow_model::laws::{AntagonistParams, Role};
 use myoflow_model::{EstimatorParams, JointEstimator, Kinematics, Robot};
 use nalgebra::DMatrix;
 use std::hint::black_box;
@@ -120,6 +124,51 @@ fn motor_law(c: &mut Criterion) {
     );
 }
 
+fn internal_force(c: &mut Criterion) {
+    let robot = robot();
+    let (m, n) = (robot.muscle_count(), robot.dof());
+    let mut kin = Kinematics::new(&robot);
+    let mut g = DMatrix::zeros(m, n);
+    let q = offset_pose(&robot, 0.0);
+    // Every muscle loaded above its offset, a third of them as antagonists; the spring term
+    // known, some wires slack.
+    let tensions: Vec<f64> = (0..m).map(|i| 15.0 + 7.0 * (i % 5) as f64).collect();
+    let spring: Vec<f64> = (0..m).map(|i| 5.0 + 10.0 * (i % 4) as f64 - 12.0).collect();
+    let roles: Vec<Role> = (0..m)
+        .map(|i| {
+            if i % 3 == 0 {
+                Role::Antagonist
+            } else {
+                Role::Agonist
+            }
+        })
+        .collect();
+    let offset: Vec<f64> = robot.muscles.iter().map(|x| x.t_offset).collect();
+    let params = AntagonistParams::default();
+    let mut law = InternalForce::new(m, n);
+    let mut out = vec![0.0; m];
+    c.bench_function(
+        "internal-force law, one cycle: G(theta) + least tensions (weighted NNLS)",
+        |b| {
+            b.iter(|| {
+                kin.update(&robot, black_box(&q));
+                kin.muscle_jacobian(&robot, &mut g);
+                law.corrections(
+                    &g,
+                    &tensions,
+                    Some(&spring),
+                    &roles,
+                    &offset,
+                    &params,
+                    &mut out,
+                )
+                .expect("consistent sizes");
+                black_box(&out);
+            })
+        },
+    );
+}
+
 /// What the cameras see at the hit pose, built from the robot description as the fake
 /// hardware's ground truth builds it.
 fn hit_scene(robot: &Robot) -> Scene {
@@ -169,5 +218,13 @@ fn plant(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, kinematics, estimation, motor_law, vision, plant);
+criterion_group!(
+    benches,
+    kinematics,
+    estimation,
+    motor_law,
+    internal_force,
+    vision,
+    plant
+);
 criterion_main!(benches);

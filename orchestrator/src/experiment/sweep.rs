@@ -201,7 +201,10 @@ const DEPARTURES: &str = "Departures from the paper, each with its switch (the R
      spread over the muscles as the least tensions above offset), so only the tension above \
      it is loosened (`--antagonist-need-threshold false`: the paper's fixed 1 kgf; measured \
      on robots 1-100, experiment 1 met on 34 with it and 23 without, the hand error within \
-     +10 % on 89 and 67, the peak halved on 41 and 43). \
+     +10 % on 89 and 67, the peak halved on 41 and 43); (8) Eq. 4's Jacobian at the pose of \
+     the racket's closest approach instead of the planned hit pose \
+     (`--agonist-jacobian-at-closest false`; measured on robots 1-100 with `--iterations 3`, \
+     29 of 30 planned misses hit by swing 3 and by swing 5 with it, 28 without). \
      Experiment 2's antagonist modifier \
      learns from swing 2 on as in the paper (`--antagonist-from-trial 2` in its pipeline).";
 

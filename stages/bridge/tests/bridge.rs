@@ -307,6 +307,9 @@ fn samples_lost_while_the_link_is_down_are_counted_and_the_heartbeat_says_so() {
     inb.kill().unwrap();
     inb.wait().unwrap();
     let bridge_a = format!("bridge-{a}");
+    // The heartbeats queued so far include LINK_DOWN ones from before the link first came
+    // up: only one sent after the other side went away says it is down now.
+    heartbeat_of(&hbs, &bridge_a, StageHealth::LINK_DOWN);
     pump(|| {
         pa.wait().unwrap();
         heartbeat_of(&hbs, &bridge_a, StageHealth::LINK_DOWN)

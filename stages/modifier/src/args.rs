@@ -76,6 +76,14 @@ pub struct Args {
     /// around the hit, interpolated; none when the marker was not seen there).
     #[arg(long, value_parser = parse_racket)]
     pub agonist_racket: Option<crate::params::RacketEstimate>,
+    /// Eq. (4)'s Jacobian at the pose of the racket's closest approach (default true) or at
+    /// the planned hit pose (false: the paper's).
+    #[arg(long)]
+    pub agonist_jacobian_at_closest: Option<bool>,
+    /// The racket's closest approach to the shuttle is searched within this much of the
+    /// planned hit time, s (> 0; default 0.15).
+    #[arg(long)]
+    pub agonist_search_s: Option<f64>,
     /// First trial whose vision the agonist modifier learns from (default 1).
     #[arg(long, default_value_t = 1)]
     pub agonist_from_trial: u32,
@@ -151,6 +159,17 @@ impl Args {
         }
         if let Some(r) = self.agonist_racket {
             p.racket_estimate = r;
+        }
+        if let Some(j) = self.agonist_jacobian_at_closest {
+            p.jacobian_at_closest = j;
+        }
+        if let Some(s) = self.agonist_search_s {
+            if !(s.is_finite() && s > 0.0) {
+                return Err(ArgsError(format!(
+                    "--agonist-search-s: must be > 0 s, got {s}"
+                )));
+            }
+            p.racket_search_ns = (s * 1e9).round() as u64;
         }
         p.agonist_from_trial = self.agonist_from_trial;
         if let Some(t) = self.agonist_until_trial {

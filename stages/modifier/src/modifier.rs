@@ -135,6 +135,8 @@ pub struct Modifier {
     hit_offset_ns: Option<u64>,
     /// The model's racket Jacobian at the planned hit pose, 3 x joints, m/rad.
     j_hit: DMatrix<f64>,
+    /// Eq. (4)'s Jacobian at the closest approach's pose, 3 x joints, m/rad (work buffer).
+    j_closest: DMatrix<f64>,
     rec: Recording,
     recorder: AntagonistRecorder,
     roles: Vec<Role>,
@@ -247,6 +249,22 @@ impl HoldWork {
         self.kin.update(&self.robot, &self.q);
         Some(self.kin.racket_face_center(&self.robot))
     }
+
+    /// The model's racket Jacobian at cycle `c` of the plan with `theta_rad` added (missing
+    /// joints: none added), m/rad, into `j`; false (and `j` untouched) past the motion.
+    fn racket_jacobian_at(&mut self, c: usize, theta_rad: &[f64], j: &mut DMatrix<f64>) -> bool {
+        let n = self.q.len();
+        let Some(plan) = self.q_plan.get(c * n..(c + 1) * n) else {
+            return false;
+        };
+        self.q.copy_from_slice(plan);
+        for (q, &d) in self.q.iter_mut().zip(theta_rad) {
+            *q += d;
+        }
+        self.kin.update(&self.robot, &self.q);
+        self.kin.racket_jacobian(&self.robot, j);
+        true
+    }
 }
 
 impl Modifier {
@@ -307,6 +325,7 @@ impl Modifier {
         }
         Ok(Self {
             hit_offset_ns: motion.hit_time_s.map(|h| (h * 1e9).round() as u64),
+            j_closest: j_hit.clone(),
             j_hit,
             rec: Recording::new(cycles, m),
             recorder: AntagonistRecorder::new(m, cycles, params.antagonist)?,
@@ -827,9 +846,21 @@ impl Modifier {
         };
         let p = &self.params;
         let p_diff_m: DVec3 = position_error(shuttle_m, racket.position_m);
+        let at_closest = p.jacobian_at_closest
+            && racket.time_ns >= start
+            && self.hold.racket_jacobian_at(
+                ((racket.time_ns - start) / p.period_ns) as usize,
+                &self.theta_total[..if self.theta_valid { self.joints } else { 0 }],
+                &mut self.j_closest,
+            );
+        let p = &self.params;
         let mut theta_diff_rad = [0.0; MAX_JOINTS];
         let info = theta_diff(
-            &self.j_hit,
+            if at_closest {
+                &self.j_closest
+            } else {
+                &self.j_hit
+            },
             p_diff_m,
             &p.agonist,
             &mut theta_diff_rad[..self.joints],

@@ -66,6 +66,12 @@ pub struct ModifierParams {
     pub racket_search_ns: u64,
     /// How the racket at the hit is found.
     pub racket_estimate: RacketEstimate,
+    /// Eq. (4)'s Jacobian at the pose of the racket's closest approach (the plan at that
+    /// cycle plus the correction the trial played; true, default) or at the planned hit
+    /// pose (false, the paper's). A constant joint offset moves the racket at time t by
+    /// J(q(t)) theta_diff, so the miss found at the closest approach is corrected with the
+    /// Jacobian of that instant's pose.
+    pub jacobian_at_closest: bool,
     /// The model-error fit of [`RacketEstimate::ModelError`].
     pub racket_error: RacketErrorParams,
     /// Fraction of the motion's cycles that must have a muscle state for the antagonist
@@ -99,6 +105,7 @@ impl Default for ModifierParams {
             shuttle_moved_m: 0.03,
             racket_search_ns: 150_000_000,
             racket_estimate: RacketEstimate::default(),
+            jacobian_at_closest: true,
             racket_error: RacketErrorParams::default(),
             min_recorded_fraction: 0.9,
             end_timeout_ns: 100_000_000,

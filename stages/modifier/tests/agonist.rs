@@ -19,12 +19,14 @@ const START: u64 = 5_000 * MS;
 /// forehand.toml: hit_time_s = 1.25.
 const HIT: u64 = START + 1_250 * MS;
 
-/// The two-frame interpolation these tests are about (the default, the model's racket
-/// plus its fitted error, is tests/racket_model.rs').
+/// The two-frame interpolation these tests are about, with Eq. (4)'s Jacobian at the planned
+/// hit pose (the defaults, the model's racket plus its fitted error and the Jacobian at the
+/// closest approach's pose, are tests/racket_model.rs').
 fn params() -> ModifierParams {
     ModifierParams {
         antagonist_enabled: false,
         racket_estimate: RacketEstimate::Bracket,
+        jacobian_at_closest: false,
         ..ModifierParams::default()
     }
 }

@@ -115,3 +115,83 @@ fn no_racket_near_the_hit_means_no_correction_and_says_why() {
         other => panic!("{other:?}"),
     }
 }
+
+/// Eq. (4)'s theta_diff with the racket Jacobian at `t_s` into the plan.
+fn theta_at(
+    robot: &Robot,
+    motion: &Motion,
+    t_s: f64,
+    p_diff: DVec3,
+    params: &ModifierParams,
+) -> Vec<f64> {
+    let mut q = vec![0.0; robot.dof()];
+    motion.sample(t_s, &mut q);
+    let mut kin = Kinematics::new(robot);
+    kin.update(robot, &q);
+    let mut j = nalgebra::DMatrix::zeros(3, robot.dof());
+    kin.racket_jacobian(robot, &mut j);
+    let mut out = vec![0.0; robot.dof()];
+    myoflow_model::laws::theta_diff(&j, p_diff, &params.agonist, &mut out).unwrap();
+    out
+}
+
+#[test]
+fn the_miss_at_the_closest_approach_is_corrected_with_that_instants_jacobian() {
+    let robot = robot();
+    let motion = forehand(&robot);
+    let mut params = ModifierParams {
+        antagonist_enabled: false,
+        ..ModifierParams::default()
+    };
+    params.agonist.joints = vec![6, 9];
+    assert!(params.jacobian_at_closest);
+    let (seen, _) = frames(&robot, &motion, DVec3::new(0.0, -0.04, 0.0));
+    let estimate = |params: &ModifierParams| {
+        let mut md = Modifier::new(&robot, &motion, params.clone()).unwrap();
+        match play(&mut md, &seen) {
+            AgonistOutcome::Computed(e) => e,
+            other => panic!("no estimate: {other:?}"),
+        }
+    };
+    let e = estimate(&params);
+    assert_ne!(
+        e.closest_ns, HIT,
+        "the closest approach must lie off the planned hit"
+    );
+    let at_closest = theta_at(
+        &robot,
+        &motion,
+        (e.closest_ns - START) as f64 / 1e9,
+        e.p_diff_m,
+        &params,
+    );
+    let at_hit = theta_at(&robot, &motion, 1.25, e.p_diff_m, &params);
+    let differ = at_closest
+        .iter()
+        .zip(&at_hit)
+        .any(|(a, b)| (a - b).abs() > 1e-3);
+    assert!(
+        differ,
+        "{at_closest:?} vs {at_hit:?}: the two poses must tell apart"
+    );
+    for (got, want) in e.theta_diff_rad.iter().zip(&at_closest) {
+        assert!(
+            (got - want).abs() < 1e-12,
+            "{:?} vs {at_closest:?}",
+            e.theta_diff_rad
+        );
+    }
+    // The paper's: the Jacobian at the planned hit pose, whatever the instant of the miss.
+    let hit = ModifierParams {
+        jacobian_at_closest: false,
+        ..params
+    };
+    let e = estimate(&hit);
+    for (got, want) in e.theta_diff_rad.iter().zip(&at_hit) {
+        assert!(
+            (got - want).abs() < 1e-12,
+            "{:?} vs {at_hit:?}",
+            e.theta_diff_rad
+        );
+    }
+}
