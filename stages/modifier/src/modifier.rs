@@ -238,21 +238,9 @@ impl HoldWork {
         }
     }
 
-    /// The model's racket face centre at cycle `c` of the plan with `theta_rad` added
-    /// (the agonist correction the trial played), m; None past the motion.
-    fn racket_at(&mut self, c: usize, theta_rad: &[f64]) -> Option<DVec3> {
-        let n = self.q.len();
-        let plan = self.q_plan.get(c * n..(c + 1) * n)?;
-        for ((q, &p), &d) in self.q.iter_mut().zip(plan).zip(theta_rad) {
-            *q = p + d;
-        }
-        self.kin.update(&self.robot, &self.q);
-        Some(self.kin.racket_face_center(&self.robot))
-    }
-
-    /// The model's racket Jacobian at cycle `c` of the plan with `theta_rad` added (missing
-    /// joints: none added), m/rad, into `j`; false (and `j` untouched) past the motion.
-    fn racket_jacobian_at(&mut self, c: usize, theta_rad: &[f64], j: &mut DMatrix<f64>) -> bool {
+    /// Poses the model at cycle `c` of the plan with `theta_rad` added to its first joints
+    /// (the agonist correction the trial played); false past the motion.
+    fn pose_at(&mut self, c: usize, theta_rad: &[f64]) -> bool {
         let n = self.q.len();
         let Some(plan) = self.q_plan.get(c * n..(c + 1) * n) else {
             return false;
@@ -262,8 +250,24 @@ impl HoldWork {
             *q += d;
         }
         self.kin.update(&self.robot, &self.q);
-        self.kin.racket_jacobian(&self.robot, j);
         true
+    }
+
+    /// The model's racket face centre at that pose ([`Self::pose_at`]), m; None past the
+    /// motion.
+    fn racket_at(&mut self, c: usize, theta_rad: &[f64]) -> Option<DVec3> {
+        self.pose_at(c, theta_rad)
+            .then(|| self.kin.racket_face_center(&self.robot))
+    }
+
+    /// The model's racket Jacobian at that pose, m/rad, into `j`; false (and `j` untouched)
+    /// past the motion.
+    fn racket_jacobian_at(&mut self, c: usize, theta_rad: &[f64], j: &mut DMatrix<f64>) -> bool {
+        let posed = self.pose_at(c, theta_rad);
+        if posed {
+            self.kin.racket_jacobian(&self.robot, j);
+        }
+        posed
     }
 }
 
@@ -850,7 +854,7 @@ impl Modifier {
             && racket.time_ns >= start
             && self.hold.racket_jacobian_at(
                 ((racket.time_ns - start) / p.period_ns) as usize,
-                &self.theta_total[..if self.theta_valid { self.joints } else { 0 }],
+                &self.theta_total[..self.joints],
                 &mut self.j_closest,
             );
         let p = &self.params;
