@@ -75,6 +75,22 @@ fn sweep_corrects_robots_other_than_the_shipped_one() {
     assert_eq!(row(14)["experiment2_met"], true, "{json}");
     // Robot 42: miss, hit, hit, and swing 3's antagonist mean at least 30 % lower.
     assert_eq!(row(42)["experiment2_met"], true, "{json}");
+    // The ideal robot (no path error) ran experiment 1 beside them: its corrected peak is
+    // the floor, what the motion itself needs. The modifier does not raise it there, and
+    // the shipped robot's first peak is more than twice it, most of its excess removed.
+    let ideal = &json["ideal_robot"];
+    assert!(ideal["error"].is_null(), "{ideal}");
+    let floor = ideal["floor_N"].as_f64().expect("floor_N");
+    let first = ideal["antagonist_peak_N"][0]
+        .as_f64()
+        .expect("ideal motion 1");
+    assert!(floor > 0.0 && floor <= first, "{ideal}");
+    assert_eq!(row(14)["experiment1_halvable"], true, "{json}");
+    assert!(row(14)["antagonist_peak_N"].as_f64().unwrap() >= 2.0 * floor);
+    assert!(
+        row(14)["experiment1_excess_ratio"].as_f64().unwrap() < 0.5,
+        "{json}"
+    );
     let rates = &json["rates"];
     assert_eq!(rates["identities"], 3);
     assert_eq!(rates["planned_misses"], 2);
@@ -82,6 +98,7 @@ fn sweep_corrects_robots_other_than_the_shipped_one() {
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(md.contains("(sweep_outcomes.png)"), "{md}");
     assert!(md.contains("| 42 |"), "{md}");
+    assert!(md.contains("The ideal robot"), "{md}");
     assert!(
         md.contains("pose hold"),
         "the report names the departures: {md}"

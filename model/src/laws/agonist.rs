@@ -10,6 +10,12 @@
 //!   estimated joint angles, added to agonist muscles only so the agonist modifier does not
 //!   fight the antagonist modifier over the same muscle.
 //!
+//! - A joint of S may carry a cost d (m/rad, [`AgonistParams::damping_m_per_rad`]): Eq. (4)
+//!   then solves `min |J_S theta - P_diff|^2 + sum (d_k theta_k)^2`. A *helper* joint with
+//!   a cost reaches a miss along the direction the free joints cannot move the racket at
+//!   that pose, and leaves them what they reach. Departure from the paper; all costs 0 (the
+//!   default) is Eq. (4) as written.
+//!
 //! The pseudo-inverse truncates small singular values (relative and absolute tolerance),
 //! so a joint that barely moves the racket, or two selected joints that move it the same
 //! way, give a bounded minimum-norm answer instead of a huge angle. On top of that a gain
@@ -49,6 +55,12 @@ pub struct AgonistParams {
     /// Singular values below this are treated as zero, m/rad (>= 0). Default 1e-6: a joint
     /// that moves the racket less than 1 um per rad does not move it at all.
     pub pinv_abs_tol_m_per_rad: f64,
+    /// Cost of each joint of S, in the order of `joints`, m/rad (>= 0; empty = all 0):
+    /// Eq. (4) becomes `min |J_S theta - P_diff|^2 + sum_k (d_k theta_k)^2`, so a joint
+    /// with cost d moves only where it reduces the miss by more than d per rad. Why: a
+    /// helper joint (cost > 0) beside the paper's (cost 0) reaches a miss in a direction
+    /// the others cannot, without taking over the part they reach. All 0 is Eq. (4).
+    pub damping_m_per_rad: Vec<f64>,
 }
 
 impl Default for AgonistParams {
@@ -59,6 +71,7 @@ impl Default for AgonistParams {
             max_abs_rad: 0.3,
             pinv_rel_tol: 1e-3,
             pinv_abs_tol_m_per_rad: 1e-6,
+            damping_m_per_rad: Vec::new(),
         }
     }
 }
@@ -97,6 +110,26 @@ impl AgonistParams {
                     "must be finite and >= 0 m/rad, got {}",
                     self.pinv_abs_tol_m_per_rad
                 ),
+            ));
+        }
+        if !self.damping_m_per_rad.is_empty() && self.damping_m_per_rad.len() != self.joints.len() {
+            return Err(bad(
+                "damping_m_per_rad",
+                format!(
+                    "has {} entries for {} joints (one per joint of S, or none)",
+                    self.damping_m_per_rad.len(),
+                    self.joints.len()
+                ),
+            ));
+        }
+        if let Some(d) = self
+            .damping_m_per_rad
+            .iter()
+            .find(|d| !(d.is_finite() && **d >= 0.0))
+        {
+            return Err(bad(
+                "damping_m_per_rad",
+                format!("must be finite and >= 0 m/rad, got {d}"),
             ));
         }
         check_joint_set(ITEM, &self.joints, joints_total)
@@ -144,7 +177,28 @@ pub fn selected_pseudo_inverse(
     rel_tol: f64,
     abs_tol: f64,
 ) -> Result<(DMatrix<f64>, usize), LawError> {
-    const ITEM: &str = "agonist::selected_pseudo_inverse";
+    selected_damped_inverse(j, joints, &[], rel_tol, abs_tol)
+}
+
+/// [`selected_pseudo_inverse`] with a cost per joint (`damping`, m/rad, one per joint or
+/// none): the |S| x 3 matrix X with `X p = argmin |J_S theta - p|^2 + sum (d_k theta_k)^2`,
+/// the pseudo-inverse of J_S stacked on diag(d), first 3 columns. Zero costs give the plain
+/// pseudo-inverse; the rank is that of the stacked matrix.
+pub fn selected_damped_inverse(
+    j: &DMatrix<f64>,
+    joints: &[usize],
+    damping: &[f64],
+    rel_tol: f64,
+    abs_tol: f64,
+) -> Result<(DMatrix<f64>, usize), LawError> {
+    const ITEM: &str = "agonist::selected_damped_inverse";
+    if !damping.is_empty() && damping.len() != joints.len() {
+        return Err(LawError::InvalidParameter {
+            item: ITEM,
+            param: "damping",
+            problem: format!("{} entries for {} joints", damping.len(), joints.len()),
+        });
+    }
     check_len(ITEM, "j (rows)", j.nrows(), 3)?;
     check_joint_set(ITEM, joints, j.ncols())?;
     if !(rel_tol.is_finite() && rel_tol >= 0.0 && abs_tol.is_finite() && abs_tol >= 0.0) {
@@ -154,7 +208,14 @@ pub fn selected_pseudo_inverse(
             problem: format!("must be finite and >= 0, got {rel_tol} / {abs_tol}"),
         });
     }
-    let js = j.select_columns(joints);
+    let s = joints.len();
+    let damped = damping.iter().any(|&d| d != 0.0);
+    let rows = if damped { 3 + s } else { 3 };
+    let js = DMatrix::from_fn(rows, s, |r, k| match r {
+        0..3 => j[(r, joints[k])],
+        _ if r - 3 == k => damping[k],
+        _ => 0.0,
+    });
     if js.iter().any(|x| !x.is_finite()) {
         return Err(LawError::NonFinite {
             item: ITEM,
@@ -171,7 +232,7 @@ pub fn selected_pseudo_inverse(
     let pinv = svd
         .pseudo_inverse(eps)
         .map_err(|_| LawError::SvdFailed { item: ITEM })?;
-    Ok((pinv, rank))
+    Ok((pinv.columns(0, 3).into_owned(), rank))
 }
 
 /// What [`theta_diff`] did, for logs.
@@ -202,9 +263,10 @@ pub fn theta_diff(
             arg: "p_diff_m",
         });
     }
-    let (pinv, rank) = selected_pseudo_inverse(
+    let (pinv, rank) = selected_damped_inverse(
         j_racket,
         &params.joints,
+        &params.damping_m_per_rad,
         params.pinv_rel_tol,
         params.pinv_abs_tol_m_per_rad,
     )?;
@@ -384,6 +446,35 @@ mod tests {
         let info = theta_diff(&j, DVec3::new(1.0, 1.0, 1.0), &params(vec![1]), &mut out).unwrap();
         assert_eq!(out, [0.0; 4]);
         assert_eq!(info.rank, 0);
+    }
+
+    /// A helper joint with a cost leaves the miss the paper's joint reaches to it, and takes
+    /// the rest by the damped least squares: theta_h = (h.r) / (|h|^2 + d^2) on the residual
+    /// r the free joint leaves, when the two columns are orthogonal.
+    #[test]
+    fn a_costly_helper_joint_takes_only_what_the_free_joint_cannot_reach() {
+        let j = jac([
+            [0.0, 0.0, 0.0],
+            [0.5, 0.0, 0.0],
+            [0.0, 0.4, 0.0],
+            [0.0, 0.0, 0.0],
+        ]);
+        let p_diff = DVec3::new(0.05, 0.02, 0.0);
+        let mut p = params(vec![1, 2]);
+        let mut out = [0.0; 4];
+        theta_diff(&j, p_diff, &p, &mut out).unwrap();
+        close(&out, &[0.0, 0.1, 0.05, 0.0], 1e-12);
+        p.damping_m_per_rad = vec![0.0, 0.3];
+        theta_diff(&j, p_diff, &p, &mut out).unwrap();
+        close(&out, &[0.0, 0.1, 0.4 * 0.02 / (0.16 + 0.09), 0.0], 1e-12);
+        // All costs 0 is Eq. (4) itself.
+        p.damping_m_per_rad = vec![0.0, 0.0];
+        theta_diff(&j, p_diff, &p, &mut out).unwrap();
+        close(&out, &[0.0, 0.1, 0.05, 0.0], 1e-12);
+        p.damping_m_per_rad = vec![0.1];
+        assert!(theta_diff(&j, p_diff, &p, &mut out).is_err());
+        p.damping_m_per_rad = vec![0.0, -0.1];
+        assert!(theta_diff(&j, p_diff, &p, &mut out).is_err());
     }
 
     #[test]

@@ -40,7 +40,7 @@ pub mod roles;
 
 pub use agonist::{
     AgonistParams, DEFAULT_ELBOW_JOINT, JointCorrectionInfo, agonist_length_corrections,
-    position_error, selected_pseudo_inverse, theta_diff,
+    position_error, selected_damped_inverse, selected_pseudo_inverse, theta_diff,
 };
 pub use antagonist::{
     AntagonistParams, AntagonistRecorder, CorrectionTrajectory, KGF_N, antagonist_correction,

@@ -91,6 +91,7 @@ pub fn antagonist(opts: &Options) -> Result<AntagonistSummary> {
             Subject {
                 seed: opts.seed,
                 identity: opts.identity,
+                ideal_robot: opts.ideal_robot,
                 clock: opts.clock,
             },
             &opts.out,
@@ -145,12 +146,12 @@ pub fn analyse_antagonist(
     let intro = vec![
         format!(
             "The dynamic hand motion `{}` played {} times on the fake hardware ({} \
-             clock, robot {}, seed {}); after each motion {} lengthens the next motion's references of \
+             clock, {}, seed {}); after each motion {} lengthens the next motion's references of \
              the muscles that were loaded antagonists.",
             motion.name,
             trials.len(),
             subject.clock.as_str(),
-            subject.identity,
+            subject.robot(),
             subject.seed,
             antagonist_law(antagonist)
         ),

@@ -98,6 +98,7 @@ pub fn badminton(opts: &Options) -> Result<BadmintonSummary> {
             Subject {
                 seed: opts.seed,
                 identity: opts.identity,
+                ideal_robot: opts.ideal_robot,
                 clock: opts.clock,
             },
             &opts.out,
@@ -167,14 +168,14 @@ pub fn analyse_badminton(
     let intro = vec![
         format!(
             "The forehand swing `{}`, planned on the kinematic model alone, played {} times \
-             on the fake hardware ({} clock, robot {}, seed {}); swing 1 as planned. After each \
+             on the fake hardware ({} clock, {}, seed {}); swing 1 as planned. After each \
              swing the modifier computes the next one's corrections: the agonist \
              correction (Eqs. 3-5) from what vision saw of the racket and the shuttle, and \
              from the measured tensions {}.",
             motion.name,
             trials.len(),
             subject.clock.as_str(),
-            subject.identity,
+            subject.robot(),
             subject.seed,
             antagonist_law(antagonist)
         ),

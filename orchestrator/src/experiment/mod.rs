@@ -75,6 +75,11 @@ pub struct ExperimentArgs {
     /// robot's). Every identity draws from the same error distribution.
     #[arg(long, default_value_t = SHIPPED_IDENTITY)]
     pub identity: u64,
+    /// Run on the ideal robot instead: the model itself, no path error (`--identity` is
+    /// then moot). What the motion needs of the muscles there is the floor under what a
+    /// modifier can remove on any robot.
+    #[arg(long)]
+    pub ideal_robot: bool,
     /// A stage argument on top of the pipeline file's, `STAGE:FLAG=VALUE` (STAGE without
     /// the `myoflow-` prefix), e.g. `modifier:--antagonist-pose-hold=false`; repeatable.
     #[arg(long = "stage-arg")]
@@ -105,6 +110,9 @@ pub struct Options {
     /// The robot: the fake plant's tendon-path error seed, given to the fake-hardware
     /// stage as `--identity`.
     pub identity: u64,
+    /// The ideal robot (no path error) instead of `identity`: `--ideal-robot true` to the
+    /// fake-hardware stage.
+    pub ideal_robot: bool,
     /// Stage arguments set on top of the pipeline file's (a flag's value replaced, or the
     /// flag added): the sweep's switches for the departures from the paper.
     pub overrides: Vec<StageOverride>,
@@ -138,8 +146,21 @@ pub struct Subject {
     pub seed: u64,
     /// Robot identity (tendon-path error seed).
     pub identity: u64,
+    /// The ideal robot (no path error) played, not `identity`.
+    pub ideal_robot: bool,
     /// The pipeline's clock.
     pub clock: ClockMode,
+}
+
+impl Subject {
+    /// The robot in words, for a report: "robot 14" or the ideal robot.
+    pub fn robot(&self) -> String {
+        if self.ideal_robot {
+            "the ideal robot (no model error)".into()
+        } else {
+            format!("robot {}", self.identity)
+        }
+    }
 }
 
 impl RoleTensions {
@@ -194,6 +215,8 @@ pub struct Summary<R> {
     pub seed: u64,
     /// The robot the run played on (its tendon-path error seed).
     pub identity: u64,
+    /// The run played on the ideal robot (no path error), not on `identity`.
+    pub ideal_robot: bool,
     /// The clock the pipeline ran on ("lockstep" or "realtime").
     pub clock: Value,
     /// The run's lockstep log hash (null when the run has none).
@@ -210,10 +233,11 @@ pub type BadmintonSummary = Summary<SwingResult>;
 /// By hand: the rows' key depends on the experiment.
 impl<R: Trial> Serialize for Summary<R> {
     fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        let mut s = serializer.serialize_struct("Summary", 6)?;
+        let mut s = serializer.serialize_struct("Summary", 7)?;
         s.serialize_field(R::KEY, &self.trials)?;
         s.serialize_field("seed", &self.seed)?;
         s.serialize_field("identity", &self.identity)?;
+        s.serialize_field("ideal_robot", &self.ideal_robot)?;
         s.serialize_field("clock", &self.clock)?;
         s.serialize_field("log_hash", &self.log_hash)?;
         s.serialize_field("files", &self.files)?;
@@ -230,6 +254,7 @@ pub fn run(cmd: ExperimentCommand) -> Result<()> {
     let opts = Options {
         seed: args.seed,
         identity: args.identity,
+        ideal_robot: args.ideal_robot,
         overrides: args
             .stage_args
             .iter()
@@ -359,6 +384,7 @@ impl<'a> Output<'a> {
             trials,
             seed: subject.seed,
             identity: subject.identity,
+            ideal_robot: subject.ideal_robot,
             clock: Value::Null,
             log_hash: Value::Null,
             files: self.files,
@@ -390,6 +416,13 @@ fn execute(opts: &Options, pipeline: &Path, trials: u32) -> Result<Run> {
         flag: "--identity".into(),
         value: opts.identity.to_string(),
     }];
+    if opts.ideal_robot {
+        overrides.push(StageOverride {
+            binary: StageKind::FakeHardware.binary().into(),
+            flag: "--ideal-robot".into(),
+            value: "true".into(),
+        });
+    }
     overrides.extend(opts.overrides.iter().cloned());
     let pipeline = overridden_pipeline(&pipeline, &overrides, &opts.out)?;
     let spec = Pipeline::load(&pipeline).map_err(|e| InputError(anyhow!(e)))?;

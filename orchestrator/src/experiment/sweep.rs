@@ -88,6 +88,17 @@ pub struct IdentityResult {
     pub experiment2_met: bool,
     /// Experiment 1's peak <= x0.5, agonist mean lower, hand error <= +10 %.
     pub experiment1_met: bool,
+    /// Experiment 1's first motion's antagonist peak, N.
+    #[serde(rename = "antagonist_peak_N")]
+    pub antagonist_peak_n: Option<f64>,
+    /// That peak is at least twice the ideal robot's after its modifier (the floor, see
+    /// [`IdealReference`]): only then can a modifier that leaves the motion's own torque
+    /// halve it. Null without the ideal robot's run.
+    pub experiment1_halvable: Option<bool>,
+    /// Motion 2's antagonist peak above the floor over motion 1's, dimensionless: how much
+    /// of the internal force the model error added the modifier left (not the issue's
+    /// criterion; what explains it). Null without the floor or when motion 1 is at it.
+    pub experiment1_excess_ratio: Option<f64>,
     pub antagonist_peak_ratio: Option<f64>,
     pub antagonist_mean_ratio: Option<f64>,
     pub agonist_mean_ratio: Option<f64>,
@@ -113,12 +124,39 @@ pub struct Rates {
     pub experiment2_met: Option<f64>,
     /// Of all robots, the fraction meeting experiment 1.
     pub experiment1_met: Option<f64>,
+    /// Of all robots, the fraction whose experiment 1 peak could be halved at all
+    /// ([`IdentityResult::experiment1_halvable`]).
+    pub experiment1_halvable: Option<f64>,
+    /// Of all robots, the fraction whose peak above the floor was at least halved
+    /// ([`IdentityResult::experiment1_excess_ratio`] <= 0.5).
+    pub experiment1_excess_halved: Option<f64>,
+}
+
+/// Experiment 1 on the ideal robot (no path error), run once per sweep beside the others.
+///
+/// Why: Eq. (1) removes the internal force the model error causes, not the tension the
+/// motion itself needs (braking, holding the bent forearm up). On the ideal robot all of
+/// the antagonists' load after the modifier is the motion's own, so its corrected peak is
+/// the floor: a robot whose first motion peaks below twice that floor cannot have its peak
+/// halved by any modifier that leaves the motion as planned.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct IdealReference {
+    /// Each motion's antagonist peak, N (motion 1 uncorrected).
+    #[serde(rename = "antagonist_peak_N")]
+    pub antagonist_peak_n: Vec<Option<f64>>,
+    /// Motion 2's peak: the floor, N.
+    #[serde(rename = "floor_N")]
+    pub floor_n: Option<f64>,
+    /// Why the run gave no result, if it did not.
+    pub error: Option<String>,
 }
 
 #[derive(Debug, Clone, Serialize)]
 pub struct SweepSummary {
     pub identities: Vec<IdentityResult>,
     pub rates: Rates,
+    /// Experiment 1 on the ideal robot; null when experiment 1 was not run.
+    pub ideal_robot: Option<IdealReference>,
     pub seed: u64,
     pub iterations: u32,
     /// The stage arguments every run had on top of the pipeline files'.
@@ -204,8 +242,13 @@ const DEPARTURES: &str = "Departures from the paper, each with its switch (the R
      +10 % on 89 and 67, the peak halved on 41 and 43); (8) Eq. 4's Jacobian at the pose of \
      the racket's closest approach instead of the planned hit pose \
      (`--agonist-jacobian-at-closest false`; measured on robots 1-100 with `--iterations 3`, \
-     29 of 30 planned misses hit by swing 3 and by swing 5 with it, 28 without). \
-     Experiment 2's antagonist modifier \
+     with the helper joint of item 9, 29 of 30 planned misses hit by swing 3 and 30 by \
+     swing 5 either way; with two free joints 29 and 28 by swing 3); (9) shoulder abduction \
+     as a helper agonist joint at a cost of 0.3 m/rad, moving only for the part of the miss \
+     the two free joints cannot reach \
+     (`--agonist-joints shoulder_flexion,elbow_flexion`: no helper; measured on robots \
+     1-100 with `--iterations 3`, 29 of 30 planned misses hit by swing 3 either way, 30 by \
+     swing 5 with it and 29 without). Experiment 2's antagonist modifier \
      learns from swing 2 on as in the paper (`--antagonist-from-trial 2` in its pipeline).";
 
 pub fn run(args: &SweepArgs) -> Result<()> {
@@ -254,13 +297,20 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary> {
         .into_iter()
         .filter(|e| args.experiments.iter().any(|a| a == e))
         .collect();
-    let tasks: Vec<(u64, &str)> = ids
+    // The ideal robot's experiment 1 first (None = the ideal robot): the floor that every
+    // robot's row is judged against.
+    let tasks: Vec<(Option<u64>, &str)> = chosen
         .iter()
-        .flat_map(|&i| chosen.iter().map(move |&w| (i, w)))
+        .filter(|&&w| w == "antagonist")
+        .map(|&w| (None, w))
+        .chain(
+            ids.iter()
+                .flat_map(|&i| chosen.iter().map(move |&w| (Some(i), w))),
+        )
         .collect();
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
-    let results: Mutex<BTreeMap<(u64, &str), RunResult>> = Mutex::new(BTreeMap::new());
+    let results: Mutex<BTreeMap<(Option<u64>, &str), RunResult>> = Mutex::new(BTreeMap::new());
     let started = Instant::now();
     let tag = std::process::id();
     std::thread::scope(|s| {
@@ -271,13 +321,16 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary> {
                     let Some(&(identity, which)) = tasks.get(k) else {
                         break;
                     };
-                    let dir = out.join(format!("identity-{identity}")).join(which);
+                    let robot = identity
+                        .map_or_else(|| "ideal-robot".to_owned(), |i| format!("identity-{i}"));
+                    let dir = out.join(&robot).join(which);
                     let t0 = Instant::now();
                     let r = run_one(&exe, args, identity, which, &dir, tag);
                     let n = done.fetch_add(1, Ordering::Relaxed) + 1;
                     eprintln!(
-                        "sweep [{n}/{}] identity {identity} {which}: {} ({:.1} s; {:.0} s in)",
+                        "sweep [{n}/{}] {} {which}: {} ({:.1} s; {:.0} s in)",
                         tasks.len(),
+                        robot.replace('-', " "),
                         match &r {
                             Ok(v) => brief(which, v),
                             Err(e) => format!("failed: {e}"),
@@ -299,11 +352,15 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary> {
     let forehand = robot
         .as_ref()
         .and_then(|r| Motion::load("config/motions/forehand.toml", r).ok());
+    let ideal = chosen
+        .contains(&"antagonist")
+        .then(|| ideal_reference(results.get(&(None, "antagonist"))));
+    let floor_n = ideal.as_ref().and_then(|r| r.floor_n);
     let rows: Vec<IdentityResult> = ids
         .iter()
         .map(|&i| {
             // An experiment the sweep did not run is an empty result, not a failure.
-            let get = |w: &str| match results.get(&(i, w)) {
+            let get = |w: &str| match results.get(&(Some(i), w)) {
                 Some(r) => r.clone(),
                 None if !chosen.contains(&w) => Ok(Value::Null),
                 None => Err(format!("{w} not run")),
@@ -312,7 +369,7 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary> {
                 .as_ref()
                 .zip(forehand.as_ref())
                 .and_then(|(r, m)| model_error_rms_m(r, m, i));
-            result(i, get("badminton"), get("antagonist"), size)
+            result(i, get("badminton"), get("antagonist"), size, floor_n)
         })
         .collect();
     let mut rates = rates(&rows, &chosen);
@@ -320,10 +377,11 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary> {
         // Fewer than five swings: "by swing 5" would only repeat "by swing 3".
         rates.hit_by_swing_5 = None;
     }
-    let files = write_report(&out, &rows, &rates, args)?;
+    let files = write_report(&out, &rows, &rates, ideal.as_ref(), args)?;
     Ok(SweepSummary {
         identities: rows,
         rates,
+        ideal_robot: ideal,
         seed: args.seed,
         iterations: args.iterations,
         stage_args: args.stage_args.clone(),
@@ -331,21 +389,31 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary> {
     })
 }
 
-/// One experiment on one robot, as a child `myoflow experiment` in its own namespace.
+/// One experiment on one robot (`None`: the ideal robot), as a child `myoflow experiment`
+/// in its own namespace.
 fn run_one(
     exe: &Path,
     args: &SweepArgs,
-    identity: u64,
+    identity: Option<u64>,
     which: &str,
     dir: &Path,
     tag: u32,
 ) -> Result<Value, String> {
     let mut cmd = Command::new(exe);
-    cmd.args(["experiment", which, "--json"])
-        .args(["--identity", &identity.to_string()])
-        .args(["--seed", &args.seed.to_string()])
+    cmd.args(["experiment", which, "--json"]);
+    let robot = match identity {
+        Some(i) => {
+            cmd.args(["--identity", &i.to_string()]);
+            i.to_string()
+        }
+        None => {
+            cmd.arg("--ideal-robot");
+            "ideal".to_owned()
+        }
+    };
+    cmd.args(["--seed", &args.seed.to_string()])
         .args(["--iterations", &args.iterations.to_string()])
-        .args(["--namespace", &format!("sweep-{tag}-{identity}-{which}")])
+        .args(["--namespace", &format!("sweep-{tag}-{robot}-{which}")])
         .arg("--out")
         .arg(dir);
     for a in &args.stage_args {
@@ -446,12 +514,36 @@ fn ratio(a: Option<f64>, b: Option<f64>) -> Option<f64> {
     (b > 0.0 && a.is_finite()).then(|| a / b)
 }
 
-/// The row of one identity from its two runs' JSON.
+/// The ideal robot's experiment 1 from its run's JSON (`None`: not run).
+fn ideal_reference(run: Option<&RunResult>) -> IdealReference {
+    match run {
+        Some(Ok(v)) => {
+            let peaks: Vec<Option<f64>> = motions(v).iter().map(|m| m.peak).collect();
+            IdealReference {
+                floor_n: peaks.get(1).copied().flatten(),
+                antagonist_peak_n: peaks,
+                error: None,
+            }
+        }
+        other => IdealReference {
+            antagonist_peak_n: Vec::new(),
+            floor_n: None,
+            error: Some(match other {
+                Some(Err(e)) => e.clone(),
+                _ => "not run".into(),
+            }),
+        },
+    }
+}
+
+/// The row of one identity from its two runs' JSON; `floor_n` is the ideal robot's
+/// corrected antagonist peak, N ([`IdealReference::floor_n`]).
 fn result(
     identity: u64,
     badminton: Result<Value, String>,
     antagonist: Result<Value, String>,
     model_error_rms_m: Option<f64>,
+    floor_n: Option<f64>,
 ) -> IdentityResult {
     let mut errors = Vec::new();
     let sw = match &badminton {
@@ -488,6 +580,14 @@ fn result(
     let experiment1_met = antagonist_peak_ratio.is_some_and(|x| x <= PEAK_RATIO_MET)
         && agonist_mean_ratio.is_some_and(|x| x < 1.0)
         && hand_error_ratio.is_some_and(|x| x <= HAND_ERROR_RATIO_MET);
+    let antagonist_peak_n = m1.and_then(|m| m.peak);
+    let experiment1_halvable = antagonist_peak_n
+        .zip(floor_n)
+        .map(|(p, floor)| p * PEAK_RATIO_MET >= floor);
+    let experiment1_excess_ratio = antagonist_peak_n
+        .zip(m2.and_then(|m| m.peak))
+        .zip(floor_n)
+        .and_then(|((p1, p2), floor)| ratio(Some(p2 - floor), Some(p1 - floor)));
     IdentityResult {
         identity,
         planned_miss: first.is_some_and(|s| !s.hit),
@@ -497,6 +597,9 @@ fn result(
         swing3_antagonist_mean_ratio,
         experiment2_met,
         experiment1_met,
+        antagonist_peak_n,
+        experiment1_halvable,
+        experiment1_excess_ratio,
         antagonist_peak_ratio,
         antagonist_mean_ratio,
         agonist_mean_ratio,
@@ -544,6 +647,12 @@ fn rates(rows: &[IdentityResult], ran: &[&str]) -> Rates {
             .filter(|_| b),
         experiment2_met: fraction(missed(), |r| r.experiment2_met).filter(|_| b),
         experiment1_met: fraction(rows.iter(), |r| r.experiment1_met).filter(|_| a),
+        experiment1_halvable: fraction(rows.iter(), |r| r.experiment1_halvable == Some(true))
+            .filter(|_| a && rows.iter().any(|r| r.experiment1_halvable.is_some())),
+        experiment1_excess_halved: fraction(rows.iter(), |r| {
+            r.experiment1_excess_ratio.is_some_and(|x| x <= 0.5)
+        })
+        .filter(|_| a && rows.iter().any(|r| r.experiment1_halvable.is_some())),
     }
 }
 
@@ -554,13 +663,45 @@ fn pct(x: Option<f64>) -> String {
 fn rates_line(r: &Rates) -> String {
     format!(
         "{} robots, {} whose planned swing misses: of those {} hit by swing 3, {} by swing 5, \
-         {} show experiment 2's outcome; experiment 1 met on {} of all",
+         {} show experiment 2's outcome; experiment 1 met on {} of all (its peak \
+         halvable at all on {}, its peak above the ideal robot's halved on {})",
         r.identities,
         r.planned_misses,
         pct(r.hit_by_swing_3),
         pct(r.hit_by_swing_5),
         pct(r.experiment2_met),
-        pct(r.experiment1_met)
+        pct(r.experiment1_met),
+        pct(r.experiment1_halvable),
+        pct(r.experiment1_excess_halved)
+    )
+}
+
+/// What the ideal robot's experiment 1 says of the others, for report.md.
+fn ideal_line(ideal: &IdealReference, rows: &[IdentityResult]) -> String {
+    let Some(floor) = ideal.floor_n else {
+        return format!(
+            "The ideal robot's experiment 1 gave no floor: {}.",
+            ideal.error.as_deref().unwrap_or("no second motion")
+        );
+    };
+    let peaks: Vec<String> = ideal.antagonist_peak_n.iter().map(|p| num(*p, 1)).collect();
+    let halvable = rows
+        .iter()
+        .filter(|r| r.experiment1_halvable == Some(true))
+        .count();
+    format!(
+        "The ideal robot (no path error; `myoflow experiment antagonist --ideal-robot`): \
+         experiment 1's antagonist peak {} N per motion. Its corrected peak, {} N, is what \
+         the motion itself needs (braking, holding the arm up), the floor under what the \
+         modifier can remove: a robot whose first motion peaks below {} N (the floor over \
+         {PEAK_RATIO_MET}) cannot meet experiment 1's peak criterion however well the \
+         modifier works. {halvable} of the {} robots are above it (exp1 halvable). exp1 \
+         excess x = motion 2's peak above the floor over motion 1's: how much of the \
+         internal force the model error added the modifier left.",
+        peaks.join(", "),
+        num(Some(floor), 1),
+        num(Some(floor / PEAK_RATIO_MET), 1),
+        rows.len()
     )
 }
 
@@ -581,6 +722,8 @@ fn table(rows: &[IdentityResult]) -> Table {
             "agonist mean x",
             "hand error x",
             "exp1 met",
+            "exp1 halvable",
+            "exp1 excess x",
             "model error mm",
         ]
         .into_iter()
@@ -601,6 +744,8 @@ fn table(rows: &[IdentityResult]) -> Table {
                     num(r.agonist_mean_ratio, 2),
                     num(r.hand_error_ratio, 2),
                     yes(r.experiment1_met),
+                    r.experiment1_halvable.map_or_else(|| "-".into(), yes),
+                    num(r.experiment1_excess_ratio, 2),
                     num(r.model_error_rms_m.map(|m| m * 1e3), 1),
                 ]
             })
@@ -612,6 +757,7 @@ fn write_report(
     out: &Path,
     rows: &[IdentityResult],
     rates: &Rates,
+    ideal: Option<&IdealReference>,
     args: &SweepArgs,
 ) -> Result<Vec<PathBuf>> {
     let swings = args.iterations + 2;
@@ -663,6 +809,9 @@ fn write_report(
             SWING3_MEAN_DROP * 100.0
         ),
     ];
+    if let Some(ideal) = ideal {
+        intro.push(ideal_line(ideal, rows));
+    }
     intro.push(DEPARTURES.into());
     if !failed.is_empty() {
         intro.push(format!("Runs that failed: {}.", failed.join("; ")));
@@ -719,7 +868,7 @@ mod tests {
             {"antagonist_peak_N": 40.0, "antagonist_mean_N": 10.0, "agonist_mean_N": 5.0, "hand_rms_error_m": 0.010},
             {"antagonist_peak_N": 19.0, "antagonist_mean_N": 3.0, "agonist_mean_N": 4.0, "hand_rms_error_m": 0.0105},
         ]});
-        let r = result(5, Ok(b.clone()), Ok(a.clone()), Some(0.003));
+        let r = result(5, Ok(b.clone()), Ok(a.clone()), Some(0.003), Some(19.0));
         assert!(r.planned_miss && r.hit_by_swing_3 && r.experiment1_met && r.experiment2_met);
         assert_eq!(r.first_hit_swing, Some(2));
         assert_eq!(r.planned_miss_m, Some(0.12));
@@ -727,15 +876,34 @@ mod tests {
         // Swing 3's mean only 20 % lower: not experiment 2's outcome.
         let mut b2 = b.clone();
         b2["swings"][2]["antagonist_mean_N"] = 8.0.into();
-        assert!(!result(5, Ok(b2), Ok(a.clone()), None).experiment2_met);
+        assert!(!result(5, Ok(b2), Ok(a.clone()), None, None).experiment2_met);
         // The peak above half: experiment 1 not met.
         let mut a2 = a.clone();
         a2["motions"][1]["antagonist_peak_N"] = 21.0.into();
-        assert!(!result(5, Ok(b.clone()), Ok(a2), None).experiment1_met);
-        let failed = result(6, Err("boom".into()), Ok(a), None);
+        assert!(!result(5, Ok(b.clone()), Ok(a2), None, None).experiment1_met);
+        // Halvable: motion 1's 40 N peak is at least twice the ideal robot's 19 N floor, not
+        // twice a 21 N one; without the ideal robot's run it is not known.
+        assert_eq!(r.experiment1_halvable, Some(true));
+        let high_floor = result(5, Ok(b.clone()), Ok(a.clone()), None, Some(21.0));
+        assert_eq!(high_floor.experiment1_halvable, Some(false));
+        assert_eq!(
+            result(5, Ok(b.clone()), Ok(a.clone()), None, None).experiment1_halvable,
+            None
+        );
+        let ideal = ideal_reference(Some(&Ok(a.clone())));
+        assert_eq!(ideal.floor_n, Some(19.0));
+        assert_eq!(ideal.antagonist_peak_n, vec![Some(40.0), Some(19.0)]);
+        assert!(ideal_reference(None).error.is_some());
+        // (19 - 19) / (40 - 19): all of the error's excess removed.
+        assert_eq!(r.experiment1_excess_ratio, Some(0.0));
+        let high = ratio(Some(19.0 - 21.0), Some(40.0 - 21.0));
+        assert_eq!(high_floor.experiment1_excess_ratio, high);
+        let failed = result(6, Err("boom".into()), Ok(a), None, None);
         assert!(!failed.planned_miss && failed.error.unwrap().contains("boom"));
-        let rates = rates(&[r], &EXPERIMENTS);
-        assert_eq!(rates.planned_misses, 1);
+        let rates = rates(&[r, high_floor], &EXPERIMENTS);
+        assert_eq!(rates.planned_misses, 2);
         assert_eq!(rates.hit_by_swing_3, Some(1.0));
+        assert_eq!(rates.experiment1_halvable, Some(0.5));
+        assert_eq!(rates.experiment1_excess_halved, Some(1.0));
     }
 }

@@ -334,6 +334,7 @@ fn subject(seed: u64) -> Subject {
     Subject {
         seed,
         identity: SHIPPED_IDENTITY,
+        ideal_robot: false,
         clock: crate::pipeline::ClockMode::Lockstep,
     }
 }
@@ -477,6 +478,7 @@ fn zero_iterations_is_an_input_error() {
     let opts = Options {
         seed: 1,
         identity: SHIPPED_IDENTITY,
+        ideal_robot: false,
         overrides: Vec::new(),
         out: temp_dir("zero"),
         iterations: 0,

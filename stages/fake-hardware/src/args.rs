@@ -32,6 +32,11 @@ pub struct Args {
     /// sets one). Kept apart from `--seed` so that noise and body vary independently.
     #[arg(long)]
     pub identity: Option<u64>,
+    /// `true`: the ideal robot, whose tendon paths and wire zeros are the model's (no path
+    /// error at all, whatever the scene and `--identity` say). What a motion needs of the
+    /// muscles on it is the floor under what a modifier can remove on any robot.
+    #[arg(long)]
+    pub ideal_robot: Option<bool>,
 }
 
 impl Args {
@@ -41,6 +46,9 @@ impl Args {
         let mut scene = crate::SceneFile::load(&self.scene)?;
         if let Some(identity) = self.identity {
             scene.plant = scene.plant.with_identity(identity);
+        }
+        if self.ideal_robot == Some(true) {
+            scene.plant.errors = myoflow_fakehw::plant::PathErrorConfig::none();
         }
         Ok(scene)
     }

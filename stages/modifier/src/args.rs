@@ -36,7 +36,9 @@ pub struct Args {
     #[arg(long)]
     pub motion: PathBuf,
     /// Joints the agonist modifier corrects (Eq. 4's set S), by name, comma-separated
-    /// (default: the elbow, as in the paper).
+    /// (default: the elbow, as in the paper). `NAME:COST` gives a helper joint a cost,
+    /// m/rad (>= 0): it moves only where it cuts the miss by more than COST per rad, so it
+    /// reaches what the others cannot without taking over what they reach.
     #[arg(long, value_delimiter = ',')]
     pub agonist_joints: Vec<String>,
     /// Gain on theta_diff (default 1: the paper's full correction).
@@ -106,6 +108,38 @@ fn parse_racket(s: &str) -> Result<crate::params::RacketEstimate, String> {
     }
 }
 
+/// One entry of `--agonist-joints`, `NAME` or `NAME:COST`: the joint's index in `robot`
+/// and its cost, m/rad (0 without one).
+fn agonist_joint(robot: &myoflow_model::Robot, entry: &str) -> Result<(usize, f64), ArgsError> {
+    let (name, cost) = match entry.split_once(':') {
+        Some((name, cost)) => {
+            let c: f64 = cost.trim().parse().map_err(|_| {
+                ArgsError(format!(
+                    "--agonist-joints: '{entry}': the cost '{cost}' is not a number (m/rad)"
+                ))
+            })?;
+            if !(c.is_finite() && c >= 0.0) {
+                return Err(ArgsError(format!(
+                    "--agonist-joints: '{entry}': the cost must be finite and >= 0 m/rad"
+                )));
+            }
+            (name.trim(), c)
+        }
+        None => (entry.trim(), 0.0),
+    };
+    let index = robot
+        .joints
+        .iter()
+        .position(|j| j.name == name)
+        .ok_or_else(|| {
+            ArgsError(format!(
+                "--agonist-joints: robot '{}' has no joint '{name}'",
+                robot.name
+            ))
+        })?;
+    Ok((index, cost))
+}
+
 /// The arguments name something the robot does not have.
 #[derive(Debug, thiserror::Error)]
 #[error("modifier arguments: {0}")]
@@ -116,22 +150,19 @@ impl Args {
     pub fn params(&self, robot: &myoflow_model::Robot) -> Result<crate::ModifierParams, ArgsError> {
         let mut p = crate::ModifierParams::default();
         if !self.agonist_joints.is_empty() {
-            p.agonist.joints = self
+            let (joints, costs): (Vec<usize>, Vec<f64>) = self
                 .agonist_joints
                 .iter()
-                .map(|name| {
-                    robot
-                        .joints
-                        .iter()
-                        .position(|j| j.name == *name)
-                        .ok_or_else(|| {
-                            ArgsError(format!(
-                                "--agonist-joints: robot '{}' has no joint '{name}'",
-                                robot.name
-                            ))
-                        })
-                })
-                .collect::<Result<_, _>>()?;
+                .map(|entry| agonist_joint(robot, entry))
+                .collect::<Result<Vec<_>, _>>()?
+                .into_iter()
+                .unzip();
+            p.agonist.joints = joints;
+            p.agonist.damping_m_per_rad = if costs.iter().any(|&c| c != 0.0) {
+                costs
+            } else {
+                Vec::new()
+            };
         }
         if let Some(g) = self.agonist_gain {
             p.agonist.gain = g;
