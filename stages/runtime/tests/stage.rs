@@ -881,3 +881,75 @@ fn killed_stage_resources_are_removed_by_release() {
     assert!(release.removed_node_counter);
     assert_clean(&ns);
 }
+
+/// The socket fd of this process bound to `path` (an iceoryx2 listener's), found through
+/// /proc/net/unix (path -> inode) and /proc/self/fd (inode -> fd).
+fn socket_fd_bound_to(path: &std::path::Path) -> i32 {
+    let table = std::fs::read_to_string("/proc/net/unix").unwrap();
+    let want = path.to_string_lossy();
+    let inode = table
+        .lines()
+        .find(|l| l.ends_with(&*want))
+        .and_then(|l| l.split_whitespace().nth(6))
+        .unwrap_or_else(|| panic!("no unix socket bound to {want}"))
+        .to_owned();
+    let link = format!("socket:[{inode}]");
+    std::fs::read_dir("/proc/self/fd")
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .find(|e| std::fs::read_link(e.path()).is_ok_and(|l| l.to_string_lossy() == link))
+        .and_then(|e| e.file_name().to_string_lossy().parse().ok())
+        .unwrap_or_else(|| panic!("no fd of this process is {link}"))
+}
+
+/// iceoryx2 0.10 can leave a listener marked "notified" with its socket empty (a notifier
+/// that sends while the listener drains); every later notify then sends nothing and the
+/// listener's fd never fires. Made here by taking the datagram off the socket behind
+/// iceoryx2's back: the stage must still get both samples (the first at its next
+/// heartbeat-bounded wake-up, which drains every listener), and the notifications after
+/// that wake it again. Without the recovery `wait` never returns; the channel's generous
+/// limit only turns that hang into a failure.
+#[test]
+fn a_notification_lost_in_iceoryx2_does_not_lose_the_input() {
+    let ns = unique_ns("lost-notify");
+    let (tx, rx) = mpsc::channel();
+    let ns2 = ns.clone();
+    std::thread::spawn(move || {
+        let mut stage = event_stage(&ns2, "consumer");
+        let refs = stage
+            .subscriber::<MuscleRef>(Service::MuscleRef, Keep::All(16))
+            .unwrap();
+        let input = stage.wake_on(&refs).unwrap();
+        let producer = event_stage(&ns2, "producer");
+        let out = producer.publisher::<MuscleRef>(Service::MuscleRef).unwrap();
+        let files = listener_files(&ns2);
+        assert_eq!(files.len(), 1, "{files:?}");
+        let fd = socket_fd_bound_to(&files[0]);
+        out.publish(&muscle_ref(0)).unwrap();
+        let mut byte = [0u8; 32];
+        // SAFETY: reading into a local buffer from a socket fd this process owns.
+        let n = unsafe { libc::recv(fd, byte.as_mut_ptr().cast(), 32, libc::MSG_DONTWAIT) };
+        assert_eq!(
+            n, 1,
+            "the notification's datagram was on the listener's socket"
+        );
+        let mut got = Vec::new();
+        for cycle in 0..3u64 {
+            if cycle > 0 {
+                out.publish(&muscle_ref(cycle)).unwrap();
+            }
+            let wake = stage.wait().unwrap().expect("not stopped");
+            assert!(wake.inputs.contains(input), "woken by the input: {wake:?}");
+            while let Some(r) = refs.take().unwrap() {
+                got.push(r.cycle);
+            }
+        }
+        drop((out, refs, producer, stage));
+        tx.send(got).unwrap();
+    });
+    let got = rx
+        .recv_timeout(Duration::from_secs(60))
+        .expect("the stage never woke for the samples");
+    assert_eq!(got, [0, 1, 2]);
+    assert_clean(&ns);
+}

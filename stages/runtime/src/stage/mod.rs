@@ -42,6 +42,15 @@ use std::rc::Rc;
 /// Most inputs one stage can wake on (bits of [`Inputs`]).
 pub const MAX_INPUTS: usize = 64;
 
+/// Drains of one listener per wake-up, at most: see [`drain_listener`].
+const DRAIN_ROUNDS: u32 = 4;
+
+/// How often a wake-up drains the listeners that did not fire as well, ns: see
+/// [`Stage::service_epoll`]. 10 ms: a lost notification costs at most that (or the time to
+/// the next heartbeat, for a stage that nothing else wakes), and a 1 kHz loop pays the extra
+/// drains on one cycle in ten.
+const RECOVERY_PERIOD_NS: u64 = 10_000_000;
+
 /// An input registered with [`Stage::wake_on`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub struct InputId(u8);
@@ -120,6 +129,8 @@ pub struct Stage {
     /// epoll on every spin then.
     listener_inputs: bool,
     spins: u32,
+    /// When a wake-up with no listener event next drains every listener, ns (monotonic).
+    next_recovery_ns: u64,
     waker: Waker,
     hist: Histograms,
     shared: Rc<Shared>,
@@ -216,6 +227,7 @@ impl Stage {
             sources: Vec::with_capacity(MAX_INPUTS),
             listener_inputs: false,
             spins: 0,
+            next_recovery_ns: 0,
             waker,
             hist,
             shared,
@@ -394,20 +406,43 @@ impl Stage {
             let i = bits.trailing_zeros() as usize;
             bits &= bits - 1;
             if let Some(Source::Listener(listener)) = self.sources.get(i) {
-                listener
-                    .try_wait(|_| {})
+                drain_listener(listener)
                     .map_err(|e| Error::iox(&self.stage, None, "drain listener", e))?;
             }
         }
-        if lockstep && let Some(ls) = &self.lockstep {
-            ls.listener.try_wait(|_| {}).map_err(|e| {
+        let drain_ticks = |ls: &Lockstep| {
+            drain_listener(&ls.listener).map_err(|e| {
                 Error::iox(
                     &self.stage,
                     Some(Service::LockstepTick),
                     "drain listener",
                     e,
                 )
-            })?;
+            })
+        };
+        if lockstep && let Some(ls) = &self.lockstep {
+            drain_ticks(ls)?;
+        }
+        // A listener iceoryx2 left marked as notified with its socket empty (see
+        // [`drain_listener`]) never fires again: every notifier then skips the datagram. So,
+        // at most every RECOVERY_PERIOD_NS, a wake-up drains the listeners that did not fire
+        // too: that resets the mark, and what came meanwhile wakes the stage now.
+        let now = monotonic_ns();
+        if now >= self.next_recovery_ns {
+            self.next_recovery_ns = now + RECOVERY_PERIOD_NS;
+            for (i, source) in self.sources.iter().enumerate() {
+                if inputs & (1 << i) == 0
+                    && let Source::Listener(listener) = source
+                    && drain_listener(listener)
+                        .map_err(|e| Error::iox(&self.stage, None, "drain listener", e))?
+                        > 0
+                {
+                    inputs |= 1 << i;
+                }
+            }
+            if !lockstep && let Some(ls) = &self.lockstep {
+                drain_ticks(ls)?;
+            }
         }
         Ok((timer, inputs))
     }
@@ -604,4 +639,29 @@ fn probed_inputs(sources: &[Source]) -> u64 {
         }
     }
     inputs
+}
+
+/// Takes a listener's pending notifications, draining again while a drain found any.
+///
+/// Why more than one `try_wait`: iceoryx2 0.10's event (unix datagram plus a shared
+/// "notified" mark) loses a wake-up when a notifier sends and marks the listener notified
+/// between the listener clearing that mark and emptying its socket: the drain swallows the
+/// datagram, the mark stays set, and every later notifier, seeing it, sends nothing. The
+/// listener's fd then never becomes readable again; in lockstep runs that paced every
+/// remaining tick by the supervisor's 10 ms timer (a 12 s run took 140-160 s, 3 runs in 200
+/// of a sweep). A second drain after one that found events clears the mark such a notifier
+/// set; the rare race the second drain itself may meet is caught by the recovery in
+/// [`Stage::service_epoll`]. Returns the events taken.
+fn drain_listener(
+    listener: &Listener<Ipc>,
+) -> Result<u64, iceoryx2::port::listener::ListenerWaitError> {
+    let mut total = 0;
+    for _ in 0..DRAIN_ROUNDS {
+        let n = listener.try_wait(|_| {})?;
+        total += n;
+        if n == 0 {
+            break;
+        }
+    }
+    Ok(total)
 }
