@@ -129,7 +129,7 @@ pub struct Stage {
     /// epoll on every spin then.
     listener_inputs: bool,
     spins: u32,
-    /// When a wake-up with no listener event next drains every listener, ns (monotonic).
+    /// When a wake-up next drains the listeners that did not fire too, ns (monotonic).
     next_recovery_ns: u64,
     waker: Waker,
     hist: Histograms,
@@ -401,16 +401,29 @@ impl Stage {
                 _ => {}
             }
         }
-        let mut bits = inputs;
-        while bits != 0 {
-            let i = bits.trailing_zeros() as usize;
-            bits &= bits - 1;
-            if let Some(Source::Listener(listener)) = self.sources.get(i) {
-                drain_listener(listener)
-                    .map_err(|e| Error::iox(&self.stage, None, "drain listener", e))?;
+        // A listener iceoryx2 left marked as notified with its socket empty (see
+        // [`drain_listener`]) never fires again: every notifier then skips the datagram. So,
+        // at most every RECOVERY_PERIOD_NS, a wake-up drains the listeners that did not fire
+        // too: that resets the mark, and what came meanwhile wakes the stage now.
+        let now = monotonic_ns();
+        let recover = now >= self.next_recovery_ns;
+        if recover {
+            self.next_recovery_ns = now + RECOVERY_PERIOD_NS;
+        }
+        for (i, source) in self.sources.iter().enumerate() {
+            let fired = inputs & (1 << i) != 0;
+            if let Source::Listener(listener) = source
+                && (fired || recover)
+                && drain_listener(listener)
+                    .map_err(|e| Error::iox(&self.stage, None, "drain listener", e))?
+                    > 0
+            {
+                inputs |= 1 << i;
             }
         }
-        let drain_ticks = |ls: &Lockstep| {
+        if (lockstep || recover)
+            && let Some(ls) = &self.lockstep
+        {
             drain_listener(&ls.listener).map_err(|e| {
                 Error::iox(
                     &self.stage,
@@ -418,31 +431,7 @@ impl Stage {
                     "drain listener",
                     e,
                 )
-            })
-        };
-        if lockstep && let Some(ls) = &self.lockstep {
-            drain_ticks(ls)?;
-        }
-        // A listener iceoryx2 left marked as notified with its socket empty (see
-        // [`drain_listener`]) never fires again: every notifier then skips the datagram. So,
-        // at most every RECOVERY_PERIOD_NS, a wake-up drains the listeners that did not fire
-        // too: that resets the mark, and what came meanwhile wakes the stage now.
-        let now = monotonic_ns();
-        if now >= self.next_recovery_ns {
-            self.next_recovery_ns = now + RECOVERY_PERIOD_NS;
-            for (i, source) in self.sources.iter().enumerate() {
-                if inputs & (1 << i) == 0
-                    && let Source::Listener(listener) = source
-                    && drain_listener(listener)
-                        .map_err(|e| Error::iox(&self.stage, None, "drain listener", e))?
-                        > 0
-                {
-                    inputs |= 1 << i;
-                }
-            }
-            if !lockstep && let Some(ls) = &self.lockstep {
-                drain_ticks(ls)?;
-            }
+            })?;
         }
         Ok((timer, inputs))
     }
