@@ -333,6 +333,18 @@ pub struct StageSpec {
 }
 
 impl StageSpec {
+    /// The stage's arguments with `{trials}` and `{seed}` replaced, as the stage is started
+    /// with them.
+    pub fn expanded_args(&self, trials: u32, seed: u64) -> Vec<String> {
+        self.args
+            .iter()
+            .map(|a| {
+                a.replace("{trials}", &trials.to_string())
+                    .replace("{seed}", &seed.to_string())
+            })
+            .collect()
+    }
+
     /// Wait before restart number `n` (1-based): `backoff_ms * 2^(n-1)`, capped at
     /// [`MAX_BACKOFF`] (or at `backoff_ms` when that is larger), so a stage that crashes at
     /// once does not spin but a one-off crash comes back quickly.
@@ -428,6 +440,13 @@ impl Pipeline {
             stages,
             bridged,
         })
+    }
+
+    /// The first stage that runs `kind`'s binary.
+    pub fn stage_of(&self, kind: StageKind) -> Option<&StageSpec> {
+        self.stages
+            .iter()
+            .find(|s| StageKind::of_binary(&s.binary) == Some(kind))
     }
 
     /// The stage's restart policy as the clock allows: lockstep runs never restart (a

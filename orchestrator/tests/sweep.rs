@@ -91,6 +91,20 @@ fn sweep_corrects_robots_other_than_the_shipped_one() {
         row(14)["experiment1_excess_ratio"].as_f64().unwrap() < 0.5,
         "{json}"
     );
+    // What each motion needed of an antagonist on its own robot (the plant's truth), over
+    // motion 1's peak: an offset's worth at least, never the whole uncorrected peak, whose
+    // internal force is not needed; on the shipped robot, which met experiment 1, low
+    // enough in motion 2 for the peak criterion.
+    for r in rows {
+        for key in ["experiment1_need1_ratio", "experiment1_need2_ratio"] {
+            let x = r[key].as_f64().unwrap_or_else(|| panic!("{key} in {r}"));
+            assert!(x > 0.05 && x < 1.0, "{key} in {r}");
+        }
+    }
+    assert!(
+        row(14)["experiment1_need2_ratio"].as_f64().unwrap() <= 0.5,
+        "{json}"
+    );
     let rates = &json["rates"];
     assert_eq!(rates["identities"], 3);
     assert_eq!(rates["planned_misses"], 2);

@@ -9,6 +9,7 @@
 
 use super::figures::{FeaturedMuscle, LengthTension, MotionCurves, TrialTensions};
 use super::metrics::{self, TrialData};
+use super::need;
 use super::report::{Table, num};
 use super::{
     AntagonistSummary, FIGURE_STEP, Options, Output, RoleTensions, Subject, Trial, antagonist_law,
@@ -38,6 +39,11 @@ pub struct MotionResult {
     pub antagonist_peak_muscle: Option<String>,
     /// When the antagonist peak is, s after the motion's start.
     pub antagonist_peak_s: Option<f64>,
+    /// What the motion needed of an antagonist at most on the robot that played it, N
+    /// ([`need::antagonist_need_peak`]): the part of the peak no modifier that leaves the
+    /// motion as it went can remove. Null without the plant's truth.
+    #[serde(rename = "antagonist_need_peak_N")]
+    pub antagonist_need_peak_n: Option<f64>,
 }
 
 impl Trial for MotionResult {
@@ -57,7 +63,11 @@ impl Trial for MotionResult {
         Table {
             header: std::iter::once("motion")
                 .chain(RoleTensions::HEADER)
-                .chain(["hand RMS error mm", "antagonist peak at"])
+                .chain([
+                    "hand RMS error mm",
+                    "antagonist peak at",
+                    "antagonist need N",
+                ])
                 .map(String::from)
                 .collect(),
             rows: motions
@@ -71,6 +81,7 @@ impl Trial for MotionResult {
                                 (Some(name), Some(t)) => format!("{name}, {t:.2} s"),
                                 _ => "—".into(),
                             },
+                            num(m.antagonist_need_peak_n, 1),
                         ])
                         .collect()
                 })
@@ -88,6 +99,7 @@ pub fn antagonist(opts: &Options) -> Result<AntagonistSummary> {
             &run.robot,
             &run.motion,
             run.antagonist.as_ref(),
+            run.truth.as_ref(),
             Subject {
                 seed: opts.seed,
                 identity: opts.identity,
@@ -105,15 +117,17 @@ pub fn analyse_antagonist(
     robot: &Robot,
     motion: &Motion,
     antagonist: Option<&AntagonistParams>,
+    truth: Option<&Robot>,
     subject: Subject,
     out: &Path,
 ) -> Result<AntagonistSummary> {
     let trials = metrics::trials(rec)?;
+    let law = antagonist.copied().unwrap_or_default();
     let mut kin = Kinematics::new(robot);
     let dof = robot.dof();
-    let motions: Vec<MotionResult> = trials
+    let motions = trials
         .iter()
-        .map(|t| {
+        .map(|t| -> Result<MotionResult> {
             let rms = metrics::hand_rms_error(
                 t,
                 dof,
@@ -124,7 +138,11 @@ pub fn analyse_antagonist(
                 },
             );
             let peak = metrics::antagonist_peak(t);
-            MotionResult {
+            let need = truth
+                .map(|r| need::antagonist_need_peak(t, r, &law))
+                .transpose()?
+                .flatten();
+            Ok(MotionResult {
                 trial: t.trial,
                 tensions: RoleTensions::of(t),
                 hand_rms_error_m: rms,
@@ -132,9 +150,10 @@ pub fn analyse_antagonist(
                     .and_then(|(i, _)| robot.muscles.get(i))
                     .map(|mu| mu.name.clone()),
                 antagonist_peak_s: peak.map(|(_, c)| t.cycle_time_s(c)),
-            }
+                antagonist_need_peak_n: need,
+            })
         })
-        .collect();
+        .collect::<Result<Vec<_>>>()?;
     let mut output = Output::create(out)?;
     if let Some(fig) = length_tension(&trials, robot) {
         output.figure(
@@ -158,7 +177,11 @@ pub fn analyse_antagonist(
         "Tensions are the motor driver's measured tensions, split by the role the \
          converter gave each muscle at each cycle (antagonist = its reference lengthens). \
          Hand error: RMS over the motion of the distance between the racket grip at the \
-         true joint angles and at the planned ones (kinematic model, both)."
+         true joint angles and at the planned ones (kinematic model, both). Antagonist \
+         need: the largest tension an antagonist needed, by the least tensions that apply \
+         the joint torque the measured ones applied through the played robot's true moment \
+         arms at its true pose (the plant's truth): what no modifier that leaves the motion \
+         as it went can remove."
             .into(),
     ];
     output.finish("Experiment 1: antagonist modifier", intro, motions, subject)

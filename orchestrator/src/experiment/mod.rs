@@ -21,6 +21,7 @@ mod antagonist;
 mod badminton;
 mod figures;
 pub mod metrics;
+mod need;
 mod png_backend;
 mod report;
 pub mod sweep;
@@ -40,7 +41,7 @@ use clap::{Args, Subcommand};
 use figures::{Figure, Trend, TrialTensions};
 pub use metrics::RoleTensions;
 use metrics::TrialData;
-use myoflow_fakehw::plant::SHIPPED_IDENTITY;
+use myoflow_fakehw::plant::{SHIPPED_IDENTITY, TrueRobot};
 use myoflow_model::laws::AntagonistParams;
 use myoflow_model::{Motion, Robot};
 use report::{FigureRef, Report, Table, num};
@@ -401,6 +402,9 @@ struct Run {
     motion: Motion,
     /// The antagonist modifier's parameters the pipeline gave its modifier stage.
     antagonist: Option<AntagonistParams>,
+    /// The robot the fake hardware played (the model with its path errors), for the
+    /// analyses that compare with the plant's truth; `None` without a fake-hardware stage.
+    truth: Option<Robot>,
 }
 
 fn execute(opts: &Options, pipeline: &Path, trials: u32) -> Result<Run> {
@@ -434,6 +438,8 @@ fn execute(opts: &Options, pipeline: &Path, trials: u32) -> Result<Run> {
     let motion = Motion::load(&motion_path, &robot).map_err(|e| InputError(anyhow!(e)))?;
     let antagonist = modifier_antagonist(&spec, &robot)
         .with_context(|| format!("{}: the modifier's arguments", pipeline.display()))?;
+    let truth = plant_truth(&spec, opts.seed, trials)
+        .with_context(|| format!("{}: the fake hardware's robot", pipeline.display()))?;
     let record_path = opts.out.join("run.mcap");
     let report = run_pipeline(
         &pipeline,
@@ -454,7 +460,24 @@ fn execute(opts: &Options, pipeline: &Path, trials: u32) -> Result<Run> {
         robot,
         motion,
         antagonist,
+        truth,
     })
+}
+
+/// The robot the fake-hardware stage plays: its `--robot` with the scene's path errors as
+/// `--identity` and `--ideal-robot` set them, built as the stage builds it (`{seed}` and
+/// `{trials}` in its arguments replaced as the supervisor replaces them).
+fn plant_truth(spec: &Pipeline, seed: u64, trials: u32) -> Result<Option<Robot>> {
+    let kind = StageKind::FakeHardware;
+    let Some(stage) = spec.stage_of(kind) else {
+        return Ok(None);
+    };
+    let args = stage.expanded_args(trials, seed);
+    let args: myoflow_fake_hardware::Args = inprocess::parse(kind.binary(), &args)?;
+    let model = Robot::load(&args.robot).map_err(|e| InputError(anyhow!(e)))?;
+    let scene = args.scene().map_err(|e| InputError(anyhow!(e)))?;
+    let truth = TrueRobot::from_config(&model, &scene.plant.errors)?;
+    Ok(Some(truth.robot().clone()))
 }
 
 /// The antagonist modifier's parameters from the modifier stage's arguments, parsed as the
@@ -462,11 +485,7 @@ fn execute(opts: &Options, pipeline: &Path, trials: u32) -> Result<Run> {
 /// ran.
 fn modifier_antagonist(spec: &Pipeline, robot: &Robot) -> Result<Option<AntagonistParams>> {
     let modifier = StageKind::Modifier;
-    let Some(stage) = spec
-        .stages
-        .iter()
-        .find(|s| StageKind::of_binary(&s.binary) == Some(modifier))
-    else {
+    let Some(stage) = spec.stage_of(modifier) else {
         return Ok(None);
     };
     let args: myoflow_modifier::Args = inprocess::parse(modifier.binary(), &stage.args)?;

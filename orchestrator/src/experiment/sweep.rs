@@ -99,6 +99,15 @@ pub struct IdentityResult {
     /// of the internal force the model error added the modifier left (not the issue's
     /// criterion; what explains it). Null without the floor or when motion 1 is at it.
     pub experiment1_excess_ratio: Option<f64>,
+    /// What motion 1 needed of an antagonist at most on this robot over motion 1's peak,
+    /// dimensionless (experiment 1's `antagonist_need_peak_N`): above 0.5, no modifier that
+    /// leaves motion 1 as it went can halve the peak.
+    pub experiment1_need1_ratio: Option<f64>,
+    /// The same of motion 2 over motion 1's peak: above 0.5, motion 2 as it went could not
+    /// meet the peak criterion. Above the motion-1 ratio, the correction moved the arm into
+    /// a motion that needs more (the model's torque-free correction is not torque-free on
+    /// the robot).
+    pub experiment1_need2_ratio: Option<f64>,
     pub antagonist_peak_ratio: Option<f64>,
     pub antagonist_mean_ratio: Option<f64>,
     pub agonist_mean_ratio: Option<f64>,
@@ -130,6 +139,12 @@ pub struct Rates {
     /// Of all robots, the fraction whose peak above the floor was at least halved
     /// ([`IdentityResult::experiment1_excess_ratio`] <= 0.5).
     pub experiment1_excess_halved: Option<f64>,
+    /// Of all robots, the fraction whose motion 1 needed at most half of its peak
+    /// ([`IdentityResult::experiment1_need1_ratio`] <= 0.5).
+    pub experiment1_need1_halvable: Option<f64>,
+    /// Of all robots, the fraction whose motion 2 needed at most half of motion 1's peak
+    /// ([`IdentityResult::experiment1_need2_ratio`] <= 0.5).
+    pub experiment1_need2_halvable: Option<f64>,
 }
 
 /// Experiment 1 on the ideal robot (no path error), run once per sweep beside the others.
@@ -476,6 +491,7 @@ struct MotionNumbers {
     mean: Option<f64>,
     agonist: Option<f64>,
     hand: Option<f64>,
+    need: Option<f64>,
 }
 
 fn swings(v: &Value) -> Vec<Swing> {
@@ -503,6 +519,7 @@ fn motions(v: &Value) -> Vec<MotionNumbers> {
                     mean: m["antagonist_mean_N"].as_f64(),
                     agonist: m["agonist_mean_N"].as_f64(),
                     hand: m["hand_rms_error_m"].as_f64(),
+                    need: m["antagonist_need_peak_N"].as_f64(),
                 })
                 .collect()
         })
@@ -588,6 +605,8 @@ fn result(
         .zip(m2.and_then(|m| m.peak))
         .zip(floor_n)
         .and_then(|((p1, p2), floor)| ratio(Some(p2 - floor), Some(p1 - floor)));
+    let experiment1_need1_ratio = ratio(m1.and_then(|m| m.need), antagonist_peak_n);
+    let experiment1_need2_ratio = ratio(m2.and_then(|m| m.need), antagonist_peak_n);
     IdentityResult {
         identity,
         planned_miss: first.is_some_and(|s| !s.hit),
@@ -600,6 +619,8 @@ fn result(
         antagonist_peak_n,
         experiment1_halvable,
         experiment1_excess_ratio,
+        experiment1_need1_ratio,
+        experiment1_need2_ratio,
         antagonist_peak_ratio,
         antagonist_mean_ratio,
         agonist_mean_ratio,
@@ -639,6 +660,8 @@ fn fraction<'a>(
 fn rates(rows: &[IdentityResult], ran: &[&str]) -> Rates {
     let missed = || rows.iter().filter(|r| r.planned_miss);
     let (b, a) = (ran.contains(&"badminton"), ran.contains(&"antagonist"));
+    // The floor's rates need the ideal robot's run.
+    let floor_known = a && rows.iter().any(|r| r.experiment1_halvable.is_some());
     Rates {
         identities: rows.len(),
         planned_misses: missed().count(),
@@ -648,12 +671,27 @@ fn rates(rows: &[IdentityResult], ran: &[&str]) -> Rates {
         experiment2_met: fraction(missed(), |r| r.experiment2_met).filter(|_| b),
         experiment1_met: fraction(rows.iter(), |r| r.experiment1_met).filter(|_| a),
         experiment1_halvable: fraction(rows.iter(), |r| r.experiment1_halvable == Some(true))
-            .filter(|_| a && rows.iter().any(|r| r.experiment1_halvable.is_some())),
+            .filter(|_| floor_known),
         experiment1_excess_halved: fraction(rows.iter(), |r| {
             r.experiment1_excess_ratio.is_some_and(|x| x <= 0.5)
         })
-        .filter(|_| a && rows.iter().any(|r| r.experiment1_halvable.is_some())),
+        .filter(|_| floor_known),
+        experiment1_need1_halvable: need_rate(rows, a, |r| r.experiment1_need1_ratio),
+        experiment1_need2_halvable: need_rate(rows, a, |r| r.experiment1_need2_ratio),
     }
+}
+
+/// The fraction of `rows` whose need ratio is at most [`PEAK_RATIO_MET`]; null unless
+/// experiment 1 ran (`ran`) and some row has the ratio.
+fn need_rate(
+    rows: &[IdentityResult],
+    ran: bool,
+    need: fn(&IdentityResult) -> Option<f64>,
+) -> Option<f64> {
+    fraction(rows.iter(), |r| {
+        need(r).is_some_and(|x| x <= PEAK_RATIO_MET)
+    })
+    .filter(|_| ran && rows.iter().any(|r| need(r).is_some()))
 }
 
 fn pct(x: Option<f64>) -> String {
@@ -664,7 +702,8 @@ fn rates_line(r: &Rates) -> String {
     format!(
         "{} robots, {} whose planned swing misses: of those {} hit by swing 3, {} by swing 5, \
          {} show experiment 2's outcome; experiment 1 met on {} of all (its peak \
-         halvable at all on {}, its peak above the ideal robot's halved on {})",
+         halvable at all on {}, its peak above the ideal robot's halved on {}; motion 1 \
+         needed at most half its peak on {}, motion 2 on {})",
         r.identities,
         r.planned_misses,
         pct(r.hit_by_swing_3),
@@ -672,7 +711,9 @@ fn rates_line(r: &Rates) -> String {
         pct(r.experiment2_met),
         pct(r.experiment1_met),
         pct(r.experiment1_halvable),
-        pct(r.experiment1_excess_halved)
+        pct(r.experiment1_excess_halved),
+        pct(r.experiment1_need1_halvable),
+        pct(r.experiment1_need2_halvable)
     )
 }
 
@@ -724,6 +765,8 @@ fn table(rows: &[IdentityResult]) -> Table {
             "exp1 met",
             "exp1 halvable",
             "exp1 excess x",
+            "exp1 need1 x",
+            "exp1 need2 x",
             "model error mm",
         ]
         .into_iter()
@@ -746,6 +789,8 @@ fn table(rows: &[IdentityResult]) -> Table {
                     yes(r.experiment1_met),
                     r.experiment1_halvable.map_or_else(|| "-".into(), yes),
                     num(r.experiment1_excess_ratio, 2),
+                    num(r.experiment1_need1_ratio, 2),
+                    num(r.experiment1_need2_ratio, 2),
                     num(r.model_error_rms_m.map(|m| m * 1e3), 1),
                 ]
             })
@@ -804,8 +849,12 @@ fn write_report(
             "Columns: planned miss = swing 1's miss distance (0 = hit); first hit swing; exp2 \
              met = miss, hit, hit and swing 3's antagonist mean >= {:.0} % below swing 2's; \
              experiment 1's ratios are motion 2 over motion 1, met = peak <= x{PEAK_RATIO_MET}, \
-             agonist mean lower, hand error <= x{HAND_ERROR_RATIO_MET}; model error = RMS of \
-             the true minus the model's tendon lengths at the planned hit pose.",
+             agonist mean lower, hand error <= x{HAND_ERROR_RATIO_MET}; exp1 need1 x and need2 \
+             x = the most motion 1 and motion 2 needed of an antagonist on the robot (least \
+             tensions with the torque the measured ones applied, the robot's true moment arms \
+             at its true pose) over motion 1's peak: above {PEAK_RATIO_MET}, no modifier \
+             that leaves that motion as it went could meet the peak criterion; model error = \
+             RMS of the true minus the model's tendon lengths at the planned hit pose.",
             SWING3_MEAN_DROP * 100.0
         ),
     ];
@@ -905,5 +954,29 @@ mod tests {
         assert_eq!(rates.hit_by_swing_3, Some(1.0));
         assert_eq!(rates.experiment1_halvable, Some(0.5));
         assert_eq!(rates.experiment1_excess_halved, Some(1.0));
+        // No need in the runs' JSON: no need ratios, no need rates.
+        assert_eq!(rates.experiment1_need1_halvable, None);
+    }
+
+    #[test]
+    fn the_need_ratios_say_whether_a_motion_as_it_went_could_meet_the_peak() {
+        let a = serde_json::json!({"motions": [
+            {"antagonist_peak_N": 100.0, "antagonist_mean_N": 10.0, "agonist_mean_N": 5.0,
+             "hand_rms_error_m": 0.010, "antagonist_need_peak_N": 40.0},
+            {"antagonist_peak_N": 62.0, "antagonist_mean_N": 3.0, "agonist_mean_N": 4.0,
+             "hand_rms_error_m": 0.0105, "antagonist_need_peak_N": 60.0},
+        ]});
+        let r = result(5, Err("not run".into()), Ok(a.clone()), None, None);
+        assert_eq!(r.experiment1_need1_ratio, Some(0.4));
+        assert_eq!(r.experiment1_need2_ratio, Some(0.6));
+        assert!(!r.experiment1_met);
+        let mut a2 = a;
+        a2["motions"][1]["antagonist_need_peak_N"] = 45.0.into();
+        let r2 = result(6, Err("not run".into()), Ok(a2), None, None);
+        let both = rates(&[r, r2], &["antagonist"]);
+        assert_eq!(both.experiment1_need1_halvable, Some(1.0));
+        assert_eq!(both.experiment1_need2_halvable, Some(0.5));
+        // Without experiment 1 the rates are not known.
+        assert_eq!(rates(&[], &["badminton"]).experiment1_need2_halvable, None);
     }
 }

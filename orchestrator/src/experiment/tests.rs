@@ -346,7 +346,9 @@ fn antagonist_analysis_writes_figure_and_report() {
     // True angles = plan + the synthetic offset of joint 0: the hand error is the offset's.
     let rec = in_memory(synthetic(dof, &|t, q| motion.sample(t, q)));
     let dir = temp_dir("ant");
-    let s = analyse_antagonist(&rec, &robot, &motion, None, subject(7), &dir).unwrap();
+    // The model as the played robot: the need is computed on it.
+    let s =
+        analyse_antagonist(&rec, &robot, &motion, None, Some(&robot), subject(7), &dir).unwrap();
     assert_eq!(s.trials.len(), 2);
     assert_eq!(s.trials[0].tensions.antagonist_peak_n, 30.0);
     assert_eq!(s.trials[1].tensions.agonist_mean_n, 23.0 / 8.0);
@@ -358,6 +360,12 @@ fn antagonist_analysis_writes_figure_and_report() {
     assert_eq!(json["motions"][1]["antagonist_mean_N"], 9.75);
     assert!(json["motions"][0]["hand_rms_error_m"].is_f64());
     assert!(json["motions"][0]["agonist_mean_N"].is_f64());
+    // Every motion has an antagonist need, at least an antagonist's offset (6-8 N).
+    for m in &s.trials {
+        let need = m.antagonist_need_peak_n.unwrap();
+        assert!((6.0..300.0).contains(&need), "{need}");
+    }
+    assert!(json["motions"][1]["antagonist_need_peak_N"].is_f64());
 
     let names: Vec<String> = s
         .files

@@ -54,14 +54,7 @@ impl Plan {
             .zip(binaries)
             .enumerate()
             .map(|(i, (spec, bin))| {
-                let mut args: Vec<String> = spec
-                    .args
-                    .iter()
-                    .map(|a| {
-                        a.replace("{trials}", &trials.to_string())
-                            .replace("{seed}", &seed.to_string())
-                    })
-                    .collect();
+                let mut args = spec.expanded_args(trials, seed);
                 args.extend(["--namespace", ns, "--stage-name", &spec.name].map(String::from));
                 // Lockstep: no pinning or priorities. Scheduling cannot change a lockstep
                 // result, and pinning the 1 kHz stages of every pipeline to one CPU would

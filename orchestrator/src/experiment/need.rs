@@ -1,0 +1,205 @@
+//! What a motion needed of its antagonists on the robot that played it.
+//!
+//! Why: experiment 1 asks the antagonist modifier to halve the antagonist peak, but part of
+//! any peak is load the motion needs (a muscle that brakes the arm or holds it up while the
+//! motion lengthens it is an antagonist by the paper's roles). The ideal robot's corrected
+//! peak measures that need along the plan only. A robot with model error moves off its plan
+//! (up to 0.6 rad over the 13 joints on the fake robots), and the torque its own trajectory
+//! needs can put 60 N on one antagonist where the ideal robot needs 43 N; no modifier that
+//! leaves the motion as it went can take that off. This measures it per motion, so that a
+//! sweep can tell a law that left internal force from a robot that needed the load.
+//!
+//! What: at each cycle, the joint torque the measured tensions applied through the true
+//! robot's moment arms at the true pose (the plant's ground truth: analysis only, no stage
+//! sees it); the least tensions that apply the same torque, by the modifier's own
+//! internal-force solve ([`InternalForce`], antagonists weighted as in the pipeline, every
+//! muscle free to take load down to its offset); the largest of them over the muscles the
+//! converter called antagonists. The need peak is the largest of those over the motion.
+
+use super::metrics::TrialData;
+use myoflow_model::laws::internal::InternalForce;
+use myoflow_model::laws::{AntagonistParams, LawError, Role, roles_from_mask};
+use myoflow_model::{Kinematics, Robot};
+use myoflow_schema::MAX_MUSCLES;
+use nalgebra::DMatrix;
+
+/// The weight of tension against torque error in the need's solve, m: 0.1 mm, so that the
+/// least tensions apply the measured torque to within 0.3 % even on an antagonist (weighted
+/// 10 times) with a 20 mm moment arm. The law's own weight, 1 mm, lets a correction trade
+/// some torque for less tension; a need must not.
+const NEED_WEIGHT_M: f64 = 1e-4;
+
+/// The largest least tension of an antagonist over `trial` on `truth` (the robot that
+/// played it), N; `None` without a cycle that has both a muscle state and a world state.
+/// `params`: the antagonist law's role weights and threshold (the pipeline's modifier's).
+pub fn antagonist_need_peak(
+    trial: &TrialData,
+    truth: &Robot,
+    params: &AntagonistParams,
+) -> Result<Option<f64>, LawError> {
+    let params = &AntagonistParams {
+        need_weight_m: NEED_WEIGHT_M,
+        ..*params
+    };
+    let (m, n) = (truth.muscle_count().min(MAX_MUSCLES), truth.dof());
+    let mut kin = Kinematics::new(truth);
+    let mut g = DMatrix::zeros(m, n);
+    let mut law = InternalForce::new(m, n);
+    let mut out = vec![0.0; m];
+    let mut roles = vec![Role::Agonist; m];
+    let offsets: Vec<f64> = truth.muscles.iter().take(m).map(|mu| mu.t_offset).collect();
+    let mut q = vec![0.0; n];
+    let mut world = trial.world.iter().peekable();
+    let mut pose = None;
+    let mut peak: Option<f64> = None;
+    for (c, state) in trial.states.iter().enumerate() {
+        let t = trial.cycle_time_s(c);
+        // The last world state at or before the cycle (both come from the plant's step).
+        while let Some(w) = world.next_if(|w| trial.time_s(w.header.publish_ns) <= t + 1e-9) {
+            pose = Some(w);
+        }
+        let (Some(s), Some(w)) = (state, pose) else {
+            continue;
+        };
+        let joints = (w.joint_count as usize).min(n);
+        q[..joints].copy_from_slice(&w.joint_angles_rad[..joints]);
+        kin.update(truth, &q);
+        kin.muscle_jacobian(truth, &mut g);
+        roles_from_mask(s.antagonist_mask, &mut roles);
+        let tensions = &s.tension_n[..m];
+        // The measured tensions as every muscle's spring: a slack muscle may take load.
+        law.corrections(
+            &g,
+            tensions,
+            Some(tensions),
+            &roles,
+            &offsets,
+            params,
+            &mut out,
+        )?;
+        for (least, _) in law
+            .least()
+            .iter()
+            .zip(&roles)
+            .filter(|(l, r)| r.is_antagonist() && l.is_finite())
+        {
+            peak = Some(peak.map_or(*least, |p: f64| p.max(*least)));
+        }
+    }
+    Ok(peak)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use myoflow_schema::{MuscleState, WorldState};
+
+    /// A one-joint arm: a flexor and an extensor 20 mm either side of the elbow.
+    fn pair_robot() -> Robot {
+        let text = r#"
+[robot]
+name = "pair"
+gravity = [0.0, 0.0, 0.0]
+
+[[link]]
+name = "torso"
+mass = 1.0
+com = [0, 0, 0]
+inertia = [0.01, 0.01, 0.01]
+
+[[link]]
+name = "hand"
+parent = "torso"
+mass = 0.1
+com = [0, 0, -0.1]
+inertia = [1e-4, 1e-4, 1e-4]
+[link.joint]
+name = "elbow"
+origin = [0, 0, 0]
+axis = [0, 1, 0]
+lower = -1.0
+upper = 1.0
+damping = 0.1
+stiffness = 0.0
+
+[[muscle]]
+name = "flexor"
+k = 18000.0
+t_offset = 5.0
+t_max = 300.0
+path = [
+  { link = "torso", pos = [0.02, 0, 0.2] },
+  { link = "hand", pos = [0.02, 0, -0.1] },
+]
+
+[[muscle]]
+name = "extensor"
+k = 18000.0
+t_offset = 5.0
+t_max = 300.0
+path = [
+  { link = "torso", pos = [-0.02, 0, 0.2] },
+  { link = "hand", pos = [-0.02, 0, -0.1] },
+]
+
+[racket]
+link = "hand"
+grip = [0.0, 0.0, -0.2]
+face_center = [0.3, 0.0, -0.2]
+face_normal = [0.0, -1.0, 0.0]
+face_long_axis = [1.0, 0.0, 0.0]
+face_semi_axes = [0.14, 0.11]
+
+[racket.marker]
+dictionary = "DICT_4X4_50"
+id = 7
+size = 0.05
+center = [0.2, 0.0, -0.2]
+x_axis = [1.0, 0.0, 0.0]
+normal = [0.0, 0.0, 1.0]
+"#;
+        Robot::from_toml_str(text, std::path::Path::new("pair.toml")).expect("test robot")
+    }
+
+    fn trial(tensions: [f64; 2], antagonist_mask: u32) -> TrialData {
+        let mut s = MuscleState::zeroed();
+        s.count = 2;
+        s.antagonist_mask = antagonist_mask;
+        s.tension_n[..2].copy_from_slice(&tensions);
+        let w = WorldState {
+            joint_count: 1,
+            ..WorldState::default()
+        };
+        TrialData {
+            trial: 1,
+            start_ns: 0,
+            cycles: 1,
+            period_ns: 1_000_000,
+            states: vec![Some(s)],
+            refs: vec![None],
+            world: vec![w],
+            targets: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn the_need_is_the_net_torque_not_the_co_contraction() {
+        let robot = pair_robot();
+        let params = AntagonistParams::default();
+        // Co-contracted 100 N against 60 N: the net torque is the flexor's 40 N above the
+        // extensor's, so the extensor (the antagonist, bit 1) needs only its offset.
+        let need = antagonist_need_peak(&trial([100.0, 60.0], 0b10), &robot, &params)
+            .unwrap()
+            .unwrap();
+        assert!((need - 5.0).abs() < 0.5, "{need}");
+        // The same tensions with the flexor the antagonist: it carries the net torque,
+        // which no other muscle can, so its need is about 45 N of its 100.
+        let need = antagonist_need_peak(&trial([100.0, 60.0], 0b01), &robot, &params)
+            .unwrap()
+            .unwrap();
+        assert!((need - 45.0).abs() < 1.0, "{need}");
+        // No antagonist: nothing needed of one.
+        let none = antagonist_need_peak(&trial([100.0, 60.0], 0), &robot, &params).unwrap();
+        assert_eq!(none, None);
+    }
+}
