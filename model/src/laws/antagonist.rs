@@ -96,6 +96,13 @@ pub struct AntagonistParams {
     /// the least equivalent tensions (factor, >= 1), so that a load both can carry goes to
     /// the agonists. Default 10 (measured on robots 1-40: 3 met experiment 1 on 23, 10 on 25, 30 on 24, 1 on 20).
     pub internal_antagonist_weight: f64,
+    /// With `internal_force`: a muscle that hung slack (at or below T_threshold, its Eq. (2)
+    /// spring below its offset) may take load in the least tensions and is shortened by its
+    /// slack plus what they give it, so that twin wires share a load. Default true; false
+    /// holds a slack muscle at its measured tension (measured on robots 1-100: experiment
+    /// 1 met on 55 with it and 27 without, the peak halved on 57 and 28; the sharing moves
+    /// the arm, so the motion-2 antagonist need rose on 88 with it and 68 without).
+    pub slack_shortening: bool,
     /// The need solve's weight w of tension against torque error, m (> 0). Default
     /// [`super::need::DEFAULT_NEED_WEIGHT_M`].
     pub need_weight_m: f64,
@@ -113,6 +120,7 @@ impl Default for AntagonistParams {
             need_threshold: true,
             internal_force: true,
             internal_antagonist_weight: 10.0,
+            slack_shortening: true,
             need_weight_m: super::need::DEFAULT_NEED_WEIGHT_M,
         }
     }

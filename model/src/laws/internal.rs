@@ -119,6 +119,8 @@ impl InternalForce {
         check_len(ITEM, "roles", roles.len(), m)?;
         check_len(ITEM, "t_offset_n", t_offset_n.len(), m)?;
         check_len(ITEM, "out", out.len(), m)?;
+        // Without slack shortening a slack muscle's slack is not used: it is held.
+        let spring_n = spring_n.filter(|_| params.slack_shortening);
         for (w, &r) in self.weights.iter_mut().zip(roles) {
             *w = params.need_weight_m
                 * match r {
@@ -258,6 +260,15 @@ mod tests {
         law.corrections(&g, &t, None, &AG2, &[8.0, 8.0], &params(), &mut out)
             .unwrap();
         assert!(out[0].abs() < C * 0.5 && out[1] == 0.0, "{out:?}");
+        // The same with the reference known but slack shortening switched off.
+        let off = AntagonistParams {
+            slack_shortening: false,
+            ..params()
+        };
+        let mut out_off = [1.0; 2];
+        law.corrections(&g, &t, Some(&spring), &AG2, &[8.0, 8.0], &off, &mut out_off)
+            .unwrap();
+        assert_eq!(out_off, out, "held as without the reference");
     }
 
     #[test]

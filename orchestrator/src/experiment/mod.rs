@@ -502,9 +502,16 @@ fn antagonist_law(p: Option<&AntagonistParams>) -> String {
             "the antagonist modifier's internal-force law (Eq. 1, C = {:e} m/N, on every \
              muscle against the least tensions that apply the joint torque the measured ones \
              applied, an antagonist's tension weighing {} times an agonist's, never below \
-             T_threshold = {:.2} N; a muscle that hung slack shortened by its slack where \
-             those tensions load it; a {}-cycle moving average)",
-            p.gain_m_per_n, p.internal_antagonist_weight, p.threshold_n, p.window_cycles
+             T_threshold = {:.2} N; {}; a {}-cycle moving average)",
+            p.gain_m_per_n,
+            p.internal_antagonist_weight,
+            p.threshold_n,
+            if p.slack_shortening {
+                "a muscle that hung slack shortened by its slack where those tensions load it"
+            } else {
+                "a muscle that hung slack held as measured"
+            },
+            p.window_cycles
         );
     }
     let hold = if p.pose_hold {

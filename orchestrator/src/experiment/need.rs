@@ -39,6 +39,8 @@ pub fn antagonist_need_peak(
 ) -> Result<Option<f64>, LawError> {
     let params = &AntagonistParams {
         need_weight_m: NEED_WEIGHT_M,
+        // Every muscle free to take load, whatever the law did with slack ones.
+        slack_shortening: true,
         ..*params
     };
     let (m, n) = (truth.muscle_count().min(MAX_MUSCLES), truth.dof());

@@ -73,6 +73,10 @@ pub struct Args {
     /// agonist's where a load can go to either (>= 1; default 10).
     #[arg(long)]
     pub antagonist_internal_weight: Option<f64>,
+    /// With the internal-force law: shorten a slack muscle by its slack so that it shares a
+    /// load, twin wires above all (default true; false holds it at its measured tension).
+    #[arg(long)]
+    pub antagonist_slack_shortening: Option<bool>,
     /// Where Eq. (3)'s racket comes from: `model-error` (default: the model's racket plus
     /// its error fitted to every frame that saw the marker) or `bracket` (the two frames
     /// around the hit, interpolated; none when the marker was not seen there).
@@ -184,6 +188,9 @@ impl Args {
         }
         if let Some(w) = self.antagonist_internal_weight {
             p.antagonist.internal_antagonist_weight = w;
+        }
+        if let Some(s) = self.antagonist_slack_shortening {
+            p.antagonist.slack_shortening = s;
         }
         if let Some(h) = self.antagonist_need_threshold {
             p.antagonist.need_threshold = h;

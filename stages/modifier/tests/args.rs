@@ -1,4 +1,5 @@
-//! The modifier's command line: `--agonist-joints` with helper joints and their costs.
+//! The modifier's command line: `--agonist-joints` with helper joints and their costs,
+//! `--antagonist-slack-shortening`.
 
 mod common;
 
@@ -52,4 +53,29 @@ fn a_bad_cost_or_joint_is_named() {
     assert!(e.contains(">= 0"), "{e}");
     let e = params("elbow:0.1").unwrap_err();
     assert!(e.contains("no joint 'elbow'"), "{e}");
+}
+
+#[test]
+fn slack_shortening_is_on_unless_switched_off() {
+    let parse = |extra: &[&str]| {
+        let mut argv = vec![
+            "myoflow-modifier",
+            "--robot",
+            "r.toml",
+            "--motion",
+            "m.toml",
+        ];
+        argv.extend_from_slice(extra);
+        Args::try_parse_from(argv)
+            .unwrap()
+            .params(&common::robot())
+            .unwrap()
+    };
+    assert!(parse(&[]).antagonist.slack_shortening);
+    let off = parse(&["--antagonist-slack-shortening", "false"]);
+    assert!(!off.antagonist.slack_shortening);
+    assert!(
+        off.antagonist.internal_force,
+        "only the slack part is switched"
+    );
 }
