@@ -52,17 +52,20 @@ fn run<D: StageDef>() -> Result<(), TaskError> {
     let mut ports = StagePorts(stage);
     let task = D::build(prepared, &mut ports)?;
     let mut running = Running {
-        stage: ports.0,
         task,
+        stage: ports.0,
         shutdown: Ok(()),
     };
     run_guarded(&mut running, Running::run, Running::stop)?;
     running.shutdown
 }
 
+/// Fields drop in order: the task first, so that its ports are gone when the stage's drop
+/// releases the namespace (iceoryx2 counts a node alive while a port of it exists; with the
+/// stage first, a stage that failed on its own left the namespace's node counter behind).
 struct Running<T: Task> {
-    stage: Stage,
     task: T,
+    stage: Stage,
     shutdown: Result<(), TaskError>,
 }
 
