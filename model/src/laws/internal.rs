@@ -72,33 +72,16 @@ impl InternalForce {
         }
     }
 
-    /// The least equivalent tensions of the last [`Self::corrections`], N.
+    /// The least equivalent tensions of the last [`Self::least_tensions`] or
+    /// [`Self::corrections`], N.
     pub fn least(&self) -> &[f64] {
         &self.least
     }
 
-    /// One cycle's length corrections, m, into `out`: `C (T - max(T*, T_threshold))` per
-    /// muscle, T* the least tensions (each at least its offset) that apply the joint torque
-    /// the measured ones applied through `g`.
-    ///
-    /// - `g`: model moment arms at the cycle's pose, muscles x joints, m/rad;
-    /// - `tensions_n`: measured tensions, N (non-finite: the muscle is held as measured and
-    ///   gets no correction);
-    /// - `spring_n`: Eq. (2)'s spring with its sign kept, `T_offset + k (L - L_ref)`, N, or
-    ///   `None` where the reference is not known. A muscle at or below T_threshold is slack
-    ///   or nearly so and its tension does not say by how much; with its spring it may take
-    ///   load in T* and is shortened by its slack plus what T* gives it (a negative
-    ///   correction), without it is held at its measured tension;
-    /// - `roles`: the cycle's roles. An antagonist's tension weighs
-    ///   `internal_antagonist_weight` times an agonist's in T*, so a load that both could
-    ///   share goes to the agonists, the muscles that make the motion;
-    /// - `t_offset_n`: offsets, N.
-    ///
-    /// A muscle above T_threshold that T* loads more than it measured gets a negative
-    /// correction too: the torque it takes over is what lets the others be loosened
-    /// without turning the joint. Does not allocate.
-    #[allow(clippy::too_many_arguments)]
-    pub fn corrections(
+    /// T*, N: the least tensions (each at least its offset) that apply the joint torque the
+    /// measured ones applied through `g`; a held muscle keeps its measured tension. The
+    /// arguments are those of [`Self::corrections`]. Does not allocate.
+    pub fn least_tensions(
         &mut self,
         g: &DMatrix<f64>,
         tensions_n: &[f64],
@@ -106,9 +89,8 @@ impl InternalForce {
         roles: &[Role],
         t_offset_n: &[f64],
         params: &AntagonistParams,
-        out: &mut [f64],
-    ) -> Result<(), LawError> {
-        const ITEM: &str = "internal::InternalForce::corrections";
+    ) -> Result<&[f64], LawError> {
+        const ITEM: &str = "internal::InternalForce::least_tensions";
         let (m, n) = (self.muscles, self.joints);
         check_len(ITEM, "g rows", g.nrows(), m)?;
         check_len(ITEM, "g columns", g.ncols(), n)?;
@@ -118,7 +100,6 @@ impl InternalForce {
         }
         check_len(ITEM, "roles", roles.len(), m)?;
         check_len(ITEM, "t_offset_n", t_offset_n.len(), m)?;
-        check_len(ITEM, "out", out.len(), m)?;
         // Without slack shortening a slack muscle's slack is not used: it is held.
         let spring_n = spring_n.filter(|_| params.slack_shortening);
         for (w, &r) in self.weights.iter_mut().zip(roles) {
@@ -128,10 +109,7 @@ impl InternalForce {
                     Role::Agonist => 1.0,
                 };
         }
-        let threshold = params.threshold_n;
-        let slack = |i: usize| tensions_n[i] <= threshold;
-        let spring = |i: usize| spring_n.map(|s| s[i]).filter(|v| v.is_finite());
-        let held = |i: usize| !tensions_n[i].is_finite() || (slack(i) && spring(i).is_none());
+        let held = |i: usize| held(tensions_n[i], spring(spring_n, i), params.threshold_n);
         self.g_free.copy_from(g);
         for j in 0..n {
             // The muscles' torque is -G^T T; the held muscles keep their share of it.
@@ -162,23 +140,78 @@ impl InternalForce {
             &self.weights,
             &mut self.least,
         )?;
-        let c = params.gain_m_per_n;
-        for i in 0..m {
-            let target = self.least[i].max(threshold);
-            out[i] = if held(i) {
-                self.least[i] = tensions_n[i];
+        for i in (0..m).filter(|&i| held(i)) {
+            self.least[i] = tensions_n[i];
+        }
+        Ok(&self.least)
+    }
+
+    /// One cycle's length corrections, m, into `out`: `C (T - max(T*, T_threshold))` per
+    /// muscle, T* the [least tensions](Self::least_tensions).
+    ///
+    /// - `g`: model moment arms at the cycle's pose, muscles x joints, m/rad;
+    /// - `tensions_n`: measured tensions, N (non-finite: the muscle is held as measured and
+    ///   gets no correction);
+    /// - `spring_n`: Eq. (2)'s spring with its sign kept, `T_offset + k (L - L_ref)`, N, or
+    ///   `None` where the reference is not known. A muscle at or below T_threshold is slack
+    ///   or nearly so and its tension does not say by how much; with its spring it may take
+    ///   load in T* and is shortened by its slack plus what T* gives it (a negative
+    ///   correction), without it is held at its measured tension;
+    /// - `roles`: the cycle's roles. An antagonist's tension weighs
+    ///   `internal_antagonist_weight` times an agonist's in T*, so a load that both could
+    ///   share goes to the agonists, the muscles that make the motion;
+    /// - `t_offset_n`: offsets, N.
+    ///
+    /// A muscle above T_threshold that T* loads more than it measured gets a negative
+    /// correction too: the torque it takes over is what lets the others be loosened
+    /// without turning the joint. Does not allocate.
+    #[allow(clippy::too_many_arguments)]
+    pub fn corrections(
+        &mut self,
+        g: &DMatrix<f64>,
+        tensions_n: &[f64],
+        spring_n: Option<&[f64]>,
+        roles: &[Role],
+        t_offset_n: &[f64],
+        params: &AntagonistParams,
+        out: &mut [f64],
+    ) -> Result<(), LawError> {
+        check_len(
+            "internal::InternalForce::corrections",
+            "out",
+            out.len(),
+            self.muscles,
+        )?;
+        let least = self.least_tensions(g, tensions_n, spring_n, roles, t_offset_n, params)?;
+        let spring_n = spring_n.filter(|_| params.slack_shortening);
+        let (threshold, c) = (params.threshold_n, params.gain_m_per_n);
+        for (i, (o, &least)) in out.iter_mut().zip(least).enumerate() {
+            let (tension, spring) = (tensions_n[i], spring(spring_n, i));
+            let target = least.max(threshold);
+            *o = if held(tension, spring, threshold) {
                 0.0
-            } else if !slack(i) {
-                c * (tensions_n[i] - target)
-            } else if self.least[i] > threshold {
+            } else if tension > threshold {
+                c * (tension - target)
+            } else if least > threshold {
                 // Slack: its own spring (below offset by the slack) to what T* gives it.
-                spring(i).map_or(0.0, |s| c * (s.min(tensions_n[i]) - target))
+                spring.map_or(0.0, |s| c * (s.min(tension) - target))
             } else {
                 0.0
             };
         }
         Ok(())
     }
+}
+
+/// Muscle `i`'s spring, N, where it is known and finite.
+fn spring(spring_n: Option<&[f64]>, i: usize) -> Option<f64> {
+    spring_n.map(|s| s[i]).filter(|v| v.is_finite())
+}
+
+/// A muscle out of the solve, held at its measured tension: unread, or slack (at or below
+/// T_threshold) without a spring to say by how much.
+fn held(tension_n: f64, spring_n: Option<f64>, threshold_n: f64) -> bool {
+    !tension_n.is_finite() || (tension_n <= threshold_n && spring_n.is_none())
 }
 
 #[cfg(test)]

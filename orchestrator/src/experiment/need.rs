@@ -47,7 +47,6 @@ pub fn antagonist_need_peak(
     let mut kin = Kinematics::new(truth);
     let mut g = DMatrix::zeros(m, n);
     let mut law = InternalForce::new(m, n);
-    let mut out = vec![0.0; m];
     let mut roles = vec![Role::Agonist; m];
     let offsets: Vec<f64> = truth.muscles.iter().take(m).map(|mu| mu.t_offset).collect();
     let mut q = vec![0.0; n];
@@ -70,23 +69,14 @@ pub fn antagonist_need_peak(
         roles_from_mask(s.antagonist_mask, &mut roles);
         let tensions = &s.tension_n[..m];
         // The measured tensions as every muscle's spring: a slack muscle may take load.
-        law.corrections(
-            &g,
-            tensions,
-            Some(tensions),
-            &roles,
-            &offsets,
-            params,
-            &mut out,
-        )?;
-        for (least, _) in law
-            .least()
+        let least = law.least_tensions(&g, tensions, Some(tensions), &roles, &offsets, params)?;
+        peak = least
             .iter()
             .zip(&roles)
             .filter(|(l, r)| r.is_antagonist() && l.is_finite())
-        {
-            peak = Some(peak.map_or(*least, |p: f64| p.max(*least)));
-        }
+            .map(|(l, _)| *l)
+            .chain(peak)
+            .reduce(f64::max);
     }
     Ok(peak)
 }

@@ -147,13 +147,14 @@ pub struct Modifier {
     agonist_trace: Trace,
     last_done: u32,
     ignored: Ignored,
-    hold: HoldWork,
+    work: TrialEndWork,
 }
 
-/// What the pose hold needs at the end of a motion, allocated with the modifier: the
-/// model at each cycle's planned pose and room for one motion's compensation.
+/// What the end of a motion needs, allocated with the modifier so that the laws run without
+/// allocating: the model at each cycle's planned pose, the internal-force law's and the pose
+/// hold's workspaces, the trial's references (for the slack) and the racket's errors.
 #[derive(Debug, Clone)]
-struct HoldWork {
+struct TrialEndWork {
     robot: Robot,
     kin: Kinematics,
     /// Planned joint angles, rad, cycle-major (`cycle * joints + j`).
@@ -199,7 +200,7 @@ struct RefLog {
     have: Vec<bool>,
 }
 
-impl HoldWork {
+impl TrialEndWork {
     fn new(
         robot: &Robot,
         motion: &Motion,
@@ -312,7 +313,7 @@ impl Modifier {
             kin.update(robot, &q);
             kin.racket_jacobian(robot, &mut j_hit);
         }
-        let mut hold = HoldWork::new(
+        let mut work = TrialEndWork::new(
             robot,
             motion,
             cycles,
@@ -323,9 +324,9 @@ impl Modifier {
         // use it, so its start-up inverse dynamics is skipped.
         if params.antagonist.need_threshold && !params.antagonist.internal_force {
             let period_s = params.period_ns as f64 / 1e9;
-            hold.need_n =
+            work.need_n =
                 needed_tensions_along(robot, motion, period_s, params.antagonist.need_weight_m)?;
-            hold.need_n.resize(cycles * m, 0.0);
+            work.need_n.resize(cycles * m, 0.0);
         }
         Ok(Self {
             hit_offset_ns: motion.hit_time_s.map(|h| (h * 1e9).round() as u64),
@@ -341,7 +342,7 @@ impl Modifier {
             agonist_trace: Trace::ZERO,
             last_done: 0,
             ignored: Ignored::default(),
-            hold,
+            work,
             params,
             muscles: m,
             joints: n,
@@ -465,7 +466,7 @@ impl Modifier {
         if r.trial == 0 || c >= self.cycles || r.count as usize != m {
             return;
         }
-        let log = &mut self.hold.refs;
+        let log = &mut self.work.refs;
         if r.trial != log.trial {
             log.trial = r.trial;
             log.have.fill(false);
@@ -655,7 +656,7 @@ impl Modifier {
                 filled += 1;
             }
             roles_from_mask(self.rec.masks[source], &mut self.roles);
-            self.hold.source[c] = source;
+            self.work.source[c] = source;
             let mut t = &self.rec.tension_n[source * m..(source + 1) * m];
             if self.params.antagonist.internal_force {
                 match self.internal_cycle(c, source) {
@@ -667,14 +668,14 @@ impl Modifier {
                 }
                 continue;
             }
-            if let Some(need) = self.hold.need_n.get(c * m..(c + 1) * m) {
+            if let Some(need) = self.work.need_n.get(c * m..(c + 1) * m) {
                 // Eq. (1) on what is above max(T_threshold, need): T less the need's part
                 // above the threshold.
                 let threshold = self.params.antagonist.threshold_n;
-                for ((a, &ti), &ni) in self.hold.above_need_n.iter_mut().zip(t).zip(need) {
+                for ((a, &ti), &ni) in self.work.above_need_n.iter_mut().zip(t).zip(need) {
                     *a = ti - (ni - threshold).max(0.0);
                 }
-                t = &self.hold.above_need_n;
+                t = &self.work.above_need_n;
             }
             if let Err(e) = self.recorder.record(&self.roles, t) {
                 self.recorder.clear();
@@ -713,7 +714,7 @@ impl Modifier {
     /// is not, and it is left as measured).
     fn internal_cycle(&mut self, c: usize, source: usize) -> Result<bool, LawError> {
         let (m, n) = (self.muscles, self.joints);
-        let h = &mut self.hold;
+        let h = &mut self.work;
         h.kin.update(&h.robot, &h.q_plan[c * n..(c + 1) * n]);
         h.kin.muscle_jacobian(&h.robot, &mut h.g);
         let tensions = &self.rec.tension_n[source * m..(source + 1) * m];
@@ -747,7 +748,7 @@ impl Modifier {
     /// the reference must not step with it. Returns the largest compensation, m.
     fn pose_hold(&mut self, trajectory: &mut CorrectionTrajectory) -> Result<f64, LawError> {
         let (m, n) = (self.muscles, self.joints);
-        let h = &mut self.hold;
+        let h = &mut self.work;
         for c in 0..self.cycles {
             let source = h.source[c];
             roles_from_mask(self.rec.masks[source], &mut self.roles);
@@ -852,7 +853,7 @@ impl Modifier {
         let p_diff_m: DVec3 = position_error(shuttle_m, racket.position_m);
         let at_closest = p.jacobian_at_closest
             && racket.time_ns >= start
-            && self.hold.racket_jacobian_at(
+            && self.work.racket_jacobian_at(
                 ((racket.time_ns - start) / p.period_ns) as usize,
                 &self.theta_total[..self.joints],
                 &mut self.j_closest,
@@ -908,7 +909,7 @@ impl Modifier {
         }
         let theta = &theta[..self.joints];
         let window_ns = (self.params.racket_error.window_s * 1e9) as u64;
-        let h = &mut self.hold;
+        let h = &mut self.work;
         h.racket_errors.clear();
         let (mut first, mut last) = (u64::MAX, 0u64);
         let mut nearest: Option<(u64, Trace)> = None;
