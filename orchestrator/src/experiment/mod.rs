@@ -82,7 +82,7 @@ pub struct ExperimentArgs {
     #[arg(long)]
     pub ideal_robot: bool,
     /// A stage argument on top of the pipeline file's, `STAGE:FLAG=VALUE` (STAGE without
-    /// the `myoflow-` prefix), e.g. `modifier:--antagonist-pose-hold=false`; repeatable.
+    /// the `myoflow-` prefix), e.g. `modifier:--antagonist-slack-shortening=false`; repeatable.
     #[arg(long = "stage-arg")]
     pub stage_args: Vec<String>,
     /// Folder for run.mcap, the figures and report.md (default out/experiment-<name>).
@@ -437,7 +437,7 @@ fn execute(opts: &Options, pipeline: &Path, trials: u32) -> Result<Run> {
     let robot = Robot::load(&robot_path).map_err(|e| InputError(anyhow!(e)))?;
     let motion = Motion::load(&motion_path, &robot).map_err(|e| InputError(anyhow!(e)))?;
     let antagonist = modifier_antagonist(&spec, &robot)
-        .with_context(|| format!("{}: the modifier's arguments", pipeline.display()))?;
+        .with_context(|| format!("{}: stage modifier", pipeline.display()))?;
     let truth = plant_truth(&spec, opts.seed, trials)
         .with_context(|| format!("{}: the fake hardware's robot", pipeline.display()))?;
     let record_path = opts.out.join("run.mcap");

@@ -54,7 +54,7 @@ pub struct SweepArgs {
     #[arg(long)]
     pub jobs: Option<usize>,
     /// A stage argument for every run, `STAGE:FLAG=VALUE` (STAGE without the `myoflow-`
-    /// prefix), e.g. `modifier:--antagonist-pose-hold=false`: to measure a switch.
+    /// prefix), e.g. `modifier:--antagonist-slack-shortening=false`: to measure a switch.
     #[arg(long = "stage-arg")]
     pub stage_args: Vec<String>,
     /// Folder for report.md, the figure and each run's folder (default out/experiment-sweep).

@@ -214,6 +214,49 @@ impl Args {
             p.agonist_until_trial = t;
         }
         p.antagonist_from_trial = self.antagonist_from_trial;
+        self.check_law_flags(p.antagonist.internal_force)?;
         Ok(p)
+    }
+
+    /// A flag of the antagonist law that does not run would do nothing: a run meant to
+    /// measure a switch would measure nothing and say it did. Refused instead.
+    fn check_law_flags(&self, internal_force: bool) -> Result<(), ArgsError> {
+        let (law, other, flags) = if internal_force {
+            (
+                "the internal-force law (the default)",
+                "the role-gated law (--antagonist-internal-force false)",
+                [
+                    (
+                        "--antagonist-pose-hold",
+                        self.antagonist_pose_hold.is_some(),
+                    ),
+                    (
+                        "--antagonist-need-threshold",
+                        self.antagonist_need_threshold.is_some(),
+                    ),
+                ],
+            )
+        } else {
+            (
+                "the role-gated law (--antagonist-internal-force false)",
+                "the internal-force law (the default)",
+                [
+                    (
+                        "--antagonist-internal-weight",
+                        self.antagonist_internal_weight.is_some(),
+                    ),
+                    (
+                        "--antagonist-slack-shortening",
+                        self.antagonist_slack_shortening.is_some(),
+                    ),
+                ],
+            )
+        };
+        match flags.iter().find(|(_, given)| *given) {
+            Some((flag, _)) => Err(ArgsError(format!(
+                "{flag} acts on {other} only, and these arguments run {law}: it would change nothing"
+            ))),
+            None => Ok(()),
+        }
     }
 }

@@ -1,5 +1,5 @@
 //! The modifier's command line: `--agonist-joints` with helper joints and their costs,
-//! `--antagonist-slack-shortening`.
+//! `--antagonist-slack-shortening`, and the flags of the antagonist law that does not run.
 
 mod common;
 
@@ -7,17 +7,23 @@ use clap::Parser;
 use myoflow_modifier::Args;
 
 fn params(joints: &str) -> Result<myoflow_modifier::ModifierParams, String> {
-    let args = Args::try_parse_from([
+    with(&["--agonist-joints", joints])
+}
+
+/// The parameters of the modifier's required arguments plus `extra`.
+fn with(extra: &[&str]) -> Result<myoflow_modifier::ModifierParams, String> {
+    let mut argv = vec![
         "myoflow-modifier",
         "--robot",
         "r.toml",
         "--motion",
         "m.toml",
-        "--agonist-joints",
-        joints,
-    ])
-    .map_err(|e| e.to_string())?;
-    args.params(&common::robot()).map_err(|e| e.to_string())
+    ];
+    argv.extend_from_slice(extra);
+    Args::try_parse_from(argv)
+        .map_err(|e| e.to_string())?
+        .params(&common::robot())
+        .map_err(|e| e.to_string())
 }
 
 fn index(name: &str) -> usize {
@@ -57,20 +63,7 @@ fn a_bad_cost_or_joint_is_named() {
 
 #[test]
 fn slack_shortening_is_on_unless_switched_off() {
-    let parse = |extra: &[&str]| {
-        let mut argv = vec![
-            "myoflow-modifier",
-            "--robot",
-            "r.toml",
-            "--motion",
-            "m.toml",
-        ];
-        argv.extend_from_slice(extra);
-        Args::try_parse_from(argv)
-            .unwrap()
-            .params(&common::robot())
-            .unwrap()
-    };
+    let parse = |extra: &[&str]| with(extra).unwrap();
     assert!(parse(&[]).antagonist.slack_shortening);
     let off = parse(&["--antagonist-slack-shortening", "false"]);
     assert!(!off.antagonist.slack_shortening);
@@ -78,4 +71,39 @@ fn slack_shortening_is_on_unless_switched_off() {
         off.antagonist.internal_force,
         "only the slack part is switched"
     );
+}
+
+#[test]
+fn a_flag_of_the_law_that_does_not_run_is_refused() {
+    let params = with;
+    // The role-gated law's switches under the default internal-force law.
+    for flag in ["--antagonist-pose-hold", "--antagonist-need-threshold"] {
+        let err = params(&[flag, "false"]).unwrap_err();
+        assert!(err.contains(flag) && err.contains("role-gated"), "{err}");
+        let gated = params(&["--antagonist-internal-force", "false", flag, "false"]).unwrap();
+        assert!(!gated.antagonist.internal_force);
+    }
+    // And the internal-force law's under the role-gated one.
+    for (flag, value) in [
+        ("--antagonist-slack-shortening", "false"),
+        ("--antagonist-internal-weight", "3"),
+    ] {
+        let err = params(&["--antagonist-internal-force", "false", flag, value]).unwrap_err();
+        assert!(
+            err.contains(flag) && err.contains("internal-force law"),
+            "{err}"
+        );
+        assert!(params(&[flag, value]).is_ok());
+    }
+    // Both laws' common flags are free.
+    assert!(
+        params(&[
+            "--antagonist-internal-force",
+            "false",
+            "--antagonist-hold-edges",
+            "false"
+        ])
+        .is_ok()
+    );
+    assert!(params(&["--antagonist-hold-edges", "false"]).is_ok());
 }
