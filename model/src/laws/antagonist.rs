@@ -72,37 +72,9 @@ pub struct AntagonistParams {
     /// ([`hold_edges`]), so that the average ramps outside the antagonist phase instead of
     /// halving the correction at its first and last cycles. Default true.
     pub hold_edges: bool,
-    /// Lengthen the loaded agonists too, so that the loosening does not turn the joints
-    /// ([`super::pose_hold`]). Default true; false is the paper's Eq. (1) alone.
-    pub pose_hold: bool,
-    /// The pose hold's lambda, N m/rad (> 0): joint directions that the loaded agonists
-    /// hold less stiffly than this are not compensated. Default 1, against k r^2 of about
-    /// 30 N m/rad for one muscle of the shipped arm.
-    pub pose_hold_regularization_n_m_per_rad: f64,
-    /// Raise each muscle's threshold, cycle by cycle, to the tension the planned motion
-    /// needs from it ([`super::need`]: inverse dynamics on the model spread over the
-    /// muscles as the least tensions above offset), so that Eq. (1) takes off only the
-    /// tension above what the motion needs. Default true; false is the paper's fixed
-    /// T_threshold.
-    pub need_threshold: bool,
-    /// Eq. (1) on every muscle, against the least tensions that apply the joint torque the
-    /// measured ones applied ([`super::internal`]): only internal force is taken off,
-    /// whatever the muscle's role, a slack muscle is shortened by its slack where that
-    /// lets it share a load, and the correction turns no joint, so neither the pose hold
-    /// nor the need threshold is used. Default true; false gives the role-gated Eq. (1)
-    /// with `pose_hold` and `need_threshold`.
-    pub internal_force: bool,
-    /// With `internal_force`: how many times an antagonist's tension weighs an agonist's in
-    /// the least equivalent tensions (factor, >= 1), so that a load both can carry goes to
-    /// the agonists. Default 10 (measured on robots 1-40: 3 met experiment 1 on 23, 10 on 25, 30 on 24, 1 on 20).
-    pub internal_antagonist_weight: f64,
-    /// With `internal_force`: a muscle that hung slack (at or below T_threshold, its Eq. (2)
-    /// spring below its offset) may take load in the least tensions and is shortened by its
-    /// slack plus what they give it, so that twin wires share a load. Default true; false
-    /// holds a slack muscle at its measured tension (measured on robots 1-100: experiment
-    /// 1 met on 55 with it and 27 without, the peak halved on 57 and 28; the sharing moves
-    /// the arm, so the motion-2 antagonist need rose on 88 with it and 68 without).
-    pub slack_shortening: bool,
+    /// Which form of Eq. (1) runs, with the switches of that form only (a switch of the
+    /// other would change nothing). Default the internal-force law.
+    pub law: AntagonistLaw,
     /// The need solve's weight w of tension against torque error, m (> 0). Default
     /// [`super::need::DEFAULT_NEED_WEIGHT_M`].
     pub need_weight_m: f64,
@@ -115,12 +87,7 @@ impl Default for AntagonistParams {
             threshold_n: KGF_N,
             window_cycles: 51,
             hold_edges: true,
-            pose_hold: true,
-            pose_hold_regularization_n_m_per_rad: 1.0,
-            need_threshold: true,
-            internal_force: true,
-            internal_antagonist_weight: 10.0,
-            slack_shortening: true,
+            law: AntagonistLaw::default(),
             need_weight_m: super::need::DEFAULT_NEED_WEIGHT_M,
         }
     }
@@ -144,21 +111,27 @@ impl AntagonistParams {
                 problem: format!("must be finite and >= 0 N, got {}", self.threshold_n),
             });
         }
-        let lambda = self.pose_hold_regularization_n_m_per_rad;
-        if !(lambda.is_finite() && lambda > 0.0) {
-            return Err(LawError::InvalidParameter {
-                item: ITEM,
-                param: "pose_hold_regularization_n_m_per_rad",
-                problem: format!("must be finite and > 0 N m/rad, got {lambda}"),
-            });
-        }
-        let w = self.internal_antagonist_weight;
-        if !(w.is_finite() && w >= 1.0) {
-            return Err(LawError::InvalidParameter {
-                item: ITEM,
-                param: "internal_antagonist_weight",
-                problem: format!("must be finite and >= 1, got {w}"),
-            });
+        match &self.law {
+            AntagonistLaw::InternalForce(l) => {
+                let w = l.antagonist_weight;
+                if !(w.is_finite() && w >= 1.0) {
+                    return Err(LawError::InvalidParameter {
+                        item: ITEM,
+                        param: "law.antagonist_weight",
+                        problem: format!("must be finite and >= 1, got {w}"),
+                    });
+                }
+            }
+            AntagonistLaw::RoleGated(l) => {
+                let lambda = l.pose_hold_regularization_n_m_per_rad;
+                if !(lambda.is_finite() && lambda > 0.0) {
+                    return Err(LawError::InvalidParameter {
+                        item: ITEM,
+                        param: "law.pose_hold_regularization_n_m_per_rad",
+                        problem: format!("must be finite and > 0 N m/rad, got {lambda}"),
+                    });
+                }
+            }
         }
         if !(self.need_weight_m.is_finite() && self.need_weight_m > 0.0) {
             return Err(LawError::InvalidParameter {
@@ -168,6 +141,128 @@ impl AntagonistParams {
             });
         }
         check_window(ITEM, self.window_cycles)
+    }
+}
+
+/// The form of Eq. (1) the antagonist modifier runs. One enum rather than a flag per form:
+/// a switch of the form that does not run cannot be set, so a run meant to measure it
+/// cannot measure nothing and say it did.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AntagonistLaw {
+    /// Eq. (1) on every muscle, against the least tensions that apply the joint torque the
+    /// measured ones applied ([`super::internal`]): only internal force is taken off,
+    /// whatever the muscle's role, and the correction turns no joint of the model, so
+    /// neither the pose hold nor the need threshold is used. The default.
+    InternalForce(InternalForceLaw),
+    /// The paper's role-gated Eq. (1): the muscles the motion stretches, above T_threshold.
+    RoleGated(RoleGatedLaw),
+}
+
+impl Default for AntagonistLaw {
+    fn default() -> Self {
+        Self::InternalForce(InternalForceLaw::default())
+    }
+}
+
+impl AntagonistLaw {
+    /// The internal-force law's switches, if it is the one that runs.
+    pub fn internal_force(&self) -> Option<&InternalForceLaw> {
+        match self {
+            Self::InternalForce(l) => Some(l),
+            Self::RoleGated(_) => None,
+        }
+    }
+
+    /// The role-gated law's switches, if it is the one that runs.
+    pub fn role_gated(&self) -> Option<&RoleGatedLaw> {
+        match self {
+            Self::RoleGated(l) => Some(l),
+            Self::InternalForce(_) => None,
+        }
+    }
+}
+
+/// The internal-force law's switches. `serde(default)`: fields left out take
+/// [`InternalForceLaw::default`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct InternalForceLaw {
+    /// How many times an antagonist's tension weighs an agonist's in the least equivalent
+    /// tensions (factor, >= 1), so that a load both can carry goes to the agonists.
+    /// Default 10 (measured on robots 1-40: 3 met experiment 1 on 23, 10 on 25, 30 on 24,
+    /// 1 on 20).
+    pub antagonist_weight: f64,
+    /// A muscle that hung slack (at or below T_threshold, its Eq. (2) spring below its
+    /// offset) may take load in the least tensions and is shortened by its slack plus what
+    /// they give it, so that twin wires share a load. Default true; false holds a slack
+    /// muscle at its measured tension (measured on robots 1-100: experiment 1 met on 55
+    /// with it and 27 without, the peak halved on 57 and 28; the sharing moves the arm, so
+    /// the motion-2 antagonist need rose on 88 with it and 68 without).
+    pub slack_shortening: bool,
+}
+
+impl Default for InternalForceLaw {
+    fn default() -> Self {
+        Self {
+            antagonist_weight: 10.0,
+            slack_shortening: true,
+        }
+    }
+}
+
+/// The role-gated law's switches. `serde(default)`: fields left out take
+/// [`RoleGatedLaw::default`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RoleGatedLaw {
+    /// Lengthen the loaded agonists too, so that the loosening does not turn the joints
+    /// ([`super::pose_hold`]). Default true; false is the paper's Eq. (1) alone.
+    pub pose_hold: bool,
+    /// The pose hold's lambda, N m/rad (> 0): joint directions that the loaded agonists
+    /// hold less stiffly than this are not compensated. Default 1, against k r^2 of about
+    /// 30 N m/rad for one muscle of the shipped arm.
+    pub pose_hold_regularization_n_m_per_rad: f64,
+    /// Raise each muscle's threshold, cycle by cycle, to the tension the planned motion
+    /// needs from it ([`super::need`]: inverse dynamics on the model spread over the
+    /// muscles as the least tensions above offset), so that Eq. (1) takes off only the
+    /// tension above what the motion needs. Default true; false is the paper's fixed
+    /// T_threshold.
+    pub need_threshold: bool,
+}
+
+impl Default for RoleGatedLaw {
+    fn default() -> Self {
+        Self {
+            pose_hold: true,
+            pose_hold_regularization_n_m_per_rad: 1.0,
+            need_threshold: true,
+        }
+    }
+}
+
+impl AntagonistParams {
+    /// The internal-force law's switches; an error naming `item` for the role-gated law's
+    /// parameters, which would run that law with switches nobody set.
+    pub fn internal_force_law(&self, item: &'static str) -> Result<&InternalForceLaw, LawError> {
+        self.law
+            .internal_force()
+            .ok_or_else(|| wrong_law(item, "internal-force", "role-gated"))
+    }
+
+    /// The role-gated law's switches; an error naming `item` for the internal-force law's.
+    pub fn role_gated_law(&self, item: &'static str) -> Result<&RoleGatedLaw, LawError> {
+        self.law
+            .role_gated()
+            .ok_or_else(|| wrong_law(item, "role-gated", "internal-force"))
+    }
+}
+
+fn wrong_law(item: &'static str, wanted: &str, got: &str) -> LawError {
+    LawError::InvalidParameter {
+        item,
+        param: "law",
+        problem: format!("this runs with the {wanted} law's parameters, got the {got} law's"),
     }
 }
 
@@ -766,11 +861,30 @@ mod tests {
         assert_eq!(p.window_cycles, 21);
         assert_eq!(p.threshold_n, 9.80665);
         assert_eq!(p.gain_m_per_n, 6e-5);
-        assert!(
-            p.need_threshold,
-            "Eq. (1) leaves what the motion needs by default"
+        assert_eq!(
+            p.law,
+            AntagonistLaw::InternalForce(InternalForceLaw::default()),
+            "the internal-force law by default"
         );
         assert!(toml::from_str::<AntagonistParams>("windw = 3").is_err());
         p.validate().unwrap();
+        // A law with some of its switches: the rest take their defaults.
+        let p: AntagonistParams =
+            toml::from_str("law = { role-gated = { need_threshold = false } }").unwrap();
+        let gated = p.law.role_gated().unwrap();
+        assert!(gated.pose_hold && !gated.need_threshold, "{gated:?}");
+        assert!(p.internal_force_law("test").is_err());
+        // A switch of the other law is refused, not ignored.
+        let wrong =
+            toml::from_str::<AntagonistParams>("law = { internal-force = { pose_hold = false } }");
+        assert!(wrong.is_err(), "{wrong:?}");
+        let bad_weight = AntagonistParams {
+            law: AntagonistLaw::InternalForce(InternalForceLaw {
+                antagonist_weight: 0.5,
+                ..InternalForceLaw::default()
+            }),
+            ..AntagonistParams::default()
+        };
+        assert!(bad_weight.validate().is_err());
     }
 }

@@ -14,7 +14,7 @@
 //! the planned pose, measured tensions), is what moved the arm the way it moved. Any other
 //! set of tensions with the same torque moves it the same way; the least of them
 //! (`T* = T_offset + x`, `x >= 0`, weighted least squares, [`super::need`]'s solve, an
-//! antagonist's tension weighing `internal_antagonist_weight` times an agonist's so that a
+//! antagonist's tension weighing [`InternalForceLaw::antagonist_weight`] times an agonist's so that a
 //! load either could carry goes to the muscles that make the motion) holds no internal
 //! force. `T - T*` is the internal force, per muscle and cycle, and it has no
 //! torque: changing every muscle's reference by `(T - T*) / k` (Eq. 1's C for 1/k) removes
@@ -35,6 +35,8 @@
 use nalgebra::DMatrix;
 
 use super::antagonist::AntagonistParams;
+#[cfg(doc)]
+use super::antagonist::InternalForceLaw;
 use super::error::{LawError, check_len};
 use super::need::NeededTensions;
 use super::roles::Role;
@@ -100,12 +102,13 @@ impl InternalForce {
         }
         check_len(ITEM, "roles", roles.len(), m)?;
         check_len(ITEM, "t_offset_n", t_offset_n.len(), m)?;
+        let law = params.internal_force_law(ITEM)?;
         // Without slack shortening a slack muscle's slack is not used: it is held.
-        let spring_n = spring_n.filter(|_| params.slack_shortening);
+        let spring_n = spring_n.filter(|_| law.slack_shortening);
         for (w, &r) in self.weights.iter_mut().zip(roles) {
             *w = params.need_weight_m
                 * match r {
-                    Role::Antagonist => params.internal_antagonist_weight,
+                    Role::Antagonist => law.antagonist_weight,
                     Role::Agonist => 1.0,
                 };
         }
@@ -158,7 +161,7 @@ impl InternalForce {
     ///   load in T* and is shortened by its slack plus what T* gives it (a negative
     ///   correction), without it is held at its measured tension;
     /// - `roles`: the cycle's roles. An antagonist's tension weighs
-    ///   `internal_antagonist_weight` times an agonist's in T*, so a load that both could
+    ///   [`InternalForceLaw::antagonist_weight`] times an agonist's in T*, so a load that both could
     ///   share goes to the agonists, the muscles that make the motion;
     /// - `t_offset_n`: offsets, N.
     ///
@@ -182,8 +185,11 @@ impl InternalForce {
             out.len(),
             self.muscles,
         )?;
+        let slack_shortening = params
+            .internal_force_law("internal::InternalForce::corrections")?
+            .slack_shortening;
         let least = self.least_tensions(g, tensions_n, spring_n, roles, t_offset_n, params)?;
-        let spring_n = spring_n.filter(|_| params.slack_shortening);
+        let spring_n = spring_n.filter(|_| slack_shortening);
         let (threshold, c) = (params.threshold_n, params.gain_m_per_n);
         for (i, (o, &least)) in out.iter_mut().zip(least).enumerate() {
             let (tension, spring) = (tensions_n[i], spring(spring_n, i));
@@ -217,6 +223,7 @@ fn held(tension_n: f64, spring_n: Option<f64>, threshold_n: f64) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::laws::{AntagonistLaw, InternalForceLaw};
 
     const C: f64 = 6e-5;
     const AG2: [Role; 2] = [Role::Agonist; 2];
@@ -295,7 +302,10 @@ mod tests {
         assert!(out[0].abs() < C * 0.5 && out[1] == 0.0, "{out:?}");
         // The same with the reference known but slack shortening switched off.
         let off = AntagonistParams {
-            slack_shortening: false,
+            law: AntagonistLaw::InternalForce(InternalForceLaw {
+                slack_shortening: false,
+                ..InternalForceLaw::default()
+            }),
             ..params()
         };
         let mut out_off = [1.0; 2];
@@ -331,5 +341,25 @@ mod tests {
             &mut out,
         );
         assert!(short.is_err());
+        let gated = AntagonistParams {
+            law: AntagonistLaw::RoleGated(Default::default()),
+            ..params()
+        };
+        let wrong_law = law.corrections(
+            &g,
+            &[90.0, 50.0, 5.0],
+            None,
+            &[Role::Agonist; 3],
+            &[5.0; 3],
+            &gated,
+            &mut out,
+        );
+        assert!(
+            matches!(
+                wrong_law,
+                Err(LawError::InvalidParameter { param: "law", .. })
+            ),
+            "{wrong_law:?}"
+        );
     }
 }

@@ -43,8 +43,8 @@ pub use agonist::{
     position_error, selected_damped_inverse, selected_pseudo_inverse, theta_diff,
 };
 pub use antagonist::{
-    AntagonistParams, AntagonistRecorder, CorrectionTrajectory, KGF_N, antagonist_correction,
-    antagonist_corrections, hold_edges, moving_average,
+    AntagonistLaw, AntagonistParams, AntagonistRecorder, CorrectionTrajectory, InternalForceLaw,
+    KGF_N, RoleGatedLaw, antagonist_correction, antagonist_corrections, hold_edges, moving_average,
 };
 pub use error::LawError;
 pub use motor::{clamp_tension, clamp_tensions, target_tension, target_tensions};

@@ -84,6 +84,9 @@ impl PoseHold {
         check_len(ITEM, "correction_m", correction_m.len(), m)?;
         check_len(ITEM, "out", out.len(), m)?;
         out.fill(0.0);
+        let lambda = params
+            .role_gated_law(ITEM)?
+            .pose_hold_regularization_n_m_per_rad;
         let loaded = |i: usize| tensions_n[i].is_finite() && tensions_n[i] > params.threshold_n;
         self.a.fill(0.0);
         self.rhs.fill(0.0);
@@ -117,7 +120,7 @@ impl PoseHold {
             return Ok(());
         }
         for p in 0..n {
-            self.a[(p, p)] += params.pose_hold_regularization_n_m_per_rad;
+            self.a[(p, p)] += lambda;
         }
         let a = std::mem::replace(&mut self.a, DMatrix::zeros(0, 0));
         let Some(ch) = Cholesky::new(a) else {
@@ -151,7 +154,10 @@ mod tests {
     const K: f64 = 18_000.0;
 
     fn params() -> AntagonistParams {
-        AntagonistParams::default()
+        AntagonistParams {
+            law: crate::laws::AntagonistLaw::RoleGated(Default::default()),
+            ..AntagonistParams::default()
+        }
     }
 
     /// One joint, two muscles on 40 mm arms: muscle 0 lengthens with q, muscle 1 shortens.

@@ -42,7 +42,7 @@ use figures::{Figure, Trend, TrialTensions};
 pub use metrics::RoleTensions;
 use metrics::TrialData;
 use myoflow_fakehw::plant::{SHIPPED_IDENTITY, TrueRobot};
-use myoflow_model::laws::AntagonistParams;
+use myoflow_model::laws::{AntagonistLaw, AntagonistParams};
 use myoflow_model::{Motion, Robot};
 use report::{FigureRef, Report, Table, num};
 use serde::Serialize;
@@ -497,30 +497,33 @@ fn antagonist_law(p: Option<&AntagonistParams>) -> String {
     let Some(p) = p else {
         return "the antagonist modifier (Eq. 1)".into();
     };
-    if p.internal_force {
-        return format!(
-            "the antagonist modifier's internal-force law (Eq. 1, C = {:e} m/N, on every \
+    let gated = match &p.law {
+        AntagonistLaw::RoleGated(l) => l,
+        AntagonistLaw::InternalForce(l) => {
+            return format!(
+                "the antagonist modifier's internal-force law (Eq. 1, C = {:e} m/N, on every \
              muscle against the least tensions that apply the joint torque the measured ones \
              applied, an antagonist's tension weighing {} times an agonist's, never below \
              T_threshold = {:.2} N; {}; a {}-cycle moving average)",
-            p.gain_m_per_n,
-            p.internal_antagonist_weight,
-            p.threshold_n,
-            if p.slack_shortening {
-                "a muscle that hung slack shortened by its slack where those tensions load it"
-            } else {
-                "a muscle that hung slack held as measured"
-            },
-            p.window_cycles
-        );
-    }
-    let hold = if p.pose_hold {
+                p.gain_m_per_n,
+                l.antagonist_weight,
+                p.threshold_n,
+                if l.slack_shortening {
+                    "a muscle that hung slack shortened by its slack where those tensions load it"
+                } else {
+                    "a muscle that hung slack held as measured"
+                },
+                p.window_cycles
+            );
+        }
+    };
+    let hold = if gated.pose_hold {
         "with the pose hold: the loaded agonists are lengthened too, by what keeps the \
          model's joint torques unchanged"
     } else {
         "Eq. 1 alone, without the pose hold"
     };
-    let need = if p.need_threshold {
+    let need = if gated.need_threshold {
         "; each muscle's threshold raised, cycle by cycle, to the tension the planned motion \
          needs (inverse dynamics on the model), so Eq. 1 takes off only the tension above it"
     } else {

@@ -18,7 +18,9 @@
 
 use super::metrics::TrialData;
 use myoflow_model::laws::internal::InternalForce;
-use myoflow_model::laws::{AntagonistParams, LawError, Role, roles_from_mask};
+use myoflow_model::laws::{
+    AntagonistLaw, AntagonistParams, InternalForceLaw, LawError, Role, roles_from_mask,
+};
 use myoflow_model::{Kinematics, Robot};
 use myoflow_schema::MAX_MUSCLES;
 use nalgebra::DMatrix;
@@ -37,10 +39,16 @@ pub fn antagonist_need_peak(
     truth: &Robot,
     params: &AntagonistParams,
 ) -> Result<Option<f64>, LawError> {
+    // The pipeline's role weight (under the role-gated law, which has none, the
+    // internal-force law's default), every muscle free to take load whatever the law did
+    // with slack ones.
+    let law = params.law.internal_force().copied().unwrap_or_default();
     let params = &AntagonistParams {
         need_weight_m: NEED_WEIGHT_M,
-        // Every muscle free to take load, whatever the law did with slack ones.
-        slack_shortening: true,
+        law: AntagonistLaw::InternalForce(InternalForceLaw {
+            slack_shortening: true,
+            ..law
+        }),
         ..*params
     };
     let (m, n) = (truth.muscle_count().min(MAX_MUSCLES), truth.dof());

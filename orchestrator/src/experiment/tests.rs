@@ -505,7 +505,7 @@ fn the_report_names_the_antagonist_law_the_modifier_stage_ran() {
     let shipped = Pipeline::load(&root().join(antagonist::ANTAGONIST_PIPELINE)).unwrap();
     let p = modifier_antagonist(&shipped, &robot).unwrap().unwrap();
     assert!(
-        p.internal_force,
+        p.law.internal_force().is_some(),
         "the shipped experiment runs the internal-force law"
     );
     assert!(antagonist_law(Some(&p)).contains("internal-force law"));
@@ -515,9 +515,10 @@ fn the_report_names_the_antagonist_law_the_modifier_stage_ran() {
         .extend(["--antagonist-internal-force".into(), "false".into()]);
     let p = modifier_antagonist(&shipped, &robot).unwrap().unwrap();
     assert!(!antagonist_law(Some(&p)).contains("internal-force"));
-    assert!(p.pose_hold, "the role-gated law runs the pose hold");
+    let gated = *p.law.role_gated().unwrap();
+    assert!(gated.pose_hold, "the role-gated law runs the pose hold");
     assert!(antagonist_law(Some(&p)).contains("with the pose hold"));
-    assert!(p.need_threshold, "and leaves what the motion needs");
+    assert!(gated.need_threshold, "and leaves what the motion needs");
     assert!(antagonist_law(Some(&p)).contains("the tension the planned motion needs"));
     let mut paper_threshold = shipped.clone();
     modifier_of(&mut paper_threshold)
@@ -526,14 +527,14 @@ fn the_report_names_the_antagonist_law_the_modifier_stage_ran() {
     let p = modifier_antagonist(&paper_threshold, &robot)
         .unwrap()
         .unwrap();
-    assert!(!p.need_threshold);
+    assert!(!p.law.role_gated().unwrap().need_threshold);
     assert!(!antagonist_law(Some(&p)).contains("needs"));
     let mut eq1_alone = shipped.clone();
     modifier_of(&mut eq1_alone)
         .args
         .extend(["--antagonist-pose-hold".into(), "false".into()]);
     let p = modifier_antagonist(&eq1_alone, &robot).unwrap().unwrap();
-    assert!(!p.pose_hold);
+    assert!(!p.law.role_gated().unwrap().pose_hold);
     assert!(antagonist_law(Some(&p)).contains("Eq. 1 alone, without the pose hold"));
     modifier_of(&mut eq1_alone)
         .args

@@ -2,6 +2,7 @@
 //! mode parses a pipeline file's arguments exactly as the process would.
 
 use clap::Parser;
+use myoflow_model::laws::AntagonistLaw;
 use myoflow_runtime::{Schedule, StageArgs};
 use std::path::PathBuf;
 use std::time::Duration;
@@ -177,24 +178,10 @@ impl Args {
         if let Some(w) = self.antagonist_window {
             p.antagonist.window_cycles = w;
         }
-        if let Some(h) = self.antagonist_pose_hold {
-            p.antagonist.pose_hold = h;
-        }
         if let Some(h) = self.antagonist_hold_edges {
             p.antagonist.hold_edges = h;
         }
-        if let Some(h) = self.antagonist_internal_force {
-            p.antagonist.internal_force = h;
-        }
-        if let Some(w) = self.antagonist_internal_weight {
-            p.antagonist.internal_antagonist_weight = w;
-        }
-        if let Some(s) = self.antagonist_slack_shortening {
-            p.antagonist.slack_shortening = s;
-        }
-        if let Some(h) = self.antagonist_need_threshold {
-            p.antagonist.need_threshold = h;
-        }
+        p.antagonist.law = self.antagonist_law(p.antagonist.law)?;
         if let Some(r) = self.agonist_racket {
             p.racket_estimate = r;
         }
@@ -214,8 +201,35 @@ impl Args {
             p.agonist_until_trial = t;
         }
         p.antagonist_from_trial = self.antagonist_from_trial;
-        self.check_law_flags(p.antagonist.internal_force)?;
         Ok(p)
+    }
+
+    /// The antagonist law these arguments choose (`default` where they do not say), with
+    /// its own flags applied.
+    fn antagonist_law(&self, default: AntagonistLaw) -> Result<AntagonistLaw, ArgsError> {
+        let internal = self
+            .antagonist_internal_force
+            .unwrap_or(default.internal_force().is_some());
+        self.check_law_flags(internal)?;
+        Ok(if internal {
+            let mut l = default.internal_force().copied().unwrap_or_default();
+            if let Some(w) = self.antagonist_internal_weight {
+                l.antagonist_weight = w;
+            }
+            if let Some(s) = self.antagonist_slack_shortening {
+                l.slack_shortening = s;
+            }
+            AntagonistLaw::InternalForce(l)
+        } else {
+            let mut l = default.role_gated().copied().unwrap_or_default();
+            if let Some(h) = self.antagonist_pose_hold {
+                l.pose_hold = h;
+            }
+            if let Some(h) = self.antagonist_need_threshold {
+                l.need_threshold = h;
+            }
+            AntagonistLaw::RoleGated(l)
+        })
     }
 
     /// A flag of the antagonist law that does not run would do nothing: a run meant to

@@ -174,10 +174,10 @@ struct TrialEndWork {
     /// A pose, rad (joints).
     q: Vec<f64>,
     /// The tension the plan needs per cycle, N, cycle-major; empty without
-    /// `need_threshold` ([`myoflow_model::dynamics::needed_tensions_along`]).
+    /// the role-gated law's `need_threshold` ([`myoflow_model::dynamics::needed_tensions_along`]).
     need_n: Vec<f64>,
     /// One cycle's tensions less what the plan needs above T_threshold, N: what Eq. (1)
-    /// sees with `need_threshold`.
+    /// sees with the role-gated law's `need_threshold`.
     above_need_n: Vec<f64>,
     /// The internal-force law's workspace ([`myoflow_model::laws::internal`]).
     internal: InternalForce,
@@ -322,7 +322,12 @@ impl Modifier {
         );
         // The plan's need is the role-gated law's threshold; the internal-force law does not
         // use it, so its start-up inverse dynamics is skipped.
-        if params.antagonist.need_threshold && !params.antagonist.internal_force {
+        if params
+            .antagonist
+            .law
+            .role_gated()
+            .is_some_and(|l| l.need_threshold)
+        {
             let period_s = params.period_ns as f64 / 1e9;
             work.need_n =
                 needed_tensions_along(robot, motion, period_s, params.antagonist.need_weight_m)?;
@@ -658,7 +663,7 @@ impl Modifier {
             roles_from_mask(self.rec.masks[source], &mut self.roles);
             self.work.source[c] = source;
             let mut t = &self.rec.tension_n[source * m..(source + 1) * m];
-            if self.params.antagonist.internal_force {
+            if self.params.antagonist.law.internal_force().is_some() {
                 match self.internal_cycle(c, source) {
                     Ok(referenced) => unreferenced += u64::from(!referenced),
                     Err(e) => {
@@ -684,7 +689,13 @@ impl Modifier {
         }
         let mut trajectory = self.recorder.finish();
         let mut max_pose_hold_m = 0.0;
-        if self.params.antagonist.pose_hold && !self.params.antagonist.internal_force {
+        if self
+            .params
+            .antagonist
+            .law
+            .role_gated()
+            .is_some_and(|l| l.pose_hold)
+        {
             match self.pose_hold(&mut trajectory) {
                 Ok(max) => max_pose_hold_m = max,
                 Err(e) => return AntagonistOutcome::Skipped(AntagonistSkip::Law(e)),

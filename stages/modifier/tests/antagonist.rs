@@ -5,7 +5,8 @@ mod common;
 
 use common::*;
 use myoflow_model::laws::{
-    AntagonistParams, AntagonistRecorder, CorrectionTrajectory, KGF_N, Role,
+    AntagonistLaw, AntagonistParams, AntagonistRecorder, CorrectionTrajectory, KGF_N, Role,
+    RoleGatedLaw,
 };
 use myoflow_model::{Motion, WireFitError};
 use myoflow_modifier::{
@@ -44,12 +45,14 @@ fn params() -> ModifierParams {
             threshold_n: KGF_N,
             window_cycles: 5,
             hold_edges: true,
-            // Eq. (1) alone: these tests compare the payload with the laws' recorder.
-            pose_hold: false,
-            // The paper's fixed threshold, as the laws' recorder has it.
-            need_threshold: false,
-            // The role-gated Eq. (1), not the internal-force law.
-            internal_force: false,
+            // The role-gated Eq. (1), not the internal-force law; Eq. (1) alone (these tests
+            // compare the payload with the laws' recorder) with the paper's fixed
+            // threshold, as the laws' recorder has it.
+            law: AntagonistLaw::RoleGated(RoleGatedLaw {
+                pose_hold: false,
+                need_threshold: false,
+                ..RoleGatedLaw::default()
+            }),
             ..AntagonistParams::default()
         },
         agonist_enabled: false,
@@ -442,7 +445,11 @@ fn the_pose_hold_lengthens_loaded_agonists_on_top_of_eq_1() {
     let all: Vec<usize> = (0..21).collect();
     let run = |hold: bool| {
         let mut p = params();
-        p.antagonist.pose_hold = hold;
+        p.antagonist.law = AntagonistLaw::RoleGated(RoleGatedLaw {
+            pose_hold: hold,
+            need_threshold: false,
+            ..RoleGatedLaw::default()
+        });
         let mut md = Modifier::new(&robot, &short_motion(&robot), p).unwrap();
         let r = play(&mut md, 1, &t, &all);
         (r, payload(&md).1)
@@ -496,7 +503,10 @@ fn a_slack_twin_is_shortened_when_its_references_are_known() {
             agonist_enabled: false,
             ..ModifierParams::default()
         };
-        assert!(p.antagonist.internal_force, "the default law");
+        assert!(
+            p.antagonist.law.internal_force().is_some(),
+            "the default law"
+        );
         let mut md = Modifier::new(&robot, &short_motion(&robot), p).unwrap();
         let start = 10_000 * MS;
         md.on_event(&event(K::STARTED, 1, 21, start)).unwrap();

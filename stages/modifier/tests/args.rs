@@ -64,13 +64,11 @@ fn a_bad_cost_or_joint_is_named() {
 #[test]
 fn slack_shortening_is_on_unless_switched_off() {
     let parse = |extra: &[&str]| with(extra).unwrap();
-    assert!(parse(&[]).antagonist.slack_shortening);
-    let off = parse(&["--antagonist-slack-shortening", "false"]);
-    assert!(!off.antagonist.slack_shortening);
-    assert!(
-        off.antagonist.internal_force,
-        "only the slack part is switched"
-    );
+    let law = |p: myoflow_modifier::ModifierParams| p.antagonist.law.internal_force().copied();
+    assert!(law(parse(&[])).unwrap().slack_shortening);
+    let off = law(parse(&["--antagonist-slack-shortening", "false"]));
+    let off = off.expect("only the slack part is switched, not the law");
+    assert!(!off.slack_shortening);
 }
 
 #[test]
@@ -81,7 +79,7 @@ fn a_flag_of_the_law_that_does_not_run_is_refused() {
         let err = params(&[flag, "false"]).unwrap_err();
         assert!(err.contains(flag) && err.contains("role-gated"), "{err}");
         let gated = params(&["--antagonist-internal-force", "false", flag, "false"]).unwrap();
-        assert!(!gated.antagonist.internal_force);
+        assert!(gated.antagonist.law.role_gated().is_some());
     }
     // And the internal-force law's under the role-gated one.
     for (flag, value) in [
