@@ -112,28 +112,39 @@ impl AgonistParams {
                 ),
             ));
         }
-        if !self.damping_m_per_rad.is_empty() && self.damping_m_per_rad.len() != self.joints.len() {
-            return Err(bad(
-                "damping_m_per_rad",
-                format!(
-                    "has {} entries for {} joints (one per joint of S, or none)",
-                    self.damping_m_per_rad.len(),
-                    self.joints.len()
-                ),
-            ));
-        }
-        if let Some(d) = self
-            .damping_m_per_rad
-            .iter()
-            .find(|d| !(d.is_finite() && **d >= 0.0))
-        {
-            return Err(bad(
-                "damping_m_per_rad",
-                format!("must be finite and >= 0 m/rad, got {d}"),
-            ));
-        }
+        check_damping(
+            ITEM,
+            "damping_m_per_rad",
+            &self.damping_m_per_rad,
+            self.joints.len(),
+        )?;
         check_joint_set(ITEM, &self.joints, joints_total)
     }
+}
+
+/// One cost per joint of S, or none; each finite and >= 0 m/rad. Checked where the
+/// parameters are loaded and again by the public solve that indexes them.
+fn check_damping(
+    item: &'static str,
+    param: &'static str,
+    damping: &[f64],
+    joints: usize,
+) -> Result<(), LawError> {
+    let problem = if !damping.is_empty() && damping.len() != joints {
+        format!(
+            "has {} entries for {joints} joints (one per joint of S, or none)",
+            damping.len()
+        )
+    } else if let Some(d) = damping.iter().find(|d| !(d.is_finite() && **d >= 0.0)) {
+        format!("must be finite and >= 0 m/rad, got {d}")
+    } else {
+        return Ok(());
+    };
+    Err(LawError::InvalidParameter {
+        item,
+        param,
+        problem,
+    })
 }
 
 fn check_joint_set(item: &'static str, joints: &[usize], total: usize) -> Result<(), LawError> {
@@ -192,13 +203,7 @@ pub fn selected_damped_inverse(
     abs_tol: f64,
 ) -> Result<(DMatrix<f64>, usize), LawError> {
     const ITEM: &str = "agonist::selected_damped_inverse";
-    if !damping.is_empty() && damping.len() != joints.len() {
-        return Err(LawError::InvalidParameter {
-            item: ITEM,
-            param: "damping",
-            problem: format!("{} entries for {} joints", damping.len(), joints.len()),
-        });
-    }
+    check_damping(ITEM, "damping", damping, joints.len())?;
     check_len(ITEM, "j (rows)", j.nrows(), 3)?;
     check_joint_set(ITEM, joints, j.ncols())?;
     if !(rel_tol.is_finite() && rel_tol >= 0.0 && abs_tol.is_finite() && abs_tol >= 0.0) {
@@ -475,6 +480,20 @@ mod tests {
         assert!(theta_diff(&j, p_diff, &p, &mut out).is_err());
         p.damping_m_per_rad = vec![0.0, -0.1];
         assert!(theta_diff(&j, p_diff, &p, &mut out).is_err());
+        // The public solve checks the costs it indexes itself, with the same words.
+        for bad in [&[0.1][..], &[0.0, -0.1], &[0.0, f64::NAN]] {
+            let e = selected_damped_inverse(&j, &[1, 2], bad, 1e-9, 0.0).unwrap_err();
+            assert!(
+                matches!(
+                    e,
+                    LawError::InvalidParameter {
+                        param: "damping",
+                        ..
+                    }
+                ),
+                "{e:?}"
+            );
+        }
     }
 
     #[test]
