@@ -137,6 +137,15 @@ fn badminton_experiment_reports_every_swing_and_writes_its_figures() {
         assert!(finite(s, "antagonist_peak_N") >= finite(s, "antagonist_mean_N"));
         finite(s, "agonist_mean_N");
     }
+    // What the run lost is in the JSON and the report, per stage and service: the camera
+    // renders 30 Hz frames from the newest of the 1 kHz world states, and counts the rest.
+    let replaced = json["dropped"]["camera"]["world_state"].as_u64();
+    assert!(replaced.is_some_and(|n| n > 0), "{}", json["dropped"]);
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        md.contains("Samples lost (lockstep clock)") && md.contains("camera `world_state`"),
+        "{md}"
+    );
     assert_files(
         &out,
         &[

@@ -222,6 +222,11 @@ pub struct Summary<R> {
     pub clock: Value,
     /// The run's lockstep log hash (null when the run has none).
     pub log_hash: Value,
+    /// Samples lost per stage and input service (`{"converter": {"muscle_state": 3}}`),
+    /// the stages' own counts of publisher seq gaps; only the non-zero ones. A latest-value
+    /// input read slower than it is published on purpose (the camera's `world_state`)
+    /// counts what newer samples replaced.
+    pub dropped: Value,
     /// report.md, the figures (SVG and PNG) and the recording.
     pub files: Vec<PathBuf>,
 }
@@ -234,13 +239,14 @@ pub type BadmintonSummary = Summary<SwingResult>;
 /// By hand: the rows' key depends on the experiment.
 impl<R: Trial> Serialize for Summary<R> {
     fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        let mut s = serializer.serialize_struct("Summary", 7)?;
+        let mut s = serializer.serialize_struct("Summary", 8)?;
         s.serialize_field(R::KEY, &self.trials)?;
         s.serialize_field("seed", &self.seed)?;
         s.serialize_field("identity", &self.identity)?;
         s.serialize_field("ideal_robot", &self.ideal_robot)?;
         s.serialize_field("clock", &self.clock)?;
         s.serialize_field("log_hash", &self.log_hash)?;
+        s.serialize_field("dropped", &self.dropped)?;
         s.serialize_field("files", &self.files)?;
         s.end()
     }
@@ -320,8 +326,67 @@ fn conduct<R>(
     let mut s = analyse(&run)?;
     s.log_hash = run.report["log_hash"].clone();
     s.clock = run.report["clock"].clone();
+    s.dropped = dropped_by_stage(&run.report);
+    if let Some(report_md) = s.files.first() {
+        append_losses(report_md, &s.clock, &s.dropped)?;
+    }
     s.files.push(run.record_path);
     Ok(s)
+}
+
+/// The non-zero per-service drop counts of each stage in a `myoflow run` report.
+fn dropped_by_stage(report: &Value) -> Value {
+    let mut out = serde_json::Map::new();
+    for stage in report["stages"].as_array().into_iter().flatten() {
+        let Some(name) = stage["name"].as_str() else {
+            continue;
+        };
+        let lost: serde_json::Map<String, Value> = stage["extra"]["runtime"]["dropped"]
+            .as_object()
+            .into_iter()
+            .flatten()
+            .filter(|(_, n)| n.as_u64().is_some_and(|n| n > 0))
+            .map(|(service, n)| (service.clone(), n.clone()))
+            .collect();
+        if !lost.is_empty() {
+            out.insert(name.to_owned(), Value::Object(lost));
+        }
+    }
+    Value::Object(out)
+}
+
+/// Adds to report.md what the run lost, so that a real-time run's report says where (in
+/// lockstep only latest-value inputs read slower than published count anything).
+fn append_losses(report_md: &Path, clock: &Value, dropped: &Value) -> Result<()> {
+    let clock = clock.as_str().unwrap_or("unknown");
+    let lost: Vec<String> = dropped
+        .as_object()
+        .into_iter()
+        .flatten()
+        .flat_map(|(stage, services)| {
+            services
+                .as_object()
+                .into_iter()
+                .flatten()
+                .map(move |(service, n)| format!("{stage} `{service}` {n}"))
+        })
+        .collect();
+    let text = if lost.is_empty() {
+        format!("\nSamples lost ({clock} clock): none on any stage's input.\n")
+    } else {
+        format!(
+            "\nSamples lost ({clock} clock), per stage and input service (publisher seq gaps; \
+             a latest-value input such as the camera's `world_state`, rendered at 30 Hz from \
+             a 1 kHz stream, counts what newer samples replaced): {}.\n",
+            lost.join(", ")
+        )
+    };
+    let mut f = std::fs::OpenOptions::new()
+        .append(true)
+        .open(report_md)
+        .with_context(|| format!("opening {}", report_md.display()))?;
+    std::io::Write::write_all(&mut f, text.as_bytes())
+        .with_context(|| format!("writing {}", report_md.display()))
 }
 
 /// What an analysis writes into its folder: its figures (SVG and PNG each) in the order
@@ -388,6 +453,7 @@ impl<'a> Output<'a> {
             ideal_robot: subject.ideal_robot,
             clock: Value::Null,
             log_hash: Value::Null,
+            dropped: Value::Null,
             files: self.files,
         })
     }

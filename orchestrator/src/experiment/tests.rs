@@ -547,3 +547,37 @@ fn the_report_names_the_antagonist_law_the_modifier_stage_ran() {
 fn modifier_of(p: &mut Pipeline) -> &mut crate::pipeline::StageSpec {
     p.stages.iter_mut().find(|s| s.name == "modifier").unwrap()
 }
+
+#[test]
+fn the_losses_are_the_non_zero_counts_of_each_named_stage() {
+    let report = json!({"stages": [
+        {"name": "camera", "extra": {"runtime": {"dropped": {"world_state": 12, "motion_event": 0}}}},
+        {"name": "modifier", "extra": {"runtime": {"dropped": {"muscle_state": 0}}}},
+        {"name": "converter", "extra": {"runtime": {"dropped": {"muscle_state": 2}}}},
+        {"extra": {"runtime": {"dropped": {"muscle_ref": 5}}}},
+        {"name": "bridge", "extra": "not an object"},
+    ]});
+    assert_eq!(
+        dropped_by_stage(&report),
+        json!({"camera": {"world_state": 12}, "converter": {"muscle_state": 2}})
+    );
+    assert_eq!(dropped_by_stage(&json!({})), json!({}));
+    let dir = temp_dir("losses");
+    let md = dir.join("report.md");
+    std::fs::write(&md, "# Report\n").unwrap();
+    append_losses(&md, &json!("realtime"), &dropped_by_stage(&report)).unwrap();
+    let text = std::fs::read_to_string(&md).unwrap();
+    assert!(
+        text.starts_with("# Report\n")
+            && text.contains("Samples lost (realtime clock)")
+            && text.contains("camera `world_state` 12, converter `muscle_state` 2."),
+        "{text}"
+    );
+    append_losses(&md, &json!("lockstep"), &json!({})).unwrap();
+    assert!(
+        std::fs::read_to_string(&md)
+            .unwrap()
+            .ends_with("none on any stage's input.\n")
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
