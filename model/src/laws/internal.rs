@@ -185,11 +185,14 @@ impl InternalForce {
             out.len(),
             self.muscles,
         )?;
-        let slack_shortening = params
-            .internal_force_law("internal::InternalForce::corrections")?
-            .slack_shortening;
         let least = self.least_tensions(g, tensions_n, spring_n, roles, t_offset_n, params)?;
-        let spring_n = spring_n.filter(|_| slack_shortening);
+        // The solve refused any other law's parameters.
+        let spring_n = spring_n.filter(|_| {
+            params
+                .law
+                .internal_force()
+                .is_some_and(|l| l.slack_shortening)
+        });
         let (threshold, c) = (params.threshold_n, params.gain_m_per_n);
         for (i, (o, &least)) in out.iter_mut().zip(least).enumerate() {
             let (tension, spring) = (tensions_n[i], spring(spring_n, i));

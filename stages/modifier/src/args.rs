@@ -207,38 +207,15 @@ impl Args {
     /// The antagonist law these arguments choose (`default` where they do not say), with
     /// its own flags applied.
     fn antagonist_law(&self, default: AntagonistLaw) -> Result<AntagonistLaw, ArgsError> {
+        const INTERNAL: &str = "the internal-force law (the default)";
+        const GATED: &str = "the role-gated law (--antagonist-internal-force false)";
         let internal = self
             .antagonist_internal_force
             .unwrap_or(default.internal_force().is_some());
-        self.check_law_flags(internal)?;
         Ok(if internal {
-            let mut l = default.internal_force().copied().unwrap_or_default();
-            if let Some(w) = self.antagonist_internal_weight {
-                l.antagonist_weight = w;
-            }
-            if let Some(s) = self.antagonist_slack_shortening {
-                l.slack_shortening = s;
-            }
-            AntagonistLaw::InternalForce(l)
-        } else {
-            let mut l = default.role_gated().copied().unwrap_or_default();
-            if let Some(h) = self.antagonist_pose_hold {
-                l.pose_hold = h;
-            }
-            if let Some(h) = self.antagonist_need_threshold {
-                l.need_threshold = h;
-            }
-            AntagonistLaw::RoleGated(l)
-        })
-    }
-
-    /// A flag of the antagonist law that does not run would do nothing: a run meant to
-    /// measure a switch would measure nothing and say it did. Refused instead.
-    fn check_law_flags(&self, internal_force: bool) -> Result<(), ArgsError> {
-        let (law, other, flags) = if internal_force {
-            (
-                "the internal-force law (the default)",
-                "the role-gated law (--antagonist-internal-force false)",
+            refuse_flags_of(
+                GATED,
+                INTERNAL,
                 [
                     (
                         "--antagonist-pose-hold",
@@ -249,11 +226,19 @@ impl Args {
                         self.antagonist_need_threshold.is_some(),
                     ),
                 ],
-            )
+            )?;
+            let mut l = default.internal_force().copied().unwrap_or_default();
+            if let Some(w) = self.antagonist_internal_weight {
+                l.antagonist_weight = w;
+            }
+            if let Some(s) = self.antagonist_slack_shortening {
+                l.slack_shortening = s;
+            }
+            AntagonistLaw::InternalForce(l)
         } else {
-            (
-                "the role-gated law (--antagonist-internal-force false)",
-                "the internal-force law (the default)",
+            refuse_flags_of(
+                INTERNAL,
+                GATED,
                 [
                     (
                         "--antagonist-internal-weight",
@@ -264,13 +249,27 @@ impl Args {
                         self.antagonist_slack_shortening.is_some(),
                     ),
                 ],
-            )
-        };
-        match flags.iter().find(|(_, given)| *given) {
-            Some((flag, _)) => Err(ArgsError(format!(
-                "{flag} acts on {other} only, and these arguments run {law}: it would change nothing"
-            ))),
-            None => Ok(()),
-        }
+            )?;
+            let mut l = default.role_gated().copied().unwrap_or_default();
+            if let Some(h) = self.antagonist_pose_hold {
+                l.pose_hold = h;
+            }
+            if let Some(h) = self.antagonist_need_threshold {
+                l.need_threshold = h;
+            }
+            AntagonistLaw::RoleGated(l)
+        })
+    }
+}
+
+/// A flag of the antagonist law that does not run would do nothing: a run meant to measure
+/// a switch would measure nothing and say it did. Refused instead, naming the flag, the law
+/// it acts on (`law`) and the one these arguments run (`runs`).
+fn refuse_flags_of(law: &str, runs: &str, flags: [(&str, bool); 2]) -> Result<(), ArgsError> {
+    match flags.iter().find(|(_, given)| *given) {
+        Some((flag, _)) => Err(ArgsError(format!(
+            "{flag} acts on {law} only, and these arguments run {runs}: it would change nothing"
+        ))),
+        None => Ok(()),
     }
 }
