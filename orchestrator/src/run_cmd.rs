@@ -117,23 +117,26 @@ pub fn prepare(args: &RunArgs) -> Result<Prepared> {
 
 /// Samples lost to queue overflow, from each stage's own count per input service
 /// (`extra.runtime.dropped`): per stage (`dropped`, the total) and per service (summed over
-/// the stages that read it), so that a loss shows where it happened.
-fn add_dropped(stages: &mut [Value], services: &mut Value) {
-    for s in stages.iter_mut() {
-        let per_service = s["extra"]["runtime"]["dropped"].as_object().cloned();
-        let total: u64 = per_service
-            .iter()
-            .flatten()
-            .filter_map(|(_, n)| n.as_u64())
-            .sum();
-        s["dropped"] = json!(total);
-        for (service, n) in per_service.into_iter().flatten() {
-            let Some(all) = services.as_object_mut() else {
-                return;
-            };
-            let entry = all.entry(service).or_insert_with(|| json!({}));
-            let before = entry["dropped"].as_u64().unwrap_or(0);
-            entry["dropped"] = json!(before + n.as_u64().unwrap_or(0));
+/// the stages that read it), so that a loss shows where it happened. The same for what
+/// sampled inputs skipped by design (`skipped`), kept apart so that it cannot hide a loss.
+fn add_gap_counts(stages: &mut [Value], services: &mut Value) {
+    for key in ["dropped", "skipped"] {
+        for s in stages.iter_mut() {
+            let per_service = s["extra"]["runtime"][key].as_object().cloned();
+            let total: u64 = per_service
+                .iter()
+                .flatten()
+                .filter_map(|(_, n)| n.as_u64())
+                .sum();
+            s[key] = json!(total);
+            for (service, n) in per_service.into_iter().flatten() {
+                let Some(all) = services.as_object_mut() else {
+                    return;
+                };
+                let entry = all.entry(service).or_insert_with(|| json!({}));
+                let before = entry[key].as_u64().unwrap_or(0);
+                entry[key] = json!(before + n.as_u64().unwrap_or(0));
+            }
         }
     }
 }
@@ -251,7 +254,7 @@ pub fn execute(args: &RunArgs) -> Result<Value> {
     sup.stop_all();
     let mut stages = sup.report();
     let mut services = monitor.report();
-    add_dropped(&mut stages, &mut services);
+    add_gap_counts(&mut stages, &mut services);
     let recording = match recorder.take() {
         Some(r) => {
             let s = r.finish()?;

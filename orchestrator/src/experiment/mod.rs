@@ -223,10 +223,11 @@ pub struct Summary<R> {
     /// The run's lockstep log hash (null when the run has none).
     pub log_hash: Value,
     /// Samples lost per stage and input service (`{"converter": {"muscle_state": 3}}`),
-    /// the stages' own counts of publisher seq gaps; only the non-zero ones. A latest-value
-    /// input read slower than it is published on purpose (the camera's `world_state`)
-    /// counts what newer samples replaced.
+    /// the stages' own counts of publisher seq gaps; only the non-zero ones.
     pub dropped: Value,
+    /// The same for what sampled inputs skipped by design (`{"camera": {"world_state":
+    /// 9273}}`: the camera renders at 30 Hz from the newest 1 kHz world state).
+    pub skipped: Value,
     /// report.md, the figures (SVG and PNG) and the recording.
     pub files: Vec<PathBuf>,
 }
@@ -239,7 +240,7 @@ pub type BadmintonSummary = Summary<SwingResult>;
 /// By hand: the rows' key depends on the experiment.
 impl<R: Trial> Serialize for Summary<R> {
     fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        let mut s = serializer.serialize_struct("Summary", 8)?;
+        let mut s = serializer.serialize_struct("Summary", 9)?;
         s.serialize_field(R::KEY, &self.trials)?;
         s.serialize_field("seed", &self.seed)?;
         s.serialize_field("identity", &self.identity)?;
@@ -247,6 +248,7 @@ impl<R: Trial> Serialize for Summary<R> {
         s.serialize_field("clock", &self.clock)?;
         s.serialize_field("log_hash", &self.log_hash)?;
         s.serialize_field("dropped", &self.dropped)?;
+        s.serialize_field("skipped", &self.skipped)?;
         s.serialize_field("files", &self.files)?;
         s.end()
     }
@@ -326,22 +328,24 @@ fn conduct<R>(
     let mut s = analyse(&run)?;
     s.log_hash = run.report["log_hash"].clone();
     s.clock = run.report["clock"].clone();
-    s.dropped = dropped_by_stage(&run.report);
+    s.dropped = counts_by_stage(&run.report, "dropped");
+    s.skipped = counts_by_stage(&run.report, "skipped");
     if let Some(report_md) = s.files.first() {
-        append_losses(report_md, &s.clock, &s.dropped)?;
+        append_losses(report_md, &s.clock, &s.dropped, &s.skipped)?;
     }
     s.files.push(run.record_path);
     Ok(s)
 }
 
-/// The non-zero per-service drop counts of each stage in a `myoflow run` report.
-fn dropped_by_stage(report: &Value) -> Value {
+/// The non-zero per-service counts under `key` ("dropped" or "skipped") of each stage in a
+/// `myoflow run` report.
+fn counts_by_stage(report: &Value, key: &str) -> Value {
     let mut out = serde_json::Map::new();
     for stage in report["stages"].as_array().into_iter().flatten() {
         let Some(name) = stage["name"].as_str() else {
             continue;
         };
-        let lost: serde_json::Map<String, Value> = stage["extra"]["runtime"]["dropped"]
+        let lost: serde_json::Map<String, Value> = stage["extra"]["runtime"][key]
             .as_object()
             .into_iter()
             .flatten()
@@ -355,11 +359,40 @@ fn dropped_by_stage(report: &Value) -> Value {
     Value::Object(out)
 }
 
-/// Adds to report.md what the run lost, so that a real-time run's report says where (in
-/// lockstep only latest-value inputs read slower than published count anything).
-fn append_losses(report_md: &Path, clock: &Value, dropped: &Value) -> Result<()> {
+/// Adds to report.md what the run lost, so that a real-time run's report says where, and
+/// apart from it what sampled inputs skipped by design.
+fn append_losses(report_md: &Path, clock: &Value, dropped: &Value, skipped: &Value) -> Result<()> {
     let clock = clock.as_str().unwrap_or("unknown");
-    let lost: Vec<String> = dropped
+    let lost = listed(dropped);
+    let mut text = if lost.is_empty() {
+        format!("\nSamples lost ({clock} clock): none on any stage's input.\n")
+    } else {
+        format!(
+            "\nSamples lost ({clock} clock), per stage and input service (publisher seq gaps: \
+             a full queue dropped them, or a newer sample replaced them before the stage read \
+             it): {}.\n",
+            lost.join(", ")
+        )
+    };
+    let skips = listed(skipped);
+    if !skips.is_empty() {
+        text.push_str(&format!(
+            "\nSkipped by design, not lost: {} (a stage that reads a stream at its own, \
+             slower rate, such as the camera rendering at 30 Hz from the 1 kHz world state).\n",
+            skips.join(", ")
+        ));
+    }
+    let mut f = std::fs::OpenOptions::new()
+        .append(true)
+        .open(report_md)
+        .with_context(|| format!("opening {}", report_md.display()))?;
+    std::io::Write::write_all(&mut f, text.as_bytes())
+        .with_context(|| format!("writing {}", report_md.display()))
+}
+
+/// `stage `service` n` for each count of [`counts_by_stage`]'s result.
+fn listed(counts: &Value) -> Vec<String> {
+    counts
         .as_object()
         .into_iter()
         .flatten()
@@ -370,23 +403,7 @@ fn append_losses(report_md: &Path, clock: &Value, dropped: &Value) -> Result<()>
                 .flatten()
                 .map(move |(service, n)| format!("{stage} `{service}` {n}"))
         })
-        .collect();
-    let text = if lost.is_empty() {
-        format!("\nSamples lost ({clock} clock): none on any stage's input.\n")
-    } else {
-        format!(
-            "\nSamples lost ({clock} clock), per stage and input service (publisher seq gaps; \
-             a latest-value input such as the camera's `world_state`, rendered at 30 Hz from \
-             a 1 kHz stream, counts what newer samples replaced): {}.\n",
-            lost.join(", ")
-        )
-    };
-    let mut f = std::fs::OpenOptions::new()
-        .append(true)
-        .open(report_md)
-        .with_context(|| format!("opening {}", report_md.display()))?;
-    std::io::Write::write_all(&mut f, text.as_bytes())
-        .with_context(|| format!("writing {}", report_md.display()))
+        .collect()
 }
 
 /// What an analysis writes into its folder: its figures (SVG and PNG each) in the order
@@ -454,6 +471,7 @@ impl<'a> Output<'a> {
             clock: Value::Null,
             log_hash: Value::Null,
             dropped: Value::Null,
+            skipped: Value::Null,
             files: self.files,
         })
     }

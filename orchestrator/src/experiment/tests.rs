@@ -549,31 +549,38 @@ fn modifier_of(p: &mut Pipeline) -> &mut crate::pipeline::StageSpec {
 }
 
 #[test]
-fn the_losses_are_the_non_zero_counts_of_each_named_stage() {
+fn the_losses_are_the_non_zero_counts_of_each_named_stage_apart_from_the_skips() {
     let report = json!({"stages": [
-        {"name": "camera", "extra": {"runtime": {"dropped": {"world_state": 12, "motion_event": 0}}}},
+        {"name": "camera", "extra": {"runtime": {
+            "dropped": {"world_state": 0, "motion_event": 0},
+            "skipped": {"world_state": 12}}}},
         {"name": "modifier", "extra": {"runtime": {"dropped": {"muscle_state": 0}}}},
-        {"name": "converter", "extra": {"runtime": {"dropped": {"muscle_state": 2}}}},
+        {"name": "converter", "extra": {"runtime": {"dropped": {"muscle_state": 2}, "skipped": {}}}},
+        {"name": "motor-driver", "extra": {"runtime": {"dropped": {"muscle_ref": 1}}}},
         {"extra": {"runtime": {"dropped": {"muscle_ref": 5}}}},
         {"name": "bridge", "extra": "not an object"},
     ]});
+    let dropped = counts_by_stage(&report, "dropped");
+    let skipped = counts_by_stage(&report, "skipped");
     assert_eq!(
-        dropped_by_stage(&report),
-        json!({"camera": {"world_state": 12}, "converter": {"muscle_state": 2}})
+        dropped,
+        json!({"converter": {"muscle_state": 2}, "motor-driver": {"muscle_ref": 1}})
     );
-    assert_eq!(dropped_by_stage(&json!({})), json!({}));
+    assert_eq!(skipped, json!({"camera": {"world_state": 12}}));
+    assert_eq!(counts_by_stage(&json!({}), "dropped"), json!({}));
     let dir = temp_dir("losses");
     let md = dir.join("report.md");
     std::fs::write(&md, "# Report\n").unwrap();
-    append_losses(&md, &json!("realtime"), &dropped_by_stage(&report)).unwrap();
+    append_losses(&md, &json!("realtime"), &dropped, &skipped).unwrap();
     let text = std::fs::read_to_string(&md).unwrap();
     assert!(
         text.starts_with("# Report\n")
             && text.contains("Samples lost (realtime clock)")
-            && text.contains("camera `world_state` 12, converter `muscle_state` 2."),
+            && text.contains("converter `muscle_state` 2, motor-driver `muscle_ref` 1.")
+            && text.contains("Skipped by design, not lost: camera `world_state` 12 ("),
         "{text}"
     );
-    append_losses(&md, &json!("lockstep"), &json!({})).unwrap();
+    append_losses(&md, &json!("lockstep"), &json!({}), &json!({})).unwrap();
     assert!(
         std::fs::read_to_string(&md)
             .unwrap()

@@ -61,7 +61,7 @@ impl StageDef for CameraStage {
         let layout = source.layout();
         let frames = ports.slice_publisher(Service::StereoFrame, layout.frame_bytes())?;
         let world = if source.wants_world() {
-            Some(ports.subscriber(Service::WorldState, Keep::Latest, Trigger::Poll)?)
+            Some(ports.subscriber(Service::WorldState, Keep::Sampled, Trigger::Poll)?)
         } else {
             None
         };

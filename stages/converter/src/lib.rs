@@ -23,6 +23,7 @@ mod converter;
 mod corrections;
 mod error;
 mod params;
+mod phase;
 mod stage;
 
 pub use args::*;
@@ -31,4 +32,5 @@ pub use corrections::CorrectionsDisposition;
 pub use error::ConverterError;
 pub use myoflow_model::wire_fit::MAX_MOTION_CYCLES;
 pub use params::ConverterParams;
+pub use phase::{PERSISTENCE, PhaseLock};
 pub use stage::{ConverterStage, ConverterSummary, ConverterTask};

@@ -2,7 +2,7 @@
 //! references into muscle-length references with the model and the modifier's corrections.
 //! One definition for the process (`main.rs`) and the in-process runner.
 
-use crate::{Args, Converter, DEFAULT_SCHEDULE};
+use crate::{Args, Converter, DEFAULT_SCHEDULE, PhaseLock};
 use myoflow_model::{Motion, Robot};
 use myoflow_runtime::{
     Ctx, Flow, Keep, Ports, Reader, Schedule, Sendable, SliceReader, SliceView, StageArgs,
@@ -23,6 +23,8 @@ pub struct ConverterTask<P: Ports> {
     events: P::Pub<MotionEvent>,
     seq: u64,
     event_seq: u64,
+    /// Real time: keeps the deadlines half a period from the boards' samples.
+    phase: PhaseLock,
 }
 
 /// The converter's part of its summary line.
@@ -32,6 +34,9 @@ pub struct ConverterSummary {
     pub agonist_failures: u64,
     /// Where the converter is in its trials.
     pub phase: String,
+    /// Real time: how often the deadlines moved to half a period after the motor boards'
+    /// samples ([`PhaseLock`]); 0 in lockstep.
+    pub phase_alignments: u64,
 }
 
 impl StageDef for ConverterStage {
@@ -52,6 +57,7 @@ impl StageDef for ConverterStage {
     }
 
     fn build<P: Ports>(converter: Converter, ports: &mut P) -> Result<ConverterTask<P>, TaskError> {
+        let period_ns = ports.config().schedule.period_ns();
         Ok(ConverterTask {
             converter,
             states: ports.subscriber(Service::MuscleState, Keep::Latest, Trigger::Poll)?,
@@ -64,6 +70,7 @@ impl StageDef for ConverterStage {
             events: ports.publisher(Service::MotionEvent)?,
             seq: 0,
             event_seq: 0,
+            phase: PhaseLock::new(period_ns),
         })
     }
 }
@@ -81,7 +88,7 @@ impl<P: Ports> Task for ConverterTask<P> {
                 Err(e) => eprintln!("converter: corrections rejected: {e}"),
             }
         }
-        self.states.refresh()?;
+        let fresh = self.states.refresh()?;
         let mut r = self.refs.loan()?;
         let out = self
             .converter
@@ -100,6 +107,17 @@ impl<P: Ports> Task for ConverterTask<P> {
             e.header.publish_ns = ctx.now_ns();
             self.events.publish(&e)?;
         }
+        // After this cycle's reference is out: real time only (lockstep keeps its grid).
+        if fresh
+            && ctx.lockstep_tick().is_none()
+            && let Some(s) = self.states.last()
+            && let Some(at) = self
+                .phase
+                .observe(tick.deadline_ns, s.header.trace.origin_capture_ns)
+            && ctx.align_deadlines(at)?
+        {
+            self.phase.moved();
+        }
         Ok(Flow::Continue)
     }
 
@@ -107,6 +125,7 @@ impl<P: Ports> Task for ConverterTask<P> {
         ConverterSummary {
             agonist_failures: self.converter.agonist_failures(),
             phase: format!("{:?}", self.converter.phase()),
+            phase_alignments: self.phase.alignments(),
         }
     }
 }

@@ -40,6 +40,9 @@ pub(crate) struct PortCtx {
     /// Subscribers: `header.seq` of the last sample taken (0: none yet), to count the
     /// samples lost between two (see [`crate::Stage::dropped`]).
     pub(crate) last_seq: Cell<u64>,
+    /// Subscribers: a [`crate::Keep::Sampled`] input, whose seq gaps are skipped by design
+    /// (counted in [`crate::Stage::skipped`]) rather than lost.
+    pub(crate) sampled: bool,
 }
 
 impl PortCtx {
@@ -86,14 +89,20 @@ impl PortCtx {
     /// Every publisher numbers its samples of a service 1, 2, 3, … (`header.seq`), so a gap
     /// between two samples this subscriber took is samples its queue dropped (safe overflow:
     /// the oldest goes when a full queue gets a new one). A seq that does not grow is a new
-    /// publisher (a restarted stage): a new count, no loss.
+    /// publisher (a restarted stage): a new count, no loss. On a sampled input the gap is
+    /// what the stage chose not to read: skipped.
     fn count_gap(&self, seq: u64) {
         let last = self.last_seq.get();
         if seq == 0 {
             return;
         }
         if last != 0 && seq > last + 1 {
-            self.shared.count_dropped(self.service, seq - last - 1);
+            let gap = seq - last - 1;
+            if self.sampled {
+                self.shared.count_skipped(self.service, gap);
+            } else {
+                self.shared.count_dropped(self.service, gap);
+            }
         }
         self.last_seq.set(seq);
     }

@@ -9,15 +9,23 @@
 //! its oldest sample for the newest. A real-time loop therefore cannot be stalled by a slow
 //! consumer, and a consumer that falls behind sees the newest data plus a gap in the
 //! publisher's `header.seq`. Consumers that must see every sample (the modifier recording a
-//! motion) ask for a deep queue with [`Keep::All`].
+//! motion) ask for a deep queue with [`Keep::All`]. A consumer that reads a fast stream at
+//! its own slower rate on purpose (the camera rendering at 30 Hz from 1 kHz world states)
+//! asks for [`Keep::Sampled`], so that what it skips by design is not counted as a loss.
 
 use myoflow_schema::Service;
 
 /// How much of a stream a subscriber keeps between two reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Keep {
-    /// Only the newest sample (queue depth 1): latest-value semantics for control streams.
+    /// Only the newest sample (queue depth 1): latest-value semantics for control streams
+    /// read at the producer's rate. A sample a newer one replaced before the stage read it
+    /// is a missed cycle: counted in [`crate::Stage::dropped`].
     Latest,
+    /// Only the newest sample, read at the consumer's own, slower rate on purpose: the
+    /// samples a newer one replaced between two reads are skipped by design and counted in
+    /// [`crate::Stage::skipped`], not as losses.
+    Sampled,
     /// Up to `n` samples, oldest dropped first when full (capped at the service's maximum).
     All(usize),
 }
@@ -131,7 +139,7 @@ impl Qos {
     /// The queue depth a subscriber with `keep` gets on this service.
     pub const fn buffer_for(&self, keep: Keep) -> usize {
         match keep {
-            Keep::Latest => 1,
+            Keep::Latest | Keep::Sampled => 1,
             Keep::All(n) => {
                 if n == 0 {
                     1

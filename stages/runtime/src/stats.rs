@@ -33,6 +33,9 @@ pub(crate) struct Shared {
     /// Per input service, samples lost between two taken (publisher seq gaps). Every input
     /// service gets its entry when its subscriber is created, so the data path never grows it.
     pub(crate) dropped: RefCell<Vec<(Service, u64)>>,
+    /// Per [`crate::Keep::Sampled`] input service, samples a newer one replaced between two
+    /// reads: skipped by design, not lost. Prepared with the subscriber, as `dropped`.
+    pub(crate) skipped: RefCell<Vec<(Service, u64)>>,
 }
 
 impl Shared {
@@ -46,11 +49,11 @@ impl Shared {
     }
 
     pub(crate) fn count_dropped(&self, service: Service, n: u64) {
-        let mut d = self.dropped.borrow_mut();
-        match d.iter_mut().find(|(s, _)| *s == service) {
-            Some((_, c)) => *c += n,
-            None => d.push((service, n)),
-        }
+        add_count(&self.dropped, service, n);
+    }
+
+    pub(crate) fn count_skipped(&self, service: Service, n: u64) {
+        add_count(&self.skipped, service, n);
     }
 
     pub(crate) fn dropped_total(&self) -> u64 {
@@ -74,11 +77,12 @@ impl Shared {
         Ok(())
     }
 
-    /// The drop count of `service`, created with its subscriber (real time and lockstep).
-    pub(crate) fn prepare_dropped(&self, service: Service) {
-        let mut d = self.dropped.borrow_mut();
-        if d.iter().all(|(s, _)| *s != service) {
-            d.push((service, 0));
+    /// The drop count of `service` (and its skip count for a sampled input), created with
+    /// its subscriber (real time and lockstep).
+    pub(crate) fn prepare_dropped(&self, service: Service, sampled: bool) {
+        add_count(&self.dropped, service, 0);
+        if sampled {
+            add_count(&self.skipped, service, 0);
         }
     }
 
@@ -91,6 +95,16 @@ impl Shared {
         if let Some((_, h)) = hops.iter_mut().find(|(s, _)| *s == service) {
             h.saturating_record(monotonic_ns().saturating_sub(header.publish_ns));
         }
+    }
+}
+
+/// Adds `n` to `service`'s count, creating it at zero first (only at start-up: every input
+/// prepares its counts when its subscriber is created).
+fn add_count(counts: &RefCell<Vec<(Service, u64)>>, service: Service, n: u64) {
+    let mut d = counts.borrow_mut();
+    match d.iter_mut().find(|(s, _)| *s == service) {
+        Some((_, c)) => *c += n,
+        None => d.push((service, n)),
     }
 }
 

@@ -51,7 +51,8 @@ pub fn summary_json(stage: &Stage, extra: Value) -> Value {
 }
 
 /// `{"steps":…,"deadlines":…,"period_ns":…,"overruns":…,"late_half_period":…,"wake_late_ns":[…],"hops":{…},
-/// "dropped":{service: samples lost},"realtime":{"pinned_cpu":…,"fifo_priority":…,
+/// "dropped":{service: samples lost},"skipped":{sampled service: samples skipped by design},
+/// "realtime":{"pinned_cpu":…,"fifo_priority":…,
 /// "memory_locked":…}}`.
 fn runtime_json(stage: &Stage) -> Value {
     let (hist, shared, steps, deadlines, period_ns, late) = stage.summary_stats();
@@ -62,12 +63,9 @@ fn runtime_json(stage: &Stage) -> Value {
         .map(|(service, h)| (service.suffix().to_owned(), Histograms::percentiles(h)))
         .collect();
     // Samples lost per input service (publisher seq gaps): loss is counted, never silent.
-    let dropped: Map<String, Value> = shared
-        .dropped
-        .borrow()
-        .iter()
-        .map(|(service, n)| (service.suffix().to_owned(), json!(n)))
-        .collect();
+    let dropped = per_service(&shared.dropped.borrow());
+    // What a sampled input chose not to read: by design, apart from the losses.
+    let skipped = per_service(&shared.skipped.borrow());
     // What of the configured real-time settings is in force (null: not asked for, or refused).
     let rt = stage.realtime();
     json!({
@@ -79,12 +77,20 @@ fn runtime_json(stage: &Stage) -> Value {
         "wake_late_ns": Histograms::percentiles(&hist.wake_late),
         "hops": hops,
         "dropped": dropped,
+        "skipped": skipped,
         "realtime": {
             "pinned_cpu": rt.pinned_cpu,
             "fifo_priority": rt.fifo_priority,
             "memory_locked": rt.memory_locked,
         },
     })
+}
+
+fn per_service(counts: &[(myoflow_schema::Service, u64)]) -> Map<String, Value> {
+    counts
+        .iter()
+        .map(|(service, n)| (service.suffix().to_owned(), json!(n)))
+        .collect()
 }
 
 /// The stage's `extra` object with `"runtime"` added (a non-object extra is left as it is;

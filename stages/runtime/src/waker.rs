@@ -138,6 +138,29 @@ impl Waker {
         }
         // SAFETY: fresh fd.
         let fd = unsafe { OwnedFd::from_raw_fd(fd) };
+        self.arm(&fd, first_ns, period, "arm periodic timerfd")?;
+        self.add(fd.as_raw_fd(), TOKEN_TIMER)?;
+        self.timer = Some(fd);
+        Ok(())
+    }
+
+    /// Moves the running periodic timer: next expiry at `first_ns`, then every `period`.
+    /// Expirations not yet taken are discarded (the caller has just taken them).
+    pub(crate) fn rearm_timer(&mut self, first_ns: u64, period: Duration) -> Result<(), Error> {
+        match &self.timer {
+            Some(timer) => self.arm(timer, first_ns, period, "re-arm periodic timerfd"),
+            None => self.start_timer(first_ns, period),
+        }
+    }
+
+    /// Sets `timer` to expire at `first_ns` (absolute CLOCK_MONOTONIC), then every `period`.
+    fn arm(
+        &self,
+        timer: &OwnedFd,
+        first_ns: u64,
+        period: Duration,
+        action: &'static str,
+    ) -> Result<(), Error> {
         let spec = libc::itimerspec {
             it_interval: timespec(period.as_nanos() as u64),
             it_value: timespec(first_ns),
@@ -145,17 +168,15 @@ impl Waker {
         // SAFETY: valid timerfd and itimerspec.
         if unsafe {
             libc::timerfd_settime(
-                fd.as_raw_fd(),
+                timer.as_raw_fd(),
                 libc::TFD_TIMER_ABSTIME,
                 &spec,
                 core::ptr::null_mut(),
             )
         } < 0
         {
-            return Err(Error::last_os(&self.stage, "arm periodic timerfd"));
+            return Err(Error::last_os(&self.stage, action));
         }
-        self.add(fd.as_raw_fd(), TOKEN_TIMER)?;
-        self.timer = Some(fd);
         Ok(())
     }
 

@@ -195,10 +195,55 @@ fn samples_a_full_queue_drops_are_counted_per_service() {
     assert_eq!(latest.last().unwrap().header.seq, 5);
     assert_eq!(count(Service::MuscleState), Some(3));
     assert_eq!(stage.stats().dropped, 9, "the heartbeat carries the total");
+    assert!(stage.skipped().is_empty(), "no input samples");
     // A publisher that starts again from seq 1 (a restarted stage) is no loss.
     publisher.publish(&muscle_ref(0)).unwrap();
     assert!(sub.take().unwrap().is_some());
     assert_eq!(count(Service::MuscleRef), Some(6));
+}
+
+#[test]
+fn a_sampled_input_counts_what_it_skips_apart_from_losses() {
+    let ns = unique_ns("sampled");
+    let stage = event_stage(&ns, "solo");
+    let mut sampled = stage
+        .subscriber::<MuscleState>(Service::MuscleState, Keep::Sampled)
+        .unwrap();
+    let states = stage
+        .publisher::<MuscleState>(Service::MuscleState)
+        .unwrap();
+    let skipped = || stage.skipped();
+    assert_eq!(
+        skipped(),
+        vec![(Service::MuscleState, 0)],
+        "counted from the start"
+    );
+    for seq in 1..=7 {
+        let mut m = MuscleState::zeroed();
+        m.header.seq = seq;
+        states.publish(&m).unwrap();
+        if seq == 1 || seq == 4 {
+            assert!(sampled.refresh().unwrap());
+        }
+    }
+    assert!(sampled.refresh().unwrap());
+    assert_eq!(
+        sampled.last().unwrap().header.seq,
+        7,
+        "the newest, as Latest"
+    );
+    // Read at 1, 4 and 7: 2 + 2 skipped, none lost.
+    assert_eq!(skipped(), vec![(Service::MuscleState, 4)]);
+    assert_eq!(stage.dropped(), vec![(Service::MuscleState, 0)]);
+    assert_eq!(
+        stage.stats().dropped,
+        0,
+        "the heartbeat's losses leave skips out"
+    );
+    drop(sampled);
+    drop(states);
+    drop(stage);
+    assert_clean(&ns);
 }
 
 #[test]
@@ -439,6 +484,58 @@ fn periodic_ticks(busy_poll: bool) {
     }
     assert_eq!(stage.deadline_misses(), missed_total);
     assert_eq!(stage.stats().deadline_misses, missed_total);
+}
+
+#[test]
+fn aligned_deadlines_fall_on_the_given_phase_and_the_ticks_go_on() {
+    aligned_deadlines(false);
+}
+
+#[test]
+fn busy_poll_aligned_deadlines_fall_on_the_given_phase_and_the_ticks_go_on() {
+    aligned_deadlines(true);
+}
+
+fn aligned_deadlines(busy_poll: bool) {
+    let ns = unique_ns("align");
+    let p = 2_000_000u64;
+    let period = Duration::from_nanos(p);
+    let mut config = StageConfig::new(&ns, "clock", Schedule::Periodic { period });
+    config.busy_poll = busy_poll;
+    let mut stage = Stage::new(config).unwrap();
+    assert!(
+        !stage.align_deadlines(123).unwrap(),
+        "not before the loop runs"
+    );
+    let tick = |stage: &mut Stage| stage.wait().unwrap().unwrap().tick.unwrap();
+    let first = tick(&mut stage);
+    // Both ways: a quarter period later (the short way is forward), then three quarters
+    // later (the short way is back by a quarter, unless that is already past).
+    let mut last = first;
+    for (k, shift) in [(1u64, p / 4), (2, 3 * p / 4)] {
+        let at = last.deadline_ns + shift + 7 * p;
+        assert!(stage.align_deadlines(at).unwrap(), "step {k}");
+        assert!(!stage.align_deadlines(at).unwrap(), "already there");
+        let next = tick(&mut stage);
+        assert_eq!(next.deadline_ns % p, at % p, "on the phase asked for");
+        assert_eq!(
+            next.index,
+            last.index + 1 + next.missed,
+            "no tick lost or doubled"
+        );
+        let gap = next.deadline_ns - next.missed * p - last.deadline_ns;
+        assert!(
+            gap > 0 && gap < 2 * p,
+            "one period absorbs the shift: {gap}"
+        );
+        last = next;
+    }
+    // The grid stays there.
+    let after = tick(&mut stage);
+    assert_eq!(
+        after.deadline_ns,
+        last.deadline_ns + (after.index - last.index) * p
+    );
 }
 
 #[test]

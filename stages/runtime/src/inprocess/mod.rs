@@ -50,6 +50,10 @@ impl Host for SimClock {
         self.tick
     }
     fn set_health(&mut self, _health: StageHealth) {}
+    /// Simulated time keeps the lockstep grid.
+    fn align_deadlines(&mut self, _at_ns: u64) -> Result<bool, crate::Error> {
+        Ok(false)
+    }
 }
 
 struct Stage<T: Task> {

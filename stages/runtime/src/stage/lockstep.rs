@@ -54,6 +54,7 @@ impl Lockstep {
             service,
             counted: false,
             last_seq: Cell::new(0),
+            sampled: false,
         };
         let ticks = make_subscriber::<LockstepTick>(
             node,

@@ -208,6 +208,7 @@ impl Stage {
                 service: Service::Heartbeat,
                 counted: false,
                 last_seq: Cell::new(0),
+                sampled: false,
             },
         )?;
         let lockstep = match config.clock {
@@ -263,7 +264,24 @@ impl Stage {
             service,
             counted: true,
             last_seq: Cell::new(0),
+            sampled: false,
         }
+    }
+
+    /// A subscriber's context: its counts prepared, its gaps skipped if `keep` samples.
+    fn input_ctx(&self, service: Service, keep: Keep) -> Result<PortCtx, Error> {
+        let sampled = keep == Keep::Sampled;
+        self.shared.prepare_dropped(service, sampled);
+        self.shared.prepare_hop(service).map_err(|e| {
+            Error::Config(format!(
+                "stage {:?}: hop histogram of {service:?}: {e}",
+                &*self.stage
+            ))
+        })?;
+        Ok(PortCtx {
+            sampled,
+            ..self.ctx(service)
+        })
     }
 
     /// A publisher of a fixed-size message on `service` (counted in messages out).
@@ -286,18 +304,8 @@ impl Stage {
         service: Service,
         keep: Keep,
     ) -> Result<Subscriber<T>, Error> {
-        self.prepare_hop(service)?;
-        make_subscriber(&self.node, &self.names, service, keep, self.ctx(service))
-    }
-
-    fn prepare_hop(&self, service: Service) -> Result<(), Error> {
-        self.shared.prepare_dropped(service);
-        self.shared.prepare_hop(service).map_err(|e| {
-            Error::Config(format!(
-                "stage {:?}: hop histogram of {service:?}: {e}",
-                &*self.stage
-            ))
-        })
+        let ctx = self.input_ctx(service, keep)?;
+        make_subscriber(&self.node, &self.names, service, keep, ctx)
     }
 
     /// A subscriber of `[E]` slices with user header `H`.
@@ -306,8 +314,8 @@ impl Stage {
         service: Service,
         keep: Keep,
     ) -> Result<SliceSubscriber<E, H>, Error> {
-        self.prepare_hop(service)?;
-        make_slice_subscriber(&self.node, &self.names, service, keep, self.ctx(service))
+        let ctx = self.input_ctx(service, keep)?;
+        make_slice_subscriber(&self.node, &self.names, service, keep, ctx)
     }
 
     /// Makes new samples on `input` wake [`Stage::wait`] (reported in [`Wake::inputs`]).
@@ -525,10 +533,16 @@ impl Stage {
 
     /// Samples lost on this stage's inputs, per service, since start: gaps in the
     /// publishers' `header.seq` between two samples taken (queue overflow, never silent).
-    /// A latest-value input (`Keep::Latest`) loses what a newer sample replaced by design;
-    /// the count says how much.
+    /// A latest-value input (`Keep::Latest`) counts what a newer sample replaced before the
+    /// stage read it (a missed cycle); a sampled one counts that in [`Stage::skipped`].
     pub fn dropped(&self) -> Vec<(Service, u64)> {
         self.shared.dropped.borrow().clone()
+    }
+
+    /// Samples skipped by design on this stage's [`Keep::Sampled`] inputs, per service,
+    /// since start: those a newer sample replaced between two reads at the stage's own rate.
+    pub fn skipped(&self) -> Vec<(Service, u64)> {
+        self.shared.skipped.borrow().clone()
     }
 
     /// Reported in every following heartbeat (e.g. the motor driver's watchdog state).

@@ -82,6 +82,39 @@ impl Stage {
         }))
     }
 
+    /// Real time, periodic: moves the deadline grid so that its deadlines fall at `at_ns`
+    /// plus whole periods, by the smaller of the two shifts that get there unless it would
+    /// put the next deadline in the past. The tick count goes on from where it is, so no
+    /// tick is lost or doubled: the one period that absorbs the shift is shorter or longer.
+    /// Why: a stage that turns another's samples into its own output at the same rate
+    /// (the converter after the motor boards) must not wake in step with them, or which of
+    /// the two comes first within a period is left to scheduling jitter and outputs are
+    /// replaced before they are read. Returns whether it moved (not in lockstep, without a
+    /// period, before the loop started or when already there).
+    pub fn align_deadlines(&mut self, at_ns: u64) -> Result<bool, Error> {
+        let p = self.period_ns;
+        if p == 0 || self.lockstep.is_some() || !self.started {
+            return Ok(false);
+        }
+        let next = self.t0_ns + (self.tick_index + 1) * p;
+        let forward = (at_ns % p + p - next % p) % p;
+        if forward == 0 {
+            return Ok(false);
+        }
+        let earlier = next.saturating_sub(p - forward);
+        let moved = if p - forward < forward && earlier > super::monotonic_ns() {
+            earlier
+        } else {
+            next + forward
+        };
+        self.t0_ns = moved.saturating_sub((self.tick_index + 1) * p);
+        self.next_deadline_ns = moved;
+        if !self.config.busy_poll {
+            self.waker.rearm_timer(moved, Duration::from_nanos(p))?;
+        }
+        Ok(true)
+    }
+
     /// Counts `expirations` deadlines as one tick (the extra ones are misses).
     fn advance_ticks(&mut self, expirations: u64) -> Tick {
         self.tick_index += expirations;

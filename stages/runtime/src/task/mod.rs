@@ -44,6 +44,9 @@ pub trait Host {
     fn lockstep_tick(&self) -> Option<u64>;
     /// Reported in the stage's heartbeats from now on.
     fn set_health(&mut self, health: StageHealth);
+    /// Real time: puts the periodic deadlines at `at_ns` plus whole periods
+    /// ([`crate::Stage::align_deadlines`]); whether they moved. Lockstep: never.
+    fn align_deadlines(&mut self, at_ns: u64) -> Result<bool, crate::Error>;
 }
 
 /// A step's view of the executor: why it woke, and the clock.
@@ -71,6 +74,11 @@ impl<'a> Ctx<'a> {
     /// See [`Host::set_health`].
     pub fn set_health(&mut self, health: StageHealth) {
         self.host.set_health(health);
+    }
+
+    /// See [`Host::align_deadlines`].
+    pub fn align_deadlines(&mut self, at_ns: u64) -> Result<bool, crate::Error> {
+        self.host.align_deadlines(at_ns)
     }
 }
 

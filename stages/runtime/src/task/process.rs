@@ -18,6 +18,9 @@ impl Host for Stage {
     fn set_health(&mut self, health: StageHealth) {
         Stage::set_health(self, health);
     }
+    fn align_deadlines(&mut self, at_ns: u64) -> Result<bool, crate::Error> {
+        Stage::align_deadlines(self, at_ns)
+    }
 }
 
 /// Runs stage `D` as this process: parses its command line, prepares (`--check` ends
