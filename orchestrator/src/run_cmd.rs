@@ -8,6 +8,7 @@ use crate::lockstep::{self, LockstepClock, StopRule, TICK_NS};
 use crate::pipeline::{ClockMode, Pipeline};
 use crate::preflight;
 use crate::record::{FrameRecording, Recorder};
+use crate::supervise::claim::{NamespaceClaim, claim};
 use crate::supervise::monitor::Monitor;
 use crate::supervise::report::print_table;
 use crate::supervise::stale::{SUPERVISOR_STAGE, clear_namespace};
@@ -68,6 +69,8 @@ pub struct Prepared {
     pub plan: Plan,
     pub trials: u32,
     pub seed: u64,
+    /// The namespace, this process's until the run is over: keep it alive that long.
+    pub claim: NamespaceClaim,
 }
 
 /// Loads and checks everything the user gave (input errors, exit code 2) and clears the
@@ -106,12 +109,14 @@ pub fn prepare(args: &RunArgs) -> Result<Prepared> {
         .collect();
     let plan = Plan::new(&pipeline, &binaries, &ns, trials, seed);
     preflight::check(&pipeline, &plan)?;
+    let claim = claim(&ns)?;
     clear_namespace(&plan)?;
     Ok(Prepared {
         pipeline,
         plan,
         trials,
         seed,
+        claim,
     })
 }
 
@@ -168,6 +173,7 @@ pub fn execute(args: &RunArgs) -> Result<Value> {
         plan,
         trials,
         seed,
+        claim: _claim,
     } = prepare(args)?;
     let ns = plan.namespace.clone();
     let lockstep = plan.lockstep;
@@ -349,6 +355,7 @@ fn in_process(args: &RunArgs) -> Result<Value> {
         plan,
         trials,
         seed,
+        claim: _claim,
     } = prepare(args)?;
     let r = inprocess::run(&plan, StopRule::new(args.duration, trials))?;
     let sim_s = r.ticks as f64 * TICK_NS as f64 * 1e-9;

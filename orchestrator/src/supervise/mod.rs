@@ -5,6 +5,7 @@
 //! ```text
 //! let plan = Plan::new(&pipeline, &binaries, &ns, trials, seed);   // or run_cmd::prepare()
 //! preflight::check(&pipeline, &plan)?;         // nothing started yet
+//! let _claim = claim::claim(&plan.namespace)?; // one supervisor per namespace, held
 //! stale::clear_namespace(&plan)?;              // orphans of a killed supervisor
 //! let me = Stage::new(..."supervisor"...)?;    // the supervisor's node
 //! let mut sup = Supervisor::new(&me, plan)?;
@@ -17,6 +18,7 @@
 //! ```
 
 pub mod child;
+pub mod claim;
 pub mod monitor;
 mod plan;
 pub mod policy;
