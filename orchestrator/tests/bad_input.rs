@@ -280,7 +280,7 @@ fn two_pipelines_on_one_namespace() {
     assert_eq!(code, Some(2), "{err}");
     assert!(
         err.contains(&format!("namespace '{ns}' is in use by another pipeline"))
-            && err.contains(&format!("supervisor pid {}", first.id())),
+            && err.contains(&format!("myoflow pid {}", first.id())),
         "{err}"
     );
     assert!(
