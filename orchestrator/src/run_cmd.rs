@@ -123,9 +123,10 @@ pub fn prepare(args: &RunArgs) -> Result<Prepared> {
 /// Samples lost to queue overflow, from each stage's own count per input service
 /// (`extra.runtime.dropped`): per stage (`dropped`, the total) and per service (summed over
 /// the stages that read it), so that a loss shows where it happened. The same for what
-/// sampled inputs skipped by design (`skipped`), kept apart so that it cannot hide a loss.
+/// newer samples superseded, by design, on sampled inputs (`superseded`), kept apart so
+/// that it cannot hide a loss.
 fn add_gap_counts(stages: &mut [Value], services: &mut Value) {
-    for key in ["dropped", "skipped"] {
+    for key in ["dropped", "superseded"] {
         for s in stages.iter_mut() {
             let per_service = s["extra"]["runtime"][key].as_object().cloned();
             let total: u64 = per_service

@@ -139,14 +139,14 @@ fn badminton_experiment_reports_every_swing_and_writes_its_figures() {
     }
     // Lockstep loses nothing: every stage's input counts no gap. The camera renders 30 Hz
     // frames from the newest of the 1 kHz world states on purpose, and counts the rest as
-    // skipped, apart from losses, in the JSON and the report.
+    // superseded, apart from losses, in the JSON and the report.
     assert_eq!(json["dropped"], serde_json::json!({}), "{json}");
-    let skipped = json["skipped"]["camera"]["world_state"].as_u64();
-    assert!(skipped.is_some_and(|n| n > 0), "{}", json["skipped"]);
+    let superseded = json["superseded"]["camera"]["world_state"].as_u64();
+    assert!(superseded.is_some_and(|n| n > 0), "{}", json["superseded"]);
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(
         md.contains("Samples lost (lockstep clock): none on any stage's input.")
-            && md.contains("Skipped by design, not lost: camera `world_state`"),
+            && md.contains("Superseded by design, not lost: camera `world_state`"),
         "{md}"
     );
     assert_files(

@@ -225,9 +225,10 @@ pub struct Summary<R> {
     /// Samples lost per stage and input service (`{"converter": {"muscle_state": 3}}`),
     /// the stages' own counts of publisher seq gaps; only the non-zero ones.
     pub dropped: Value,
-    /// The same for what sampled inputs skipped by design (`{"camera": {"world_state":
+    /// The same for the samples newer ones superseded, by design, on inputs read at their
+    /// stage's own rate (`{"camera": {"world_state":
     /// 9273}}`: the camera renders at 30 Hz from the newest 1 kHz world state).
-    pub skipped: Value,
+    pub superseded: Value,
     /// report.md, the figures (SVG and PNG) and the recording.
     pub files: Vec<PathBuf>,
 }
@@ -248,7 +249,7 @@ impl<R: Trial> Serialize for Summary<R> {
         s.serialize_field("clock", &self.clock)?;
         s.serialize_field("log_hash", &self.log_hash)?;
         s.serialize_field("dropped", &self.dropped)?;
-        s.serialize_field("skipped", &self.skipped)?;
+        s.serialize_field("superseded", &self.superseded)?;
         s.serialize_field("files", &self.files)?;
         s.end()
     }
@@ -329,15 +330,15 @@ fn conduct<R>(
     s.log_hash = run.report["log_hash"].clone();
     s.clock = run.report["clock"].clone();
     s.dropped = counts_by_stage(&run.report, "dropped");
-    s.skipped = counts_by_stage(&run.report, "skipped");
+    s.superseded = counts_by_stage(&run.report, "superseded");
     if let Some(report_md) = s.files.first() {
-        append_losses(report_md, &s.clock, &s.dropped, &s.skipped)?;
+        append_losses(report_md, &s.clock, &s.dropped, &s.superseded)?;
     }
     s.files.push(run.record_path);
     Ok(s)
 }
 
-/// The non-zero per-service counts under `key` ("dropped" or "skipped") of each stage in a
+/// The non-zero per-service counts under `key` ("dropped" or "superseded") of each stage in a
 /// `myoflow run` report.
 fn counts_by_stage(report: &Value, key: &str) -> Value {
     let mut out = serde_json::Map::new();
@@ -360,8 +361,13 @@ fn counts_by_stage(report: &Value, key: &str) -> Value {
 }
 
 /// Adds to report.md what the run lost, so that a real-time run's report says where, and
-/// apart from it what sampled inputs skipped by design.
-fn append_losses(report_md: &Path, clock: &Value, dropped: &Value, skipped: &Value) -> Result<()> {
+/// apart from it what newer samples superseded, by design, on sampled inputs.
+fn append_losses(
+    report_md: &Path,
+    clock: &Value,
+    dropped: &Value,
+    superseded: &Value,
+) -> Result<()> {
     let clock = clock.as_str().unwrap_or("unknown");
     let lost = listed(dropped);
     let mut text = if lost.is_empty() {
@@ -374,12 +380,12 @@ fn append_losses(report_md: &Path, clock: &Value, dropped: &Value, skipped: &Val
             lost.join(", ")
         )
     };
-    let skips = listed(skipped);
-    if !skips.is_empty() {
+    let passed = listed(superseded);
+    if !passed.is_empty() {
         text.push_str(&format!(
-            "\nSkipped by design, not lost: {} (a stage that reads a stream at its own, \
+            "\nSuperseded by design, not lost: {} (a stage that reads a stream at its own, \
              slower rate, such as the camera rendering at 30 Hz from the 1 kHz world state).\n",
-            skips.join(", ")
+            passed.join(", ")
         ));
     }
     let mut f = std::fs::OpenOptions::new()
@@ -471,7 +477,7 @@ impl<'a> Output<'a> {
             clock: Value::Null,
             log_hash: Value::Null,
             dropped: Value::Null,
-            skipped: Value::Null,
+            superseded: Value::Null,
             files: self.files,
         })
     }

@@ -549,35 +549,35 @@ fn modifier_of(p: &mut Pipeline) -> &mut crate::pipeline::StageSpec {
 }
 
 #[test]
-fn the_losses_are_the_non_zero_counts_of_each_named_stage_apart_from_the_skips() {
+fn the_losses_are_the_non_zero_counts_of_each_named_stage_apart_from_the_superseded() {
     let report = json!({"stages": [
         {"name": "camera", "extra": {"runtime": {
             "dropped": {"world_state": 0, "motion_event": 0},
-            "skipped": {"world_state": 12}}}},
+            "superseded": {"world_state": 12}}}},
         {"name": "modifier", "extra": {"runtime": {"dropped": {"muscle_state": 0}}}},
-        {"name": "converter", "extra": {"runtime": {"dropped": {"muscle_state": 2}, "skipped": {}}}},
+        {"name": "converter", "extra": {"runtime": {"dropped": {"muscle_state": 2}, "superseded": {}}}},
         {"name": "motor-driver", "extra": {"runtime": {"dropped": {"muscle_ref": 1}}}},
         {"extra": {"runtime": {"dropped": {"muscle_ref": 5}}}},
         {"name": "bridge", "extra": "not an object"},
     ]});
     let dropped = counts_by_stage(&report, "dropped");
-    let skipped = counts_by_stage(&report, "skipped");
+    let superseded = counts_by_stage(&report, "superseded");
     assert_eq!(
         dropped,
         json!({"converter": {"muscle_state": 2}, "motor-driver": {"muscle_ref": 1}})
     );
-    assert_eq!(skipped, json!({"camera": {"world_state": 12}}));
+    assert_eq!(superseded, json!({"camera": {"world_state": 12}}));
     assert_eq!(counts_by_stage(&json!({}), "dropped"), json!({}));
     let dir = temp_dir("losses");
     let md = dir.join("report.md");
     std::fs::write(&md, "# Report\n").unwrap();
-    append_losses(&md, &json!("realtime"), &dropped, &skipped).unwrap();
+    append_losses(&md, &json!("realtime"), &dropped, &superseded).unwrap();
     let text = std::fs::read_to_string(&md).unwrap();
     assert!(
         text.starts_with("# Report\n")
             && text.contains("Samples lost (realtime clock)")
             && text.contains("converter `muscle_state` 2, motor-driver `muscle_ref` 1.")
-            && text.contains("Skipped by design, not lost: camera `world_state` 12 ("),
+            && text.contains("Superseded by design, not lost: camera `world_state` 12 ("),
         "{text}"
     );
     append_losses(&md, &json!("lockstep"), &json!({}), &json!({})).unwrap();

@@ -41,13 +41,22 @@ pub fn print_table(report: &Value) {
         report["trials_ended"]
     );
     println!(
-        "{:16} {:>8} {:>10} {:>10} {:>10} {:>10} {:>8} {:>8} {:>8} {:>8}",
-        "stage", "pid", "in", "out", "p50 us", "p99 us", "missed", "dropped", "skipped", "restarts"
+        "{:16} {:>8} {:>10} {:>10} {:>10} {:>10} {:>8} {:>8} {:>10} {:>8}",
+        "stage",
+        "pid",
+        "in",
+        "out",
+        "p50 us",
+        "p99 us",
+        "missed",
+        "dropped",
+        "superseded",
+        "restarts"
     );
     for s in report["stages"].as_array().into_iter().flatten() {
         let p = |i: usize| s["processing_ns_p50_p99_max"][i].as_f64().unwrap_or(0.0) / 1000.0;
         println!(
-            "{:16} {:>8} {:>10} {:>10} {:>10.1} {:>10.1} {:>8} {:>8} {:>8} {:>8}",
+            "{:16} {:>8} {:>10} {:>10} {:>10.1} {:>10.1} {:>8} {:>8} {:>10} {:>8}",
             s["name"].as_str().unwrap_or(""),
             s["pid"].to_string(),
             s["messages_in"].to_string(),
@@ -56,22 +65,22 @@ pub fn print_table(report: &Value) {
             p(1),
             s["deadline_misses"].to_string(),
             s["dropped"].to_string(),
-            s["skipped"].to_string(),
+            s["superseded"].to_string(),
             s["restarts"].to_string()
         );
     }
     println!(
-        "{:16} {:>10} {:>10} {:>8} {:>8}",
-        "service", "messages", "rate Hz", "dropped", "skipped"
+        "{:16} {:>10} {:>10} {:>8} {:>10}",
+        "service", "messages", "rate Hz", "dropped", "superseded"
     );
     for (name, f) in report["services"].as_object().into_iter().flatten() {
         println!(
-            "{:16} {:>10} {:>10.1} {:>8} {:>8}",
+            "{:16} {:>10} {:>10.1} {:>8} {:>10}",
             name,
             f["messages"].to_string(),
             f["rate_hz"].as_f64().unwrap_or(f64::NAN),
             f["dropped"].as_u64().unwrap_or(0),
-            f["skipped"].as_u64().unwrap_or(0)
+            f["superseded"].as_u64().unwrap_or(0)
         );
     }
     if let Some(s) = report["stopped_by"].as_str() {

@@ -40,8 +40,8 @@ pub(crate) struct PortCtx {
     /// Subscribers: `header.seq` of the last sample taken (0: none yet), to count the
     /// samples lost between two (see [`crate::Stage::dropped`]).
     pub(crate) last_seq: Cell<u64>,
-    /// Subscribers: a [`crate::Keep::Sampled`] input, whose seq gaps are skipped by design
-    /// (counted in [`crate::Stage::skipped`]) rather than lost.
+    /// Subscribers: a [`crate::Keep::Sampled`] input, whose seq gaps are samples superseded by
+    /// design (counted in [`crate::Stage::superseded`]) rather than lost.
     pub(crate) sampled: bool,
 }
 
@@ -90,7 +90,7 @@ impl PortCtx {
     /// between two samples this subscriber took is samples its queue dropped (safe overflow:
     /// the oldest goes when a full queue gets a new one). A seq that does not grow is a new
     /// publisher (a restarted stage): a new count, no loss. On a sampled input the gap is
-    /// what the stage chose not to read: skipped.
+    /// what the stage chose not to read: superseded.
     fn count_gap(&self, seq: u64) {
         let last = self.last_seq.get();
         if seq == 0 {
@@ -99,7 +99,7 @@ impl PortCtx {
         if last != 0 && seq > last + 1 {
             let gap = seq - last - 1;
             if self.sampled {
-                self.shared.count_skipped(self.service, gap);
+                self.shared.count_superseded(self.service, gap);
             } else {
                 self.shared.count_dropped(self.service, gap);
             }

@@ -11,7 +11,7 @@
 //! publisher's `header.seq`. Consumers that must see every sample (the modifier recording a
 //! motion) ask for a deep queue with [`Keep::All`]. A consumer that reads a fast stream at
 //! its own slower rate on purpose (the camera rendering at 30 Hz from 1 kHz world states)
-//! asks for [`Keep::Sampled`], so that what it skips by design is not counted as a loss.
+//! asks for [`Keep::Sampled`], so that what it passes over by design is not counted as a loss.
 
 use myoflow_schema::Service;
 
@@ -23,8 +23,8 @@ pub enum Keep {
     /// is a missed cycle: counted in [`crate::Stage::dropped`].
     Latest,
     /// Only the newest sample, read at the consumer's own, slower rate on purpose: the
-    /// samples a newer one replaced between two reads are skipped by design and counted in
-    /// [`crate::Stage::skipped`], not as losses.
+    /// samples a newer one replaced between two reads are superseded by design and counted in
+    /// [`crate::Stage::superseded`], not as losses.
     Sampled,
     /// Up to `n` samples, oldest dropped first when full (capped at the service's maximum).
     All(usize),

@@ -34,8 +34,8 @@ pub(crate) struct Shared {
     /// service gets its entry when its subscriber is created, so the data path never grows it.
     pub(crate) dropped: RefCell<Vec<(Service, u64)>>,
     /// Per [`crate::Keep::Sampled`] input service, samples a newer one replaced between two
-    /// reads: skipped by design, not lost. Prepared with the subscriber, as `dropped`.
-    pub(crate) skipped: RefCell<Vec<(Service, u64)>>,
+    /// reads: superseded by design, not lost. Prepared with the subscriber, as `dropped`.
+    pub(crate) superseded: RefCell<Vec<(Service, u64)>>,
 }
 
 impl Shared {
@@ -52,8 +52,8 @@ impl Shared {
         add_count(&self.dropped, service, n);
     }
 
-    pub(crate) fn count_skipped(&self, service: Service, n: u64) {
-        add_count(&self.skipped, service, n);
+    pub(crate) fn count_superseded(&self, service: Service, n: u64) {
+        add_count(&self.superseded, service, n);
     }
 
     pub(crate) fn dropped_total(&self) -> u64 {
@@ -77,12 +77,12 @@ impl Shared {
         Ok(())
     }
 
-    /// The drop count of `service` (and its skip count for a sampled input), created with
+    /// The drop count of `service` (and its superseded count for a sampled input), created with
     /// its subscriber (real time and lockstep).
     pub(crate) fn prepare_dropped(&self, service: Service, sampled: bool) {
         add_count(&self.dropped, service, 0);
         if sampled {
-            add_count(&self.skipped, service, 0);
+            add_count(&self.superseded, service, 0);
         }
     }
 

@@ -51,7 +51,7 @@ pub fn summary_json(stage: &Stage, extra: Value) -> Value {
 }
 
 /// `{"steps":…,"deadlines":…,"period_ns":…,"overruns":…,"late_half_period":…,"wake_late_ns":[…],"hops":{…},
-/// "dropped":{service: samples lost},"skipped":{sampled service: samples skipped by design},
+/// "dropped":{service: samples lost},"superseded":{sampled service: samples superseded by design},
 /// "realtime":{"pinned_cpu":…,"fifo_priority":…,
 /// "memory_locked":…}}`.
 fn runtime_json(stage: &Stage) -> Value {
@@ -65,7 +65,7 @@ fn runtime_json(stage: &Stage) -> Value {
     // Samples lost per input service (publisher seq gaps): loss is counted, never silent.
     let dropped = per_service(&shared.dropped.borrow());
     // What a sampled input chose not to read: by design, apart from the losses.
-    let skipped = per_service(&shared.skipped.borrow());
+    let superseded = per_service(&shared.superseded.borrow());
     // What of the configured real-time settings is in force (null: not asked for, or refused).
     let rt = stage.realtime();
     json!({
@@ -77,7 +77,7 @@ fn runtime_json(stage: &Stage) -> Value {
         "wake_late_ns": Histograms::percentiles(&hist.wake_late),
         "hops": hops,
         "dropped": dropped,
-        "skipped": skipped,
+        "superseded": superseded,
         "realtime": {
             "pinned_cpu": rt.pinned_cpu,
             "fifo_priority": rt.fifo_priority,

@@ -195,7 +195,7 @@ fn samples_a_full_queue_drops_are_counted_per_service() {
     assert_eq!(latest.last().unwrap().header.seq, 5);
     assert_eq!(count(Service::MuscleState), Some(3));
     assert_eq!(stage.stats().dropped, 9, "the heartbeat carries the total");
-    assert!(stage.skipped().is_empty(), "no input samples");
+    assert!(stage.superseded().is_empty(), "no input samples");
     // A publisher that starts again from seq 1 (a restarted stage) is no loss.
     publisher.publish(&muscle_ref(0)).unwrap();
     assert!(sub.take().unwrap().is_some());
@@ -203,7 +203,7 @@ fn samples_a_full_queue_drops_are_counted_per_service() {
 }
 
 #[test]
-fn a_sampled_input_counts_what_it_skips_apart_from_losses() {
+fn a_sampled_input_counts_what_it_passes_over_apart_from_losses() {
     let ns = unique_ns("sampled");
     let stage = event_stage(&ns, "solo");
     let mut sampled = stage
@@ -212,9 +212,9 @@ fn a_sampled_input_counts_what_it_skips_apart_from_losses() {
     let states = stage
         .publisher::<MuscleState>(Service::MuscleState)
         .unwrap();
-    let skipped = || stage.skipped();
+    let superseded = || stage.superseded();
     assert_eq!(
-        skipped(),
+        superseded(),
         vec![(Service::MuscleState, 0)],
         "counted from the start"
     );
@@ -232,8 +232,8 @@ fn a_sampled_input_counts_what_it_skips_apart_from_losses() {
         7,
         "the newest, as Latest"
     );
-    // Read at 1, 4 and 7: 2 + 2 skipped, none lost.
-    assert_eq!(skipped(), vec![(Service::MuscleState, 4)]);
+    // Read at 1, 4 and 7: 2 + 2 superseded, none lost.
+    assert_eq!(superseded(), vec![(Service::MuscleState, 4)]);
     assert_eq!(stage.dropped(), vec![(Service::MuscleState, 0)]);
     assert_eq!(
         stage.stats().dropped,

@@ -268,7 +268,7 @@ impl Stage {
         }
     }
 
-    /// A subscriber's context: its counts prepared, its gaps skipped if `keep` samples.
+    /// A subscriber's context: its counts prepared, its gaps superseded if `keep` samples.
     fn input_ctx(&self, service: Service, keep: Keep) -> Result<PortCtx, Error> {
         let sampled = keep == Keep::Sampled;
         self.shared.prepare_dropped(service, sampled);
@@ -534,15 +534,15 @@ impl Stage {
     /// Samples lost on this stage's inputs, per service, since start: gaps in the
     /// publishers' `header.seq` between two samples taken (queue overflow, never silent).
     /// A latest-value input (`Keep::Latest`) counts what a newer sample replaced before the
-    /// stage read it (a missed cycle); a sampled one counts that in [`Stage::skipped`].
+    /// stage read it (a missed cycle); a sampled one counts that in [`Stage::superseded`].
     pub fn dropped(&self) -> Vec<(Service, u64)> {
         self.shared.dropped.borrow().clone()
     }
 
-    /// Samples skipped by design on this stage's [`Keep::Sampled`] inputs, per service,
+    /// Samples superseded by design on this stage's [`Keep::Sampled`] inputs, per service,
     /// since start: those a newer sample replaced between two reads at the stage's own rate.
-    pub fn skipped(&self) -> Vec<(Service, u64)> {
-        self.shared.skipped.borrow().clone()
+    pub fn superseded(&self) -> Vec<(Service, u64)> {
+        self.shared.superseded.borrow().clone()
     }
 
     /// Reported in every following heartbeat (e.g. the motor driver's watchdog state).
