@@ -126,8 +126,8 @@ pub fn prepare(args: &RunArgs) -> Result<Prepared> {
 /// newer samples superseded, by design, on sampled inputs (`superseded`), kept apart so
 /// that it cannot hide a loss.
 fn add_gap_counts(stages: &mut [Value], services: &mut Value) {
-    for key in ["dropped", "superseded"] {
-        for s in stages.iter_mut() {
+    for s in stages.iter_mut() {
+        for key in ["dropped", "superseded"] {
             let per_service = s["extra"]["runtime"][key].as_object().cloned();
             let total: u64 = per_service
                 .iter()
@@ -135,10 +135,10 @@ fn add_gap_counts(stages: &mut [Value], services: &mut Value) {
                 .filter_map(|(_, n)| n.as_u64())
                 .sum();
             s[key] = json!(total);
+            let Some(all) = services.as_object_mut() else {
+                continue;
+            };
             for (service, n) in per_service.into_iter().flatten() {
-                let Some(all) = services.as_object_mut() else {
-                    return;
-                };
                 let entry = all.entry(service).or_insert_with(|| json!({}));
                 let before = entry[key].as_u64().unwrap_or(0);
                 entry[key] = json!(before + n.as_u64().unwrap_or(0));

@@ -49,7 +49,8 @@ pub struct Heartbeat {
     /// Periodic deadlines missed since start.
     pub deadline_misses: u64,
     /// Samples lost on the stage's inputs since start, count: gaps in the publishers'
-    /// `header.seq` (a full subscriber queue drops its oldest sample for a new one).
+    /// `header.seq` (a full subscriber queue drops its oldest sample for a new one). Not
+    /// the samples a sampled input passes over by design (the run summary's `superseded`).
     pub dropped: u64,
     /// Processing time per step, ns: p50, p99, max.
     pub processing_ns: [u64; 3],

@@ -60,6 +60,8 @@ impl StageDef for CameraStage {
         let source = open(&config)?;
         let layout = source.layout();
         let frames = ports.slice_publisher(Service::StereoFrame, layout.frame_bytes())?;
+        // Frames at 30 Hz from the newest 1 kHz state: the states between two frames are
+        // passed over on purpose, counted as superseded, not lost.
         let world = if source.wants_world() {
             Some(ports.subscriber(Service::WorldState, Keep::Sampled, Trigger::Poll)?)
         } else {

@@ -79,7 +79,7 @@ impl Shared {
 
     /// The drop count of `service` (and its superseded count for a sampled input), created with
     /// its subscriber (real time and lockstep).
-    pub(crate) fn prepare_dropped(&self, service: Service, sampled: bool) {
+    pub(crate) fn prepare_gap_counts(&self, service: Service, sampled: bool) {
         add_count(&self.dropped, service, 0);
         if sampled {
             add_count(&self.superseded, service, 0);

@@ -271,7 +271,7 @@ impl Stage {
     /// A subscriber's context: its counts prepared, its gaps superseded if `keep` samples.
     fn input_ctx(&self, service: Service, keep: Keep) -> Result<PortCtx, Error> {
         let sampled = keep == Keep::Sampled;
-        self.shared.prepare_dropped(service, sampled);
+        self.shared.prepare_gap_counts(service, sampled);
         self.shared.prepare_hop(service).map_err(|e| {
             Error::Config(format!(
                 "stage {:?}: hop histogram of {service:?}: {e}",
