@@ -141,6 +141,8 @@ fn badminton_experiment_reports_every_swing_and_writes_its_figures() {
     // frames from the newest of the 1 kHz world states on purpose, and counts the rest as
     // superseded, apart from losses, in the JSON and the report.
     assert_eq!(json["dropped"], serde_json::json!({}), "{json}");
+    // No stage was restarted (a restarted one would have lost what it learned).
+    assert_eq!(json["restarts"], serde_json::json!({}), "{json}");
     let superseded = json["superseded"]["camera"]["world_state"].as_u64();
     assert!(superseded.is_some_and(|n| n > 0), "{}", json["superseded"]);
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();

@@ -229,6 +229,10 @@ pub struct Summary<R> {
     /// stage's own rate (`{"camera": {"world_state":
     /// 9273}}`: the camera renders at 30 Hz from the newest 1 kHz world state).
     pub superseded: Value,
+    /// How often the supervisor restarted each stage that it restarted (`{"modifier": 1}`):
+    /// a restarted stage lost what it had learned or queued, so a run with any is not the
+    /// pipeline's result and the command fails after printing it.
+    pub restarts: Value,
     /// report.md, the figures (SVG and PNG) and the recording.
     pub files: Vec<PathBuf>,
 }
@@ -241,7 +245,7 @@ pub type BadmintonSummary = Summary<SwingResult>;
 /// By hand: the rows' key depends on the experiment.
 impl<R: Trial> Serialize for Summary<R> {
     fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        let mut s = serializer.serialize_struct("Summary", 9)?;
+        let mut s = serializer.serialize_struct("Summary", 10)?;
         s.serialize_field(R::KEY, &self.trials)?;
         s.serialize_field("seed", &self.seed)?;
         s.serialize_field("identity", &self.identity)?;
@@ -250,6 +254,7 @@ impl<R: Trial> Serialize for Summary<R> {
         s.serialize_field("log_hash", &self.log_hash)?;
         s.serialize_field("dropped", &self.dropped)?;
         s.serialize_field("superseded", &self.superseded)?;
+        s.serialize_field("restarts", &self.restarts)?;
         s.serialize_field("files", &self.files)?;
         s.end()
     }
@@ -279,11 +284,29 @@ pub fn run(cmd: ExperimentCommand) -> Result<()> {
         namespace: args.namespace.clone(),
         clock: args.clock,
     };
-    match cmd {
-        ExperimentCommand::Antagonist(_) => print(&antagonist(&opts)?, args.json, &opts.out),
-        ExperimentCommand::Badminton(_) => print(&badminton(&opts)?, args.json, &opts.out),
+    let restarts = match cmd {
+        ExperimentCommand::Antagonist(_) => {
+            let s = antagonist(&opts)?;
+            print(&s, args.json, &opts.out)?;
+            s.restarts
+        }
+        ExperimentCommand::Badminton(_) => {
+            let s = badminton(&opts)?;
+            print(&s, args.json, &opts.out)?;
+            s.restarts
+        }
         ExperimentCommand::Sweep(_) => unreachable!("returned above"),
+    };
+    let restarted = listed_restarts(&restarts);
+    if !restarted.is_empty() {
+        bail!(
+            "{} restarted during the experiment (the run log above says why): a restarted \
+             stage lost what it had learned or queued, so the results above are not the \
+             pipeline's",
+            restarted.join(", ")
+        );
     }
+    Ok(())
 }
 
 /// Prints a summary: as one JSON object, or as the table and the files written into `out`.
@@ -331,8 +354,10 @@ fn conduct<R>(
     s.clock = run.report["clock"].clone();
     s.dropped = counts_by_stage(&run.report, "dropped");
     s.superseded = counts_by_stage(&run.report, "superseded");
+    s.restarts = restarts_by_stage(&run.report);
     if let Some(report_md) = s.files.first() {
         append_losses(report_md, &s.clock, &s.dropped, &s.superseded)?;
+        append_restarts(report_md, &s.restarts)?;
     }
     s.files.push(run.record_path);
     Ok(s)
@@ -358,6 +383,49 @@ fn counts_by_stage(report: &Value, key: &str) -> Value {
         }
     }
     Value::Object(out)
+}
+
+/// Each stage the supervisor restarted, with how often, from a `myoflow run` report.
+fn restarts_by_stage(report: &Value) -> Value {
+    let restarted = report["stages"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|stage| {
+            let n = stage["restarts"].as_u64().filter(|&n| n > 0)?;
+            Some((stage["name"].as_str()?.to_owned(), Value::from(n)))
+        });
+    Value::Object(restarted.collect())
+}
+
+/// `stage n time(s)` for each stage of [`restarts_by_stage`]'s result.
+fn listed_restarts(restarts: &Value) -> Vec<String> {
+    restarts
+        .as_object()
+        .into_iter()
+        .flatten()
+        .map(|(stage, n)| {
+            let n = n.as_u64().unwrap_or(0);
+            format!("stage '{stage}' {n} time{}", if n == 1 { "" } else { "s" })
+        })
+        .collect()
+}
+
+/// Adds to report.md the stages that were restarted, if any: their results are not the
+/// pipeline's, and the report must not read as if they were.
+fn append_restarts(report_md: &Path, restarts: &Value) -> Result<()> {
+    let restarted = listed_restarts(restarts);
+    if restarted.is_empty() {
+        return Ok(());
+    }
+    let text = format!(
+        "\n**Restarted during the run: {}.** A restarted stage starts without what it had \
+         learned or queued (the modifier its recording, the converter its corrections), so \
+         the trials after it are not what the pipeline would have played: these results do \
+         not measure the modifiers.\n",
+        restarted.join(", ")
+    );
+    append_to(report_md, &text)
 }
 
 /// Adds to report.md what the run lost, so that a real-time run's report says where, and
@@ -388,6 +456,11 @@ fn append_losses(
             passed.join(", ")
         ));
     }
+    append_to(report_md, &text)
+}
+
+/// Appends `text` to report.md.
+fn append_to(report_md: &Path, text: &str) -> Result<()> {
     let mut f = std::fs::OpenOptions::new()
         .append(true)
         .open(report_md)
@@ -478,6 +551,7 @@ impl<'a> Output<'a> {
             log_hash: Value::Null,
             dropped: Value::Null,
             superseded: Value::Null,
+            restarts: Value::Null,
             files: self.files,
         })
     }

@@ -588,3 +588,37 @@ fn the_losses_are_the_non_zero_counts_of_each_named_stage_apart_from_the_superse
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn restarted_stages_are_named_in_the_report_and_a_run_without_is_silent() {
+    let report = json!({"stages": [
+        {"name": "camera", "restarts": 0},
+        {"name": "modifier", "restarts": 2},
+        {"name": "converter", "restarts": 1},
+        {"restarts": 4},
+    ]});
+    let restarts = restarts_by_stage(&report);
+    assert_eq!(restarts, json!({"modifier": 2, "converter": 1}));
+    assert_eq!(
+        listed_restarts(&restarts),
+        ["stage 'converter' 1 time", "stage 'modifier' 2 times"]
+    );
+    let dir = temp_dir("restarts");
+    let md = dir.join("report.md");
+    std::fs::write(&md, "# Report\n").unwrap();
+    append_restarts(
+        &md,
+        &restarts_by_stage(&json!({"stages": [{"name": "camera", "restarts": 0}]})),
+    )
+    .unwrap();
+    assert_eq!(std::fs::read_to_string(&md).unwrap(), "# Report\n");
+    append_restarts(&md, &restarts).unwrap();
+    let text = std::fs::read_to_string(&md).unwrap();
+    assert!(
+        text.contains(
+            "**Restarted during the run: stage 'converter' 1 time, stage 'modifier' 2 times.**"
+        ) && text.contains("do not measure the modifiers"),
+        "{text}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

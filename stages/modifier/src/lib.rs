@@ -26,9 +26,12 @@
 //! Only what the stage is given is used: muscle states, motion events and vision targets.
 //! The core reads no clock, does no I/O, and after [`Modifier::new`] allocates only at the
 //! end of a motion (the smoothed trajectory and the pose hold's solves, once per trial).
+//! The antagonist law's per-cycle solves run as the states come in (`frontier`), so that
+//! the end of a motion, one stage step, stays short enough for the supervisor's heartbeat.
 
 mod args;
 mod error;
+mod frontier;
 mod modifier;
 mod params;
 mod report;

@@ -4,8 +4,8 @@ use glam::DVec3;
 use myoflow_model::dynamics::needed_tensions_along;
 use myoflow_model::laws::internal::InternalForce;
 use myoflow_model::laws::{
-    AntagonistRecorder, CorrectionTrajectory, LawError, PoseHold, Role, fit_racket_error,
-    moving_average, position_error, roles_from_mask, theta_diff,
+    AntagonistRecorder, CorrectionTrajectory, LawError, PoseHold, Role, antagonist_corrections,
+    fit_racket_error, moving_average, position_error, roles_from_mask, theta_diff,
 };
 use myoflow_model::{Kinematics, Motion, Robot, wire_fit};
 use myoflow_schema::{
@@ -15,6 +15,7 @@ use myoflow_schema::{
 use nalgebra::DMatrix;
 
 use crate::error::ModifierError;
+use crate::frontier::Frontier;
 use crate::params::{ModifierParams, RacketEstimate};
 use crate::report::{
     AgonistEstimate, AgonistOutcome, AgonistSkip, AntagonistOutcome, AntagonistSkip, FinishCause,
@@ -148,6 +149,10 @@ pub struct Modifier {
     last_done: u32,
     ignored: Ignored,
     work: TrialEndWork,
+    /// The open trial's law rows computed so far ([`Frontier`]).
+    frontier: Frontier,
+    /// The first cycle whose law row failed, and why: the trial then learns nothing.
+    law_error: Option<(usize, LawError)>,
 }
 
 /// What the end of a motion needs, allocated with the modifier so that the laws run without
@@ -168,6 +173,11 @@ struct TrialEndWork {
     smooth_m: Vec<f64>,
     /// The recorded cycle each cycle's tensions come from (missing ones take the last).
     source: Vec<usize>,
+    /// The antagonist law's row per cycle (Eq. (1), or the internal-force law's
+    /// corrections), m, cycle-major: computed as the states come in ([`Frontier`]).
+    rows_m: Vec<f64>,
+    /// Per cycle: whether its row knew the reference (the internal-force law's slack).
+    referenced: Vec<bool>,
     /// The racket's model error per observation, (s from the hit, m), for the fit;
     /// room for every observation the vision ring holds.
     racket_errors: Vec<(f64, DVec3)>,
@@ -185,8 +195,6 @@ struct TrialEndWork {
     t_offset_n: Vec<f64>,
     /// One cycle's signed Eq. (2) spring, `T_offset + k (L - L_ref)`, N.
     spring_n: Vec<f64>,
-    /// One cycle's corrections from the internal-force law, m.
-    internal_m: Vec<f64>,
     /// The references of the trial being recorded, by their cycle.
     refs: RefLog,
 }
@@ -223,6 +231,8 @@ impl TrialEndWork {
             raw_m: vec![0.0; cycles * m],
             smooth_m: vec![0.0; cycles * m],
             source: vec![0; cycles],
+            rows_m: vec![0.0; cycles * m],
+            referenced: vec![false; cycles],
             racket_errors: Vec::with_capacity(vision_capacity),
             q: vec![0.0; n],
             need_n: Vec::new(),
@@ -230,7 +240,6 @@ impl TrialEndWork {
             internal: InternalForce::new(m, n),
             t_offset_n: robot.muscles.iter().map(|mu| mu.t_offset).collect(),
             spring_n: vec![0.0; m],
-            internal_m: vec![0.0; m],
             refs: RefLog {
                 trial: 0,
                 length_ref_m: vec![0.0; cycles * m],
@@ -348,6 +357,8 @@ impl Modifier {
             last_done: 0,
             ignored: Ignored::default(),
             work,
+            frontier: Frontier::default(),
+            law_error: None,
             params,
             muscles: m,
             joints: n,
@@ -457,7 +468,11 @@ impl Modifier {
             );
             rec.start_source = StartSource::FirstState;
         }
-        if rec.ended_ns.is_some() && c + 1 == self.cycles {
+        if self.learns_antagonist() {
+            self.frontier.filed(c);
+            self.advance_rows(self.frontier.ready().end);
+        }
+        if self.rec.ended_ns.is_some() && c + 1 == self.cycles {
             report = Some(self.finish(FinishCause::LastCycle));
         }
         report
@@ -478,6 +493,10 @@ impl Modifier {
         }
         log.length_ref_m[c * m..(c + 1) * m].copy_from_slice(&r.length_ref_m[..m]);
         log.have[c] = true;
+        if log.trial == self.rec.trial {
+            // A row that ran without this reference runs again with it.
+            self.frontier.invalidate(c);
+        }
     }
 
     /// Keeps a vision observation (racket and/or shuttle with its capture time).
@@ -584,6 +603,78 @@ impl Modifier {
             self.ignored.aborted_trials += 1;
         }
         self.rec.open(trial);
+        self.frontier.reset();
+        self.law_error = None;
+    }
+
+    /// Whether the open trial's tensions turn into antagonist corrections.
+    fn learns_antagonist(&self) -> bool {
+        self.params.antagonist_enabled && self.rec.trial >= self.params.antagonist_from_trial
+    }
+
+    /// Computes the law rows from the frontier up to cycle `to` (exclusive), each from its
+    /// source cycle's state ([`Frontier`]); a failed row is kept in `law_error`.
+    fn advance_rows(&mut self, to: usize) {
+        let from = self.frontier.done();
+        let Some(first) = self.frontier.first() else {
+            return;
+        };
+        if from >= to {
+            return;
+        }
+        if self.law_error.as_ref().is_some_and(|(c, _)| *c >= from) {
+            self.law_error = None;
+        }
+        let mut source = (0..=from)
+            .rev()
+            .find(|&s| self.rec.have[s])
+            .unwrap_or(first);
+        for c in from..to.min(self.cycles) {
+            if self.rec.have[c] {
+                source = c;
+            }
+            self.work.source[c] = source;
+            match self.law_row(c, source) {
+                Ok(referenced) => self.work.referenced[c] = referenced,
+                Err(e) => {
+                    self.work.referenced[c] = false;
+                    if self.law_error.is_none() {
+                        self.law_error = Some((c, e));
+                    }
+                }
+            }
+        }
+        self.frontier.advanced(to);
+    }
+
+    /// Cycle `c`'s law row from the state of cycle `source`: the internal-force law's
+    /// corrections, or Eq. (1) (on what is above the plan's need with the role-gated law's
+    /// need threshold). Returns whether the reference was known (the internal-force law's
+    /// slack; always true for Eq. (1), which does not read it).
+    fn law_row(&mut self, c: usize, source: usize) -> Result<bool, LawError> {
+        let m = self.muscles;
+        roles_from_mask(self.rec.masks[source], &mut self.roles);
+        if self.params.antagonist.law.internal_force().is_some() {
+            return self.internal_cycle(c, source);
+        }
+        let h = &mut self.work;
+        let mut t = &self.rec.tension_n[source * m..(source + 1) * m];
+        if let Some(need) = h.need_n.get(c * m..(c + 1) * m) {
+            // Eq. (1) on what is above max(T_threshold, need): T less the need's part
+            // above the threshold.
+            let threshold = self.params.antagonist.threshold_n;
+            for ((a, &ti), &ni) in h.above_need_n.iter_mut().zip(t).zip(need) {
+                *a = ti - (ni - threshold).max(0.0);
+            }
+            t = &h.above_need_n;
+        }
+        antagonist_corrections(
+            &self.roles,
+            t,
+            &self.params.antagonist,
+            &mut h.rows_m[c * m..(c + 1) * m],
+        )?;
+        Ok(true)
     }
 
     /// End of a trial: both modifiers, the totals, the report; closes the recording.
@@ -648,41 +739,25 @@ impl Modifier {
                 needed,
             });
         }
+        // The rows the motion's states left (normally the last cycle and any without a
+        // state after it), then the record in cycle order.
+        let end_cycles = (self.cycles - self.frontier.done()) as u64;
+        self.advance_rows(self.cycles);
+        if let Some((_, e)) = self.law_error.take() {
+            return AntagonistOutcome::Skipped(AntagonistSkip::Law(e));
+        }
         let m = self.muscles;
-        let first = self.rec.have.iter().position(|&h| h).unwrap_or(0);
-        let mut source = first;
+        let internal = self.params.antagonist.law.internal_force().is_some();
         let mut filled = 0u64;
         let mut unreferenced = 0u64;
         self.recorder.clear();
         for c in 0..self.cycles {
-            if self.rec.have[c] {
-                source = c;
-            } else {
-                filled += 1;
-            }
-            roles_from_mask(self.rec.masks[source], &mut self.roles);
-            self.work.source[c] = source;
-            let mut t = &self.rec.tension_n[source * m..(source + 1) * m];
-            if self.params.antagonist.law.internal_force().is_some() {
-                match self.internal_cycle(c, source) {
-                    Ok(referenced) => unreferenced += u64::from(!referenced),
-                    Err(e) => {
-                        self.recorder.clear();
-                        return AntagonistOutcome::Skipped(AntagonistSkip::Law(e));
-                    }
-                }
-                continue;
-            }
-            if let Some(need) = self.work.need_n.get(c * m..(c + 1) * m) {
-                // Eq. (1) on what is above max(T_threshold, need): T less the need's part
-                // above the threshold.
-                let threshold = self.params.antagonist.threshold_n;
-                for ((a, &ti), &ni) in self.work.above_need_n.iter_mut().zip(t).zip(need) {
-                    *a = ti - (ni - threshold).max(0.0);
-                }
-                t = &self.work.above_need_n;
-            }
-            if let Err(e) = self.recorder.record(&self.roles, t) {
+            filled += u64::from(!self.rec.have[c]);
+            unreferenced += u64::from(internal && !self.work.referenced[c]);
+            if let Err(e) = self
+                .recorder
+                .record_corrections(&self.work.rows_m[c * m..(c + 1) * m])
+            {
                 self.recorder.clear();
                 return AntagonistOutcome::Skipped(AntagonistSkip::Law(e));
             }
@@ -716,11 +791,12 @@ impl Modifier {
             max_pose_hold_m,
             filled_cycles: filled,
             unreferenced_cycles: unreferenced,
+            end_cycles,
         }
     }
 
-    /// Records cycle `c`'s corrections from the internal-force law, with the tensions and
-    /// wire lengths measured at cycle `source` and the model at the cycle's planned pose.
+    /// Cycle `c`'s row from the internal-force law, with the tensions and wire lengths
+    /// measured at cycle `source` and the model at the cycle's planned pose.
     /// Returns whether the cycle's reference was known (without it a slack muscle's slack
     /// is not, and it is left as measured).
     fn internal_cycle(&mut self, c: usize, source: usize) -> Result<bool, LawError> {
@@ -747,9 +823,8 @@ impl Modifier {
             &self.roles,
             &h.t_offset_n,
             &self.params.antagonist,
-            &mut h.internal_m,
+            &mut h.rows_m[c * m..(c + 1) * m],
         )?;
-        self.recorder.record_corrections(&h.internal_m)?;
         Ok(referenced)
     }
 

@@ -67,6 +67,10 @@ pub enum AntagonistOutcome {
         /// Cycles the internal-force law had no reference for (lost or not sent), whose
         /// slack muscles it left as measured.
         unreferenced_cycles: u64,
+        /// Cycles whose law row ran at the end of the motion; the others ran as their
+        /// states came in (normally only the last cycle and any without a state after it
+        /// are left: the end of a motion must not stall the stage).
+        end_cycles: u64,
     },
     Skipped(AntagonistSkip),
 }
@@ -83,6 +87,7 @@ impl AntagonistOutcome {
                 max_pose_hold_m,
                 filled_cycles,
                 unreferenced_cycles,
+                ..
             } => {
                 let mut line = format!(
                     "antagonist: loosening up to {:.2} mm",
@@ -337,6 +342,7 @@ mod tests {
             max_pose_hold_m: 0.0051,
             filled_cycles: 0,
             unreferenced_cycles: 0,
+            end_cycles: 1,
         };
         assert_eq!(
             updated.describe(),
@@ -348,6 +354,7 @@ mod tests {
             max_pose_hold_m: 0.0,
             filled_cycles: 3,
             unreferenced_cycles: 2,
+            end_cycles: 1,
         };
         assert_eq!(
             filled.describe(),

@@ -484,6 +484,14 @@ fn the_pose_hold_lengthens_loaded_agonists_on_top_of_eq_1() {
 /// The internal-force law in the modifier: the converter's references are filed by cycle
 /// and, with the measured wire lengths, give a slack twin's slack, so that the twin is
 /// shortened to share its loaded twin's load; without the references it is left alone.
+/// When the test sends the converter's references.
+#[derive(Clone, Copy)]
+enum Refs {
+    Before,
+    AfterTheStates,
+    None,
+}
+
 #[test]
 fn a_slack_twin_is_shortened_when_its_references_are_known() {
     let robot = robot();
@@ -494,7 +502,7 @@ fn a_slack_twin_is_shortened_when_its_references_are_known() {
     );
     let offsets: Vec<f64> = robot.muscles.iter().map(|mu| mu.t_offset).collect();
     let (k, slack_m) = (robot.muscles[b].k, 0.005);
-    let run = |with_refs: bool| {
+    let run = |refs: Refs| {
         let p = ModifierParams {
             antagonist: AntagonistParams {
                 window_cycles: 1,
@@ -510,20 +518,26 @@ fn a_slack_twin_is_shortened_when_its_references_are_known() {
         let mut md = Modifier::new(&robot, &short_motion(&robot), p).unwrap();
         let start = 10_000 * MS;
         md.on_event(&event(K::STARTED, 1, 21, start)).unwrap();
+        let mut late = Vec::new();
         for c in 0..21u64 {
             // Every muscle at its offset but the loaded twin.
             let mut t = offsets.clone();
             t[a] = 120.0;
             let s = state(1, c, 0, &t, start + (c + 1) * MS);
-            if with_refs {
-                // The slack twin's wire is 5 mm shorter than its reference.
-                let mut r = MuscleRef::zeroed();
-                (r.trial, r.cycle, r.count) = (1, c, m as u32);
-                r.length_ref_m[..m].copy_from_slice(&s.length_m[..m]);
-                r.length_ref_m[b] += slack_m;
-                md.on_ref(&r);
+            // The slack twin's wire is 5 mm shorter than its reference.
+            let mut r = MuscleRef::zeroed();
+            (r.trial, r.cycle, r.count) = (1, c, m as u32);
+            r.length_ref_m[..m].copy_from_slice(&s.length_m[..m]);
+            r.length_ref_m[b] += slack_m;
+            match refs {
+                Refs::Before => md.on_ref(&r),
+                Refs::AfterTheStates => late.push(r),
+                Refs::None => {}
             }
             assert!(md.on_state(&s).is_none());
+        }
+        for r in &late {
+            md.on_ref(r);
         }
         let report = md
             .on_event(&event(K::ENDED, 1, 21, start + 20 * MS))
@@ -531,20 +545,28 @@ fn a_slack_twin_is_shortened_when_its_references_are_known() {
             .expect("the trial ends");
         let AntagonistOutcome::Updated {
             unreferenced_cycles,
+            end_cycles,
             ..
         } = report.antagonist
         else {
             panic!("{report:?}");
         };
-        (payload(&md).1, unreferenced_cycles)
+        (payload(&md).1, unreferenced_cycles, end_cycles)
     };
-    let (known, none_missing) = run(true);
-    let (unknown, all_missing) = run(false);
+    let (known, none_missing, end) = run(Refs::Before);
+    let (unknown, all_missing, _) = run(Refs::None);
     assert_eq!(
         (none_missing, all_missing),
         (0, 21),
         "cycles without a reference are counted"
     );
+    // The law ran as the states came: the end of the motion computed the last cycle only.
+    assert_eq!(end, 1);
+    // References that come after their states: the rows that ran without them run again,
+    // and the result is the one in order.
+    let (late, late_missing, late_end) = run(Refs::AfterTheStates);
+    assert_eq!((late_missing, late_end), (0, 21));
+    assert_eq!(late, known);
     for c in known.chunks(m) {
         assert!(c[a] > 0.0, "the loaded twin is loosened: {}", c[a]);
         // Shortened by more than its slack: it is taut again and takes load.
