@@ -300,9 +300,9 @@ pub fn run(cmd: ExperimentCommand) -> Result<()> {
     let restarted = listed_restarts(&restarts);
     if !restarted.is_empty() {
         bail!(
-            "{} restarted during the experiment (the run log above says why): a restarted \
-             stage lost what it had learned or queued, so the results above are not the \
-             pipeline's",
+            "the supervisor restarted {} during the experiment (the run log above says why): \
+             a restarted stage lost what it had learned or queued, so the results above are \
+             not the pipeline's",
             restarted.join(", ")
         );
     }
@@ -419,10 +419,10 @@ fn append_restarts(report_md: &Path, restarts: &Value) -> Result<()> {
         return Ok(());
     }
     let text = format!(
-        "\n**Restarted during the run: {}.** A restarted stage starts without what it had \
-         learned or queued (the modifier its recording, the converter its corrections), so \
-         the trials after it are not what the pipeline would have played: these results do \
-         not measure the modifiers.\n",
+        "\n**The supervisor restarted {} during the run.** A restarted stage starts \
+         without what it had learned or queued (the modifier its recording, the converter \
+         its corrections), so the trials after it are not what the pipeline would have \
+         played: these results do not measure the modifiers.\n",
         restarted.join(", ")
     );
     append_to(report_md, &text)

@@ -616,7 +616,7 @@ fn restarted_stages_are_named_in_the_report_and_a_run_without_is_silent() {
     let text = std::fs::read_to_string(&md).unwrap();
     assert!(
         text.contains(
-            "**Restarted during the run: stage 'converter' 1 time, stage 'modifier' 2 times.**"
+            "**The supervisor restarted stage 'converter' 1 time, stage 'modifier' 2 times during the run.**"
         ) && text.contains("do not measure the modifiers"),
         "{text}"
     );
