@@ -284,20 +284,18 @@ pub fn run(cmd: ExperimentCommand) -> Result<()> {
         namespace: args.namespace.clone(),
         clock: args.clock,
     };
-    let restarts = match cmd {
-        ExperimentCommand::Antagonist(_) => {
-            let s = antagonist(&opts)?;
-            print(&s, args.json, &opts.out)?;
-            s.restarts
-        }
-        ExperimentCommand::Badminton(_) => {
-            let s = badminton(&opts)?;
-            print(&s, args.json, &opts.out)?;
-            s.restarts
-        }
+    match cmd {
+        ExperimentCommand::Antagonist(_) => conclude(&antagonist(&opts)?, args.json, &opts.out),
+        ExperimentCommand::Badminton(_) => conclude(&badminton(&opts)?, args.json, &opts.out),
         ExperimentCommand::Sweep(_) => unreachable!("returned above"),
-    };
-    let restarted = listed_restarts(&restarts);
+    }
+}
+
+/// Prints a summary ([`print`]), then fails if the supervisor restarted a stage: the
+/// results are shown either way, but a run with a restart is not the pipeline's result.
+fn conclude<R: Trial>(summary: &Summary<R>, json: bool, out: &Path) -> Result<()> {
+    print(summary, json, out)?;
+    let restarted = listed_restarts(&summary.restarts);
     if !restarted.is_empty() {
         bail!(
             "the supervisor restarted {} during the experiment (the run log above says why): \

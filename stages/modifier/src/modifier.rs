@@ -155,9 +155,10 @@ pub struct Modifier {
     law_error: Option<(usize, LawError)>,
 }
 
-/// What the end of a motion needs, allocated with the modifier so that the laws run without
-/// allocating: the model at each cycle's planned pose, the internal-force law's and the pose
-/// hold's workspaces, the trial's references (for the slack) and the racket's errors.
+/// What the antagonist law (per cycle, as the states come in) and the end of a motion need,
+/// allocated with the modifier so that the laws run without allocating: the model at each
+/// cycle's planned pose, the law rows, the internal-force law's and the pose hold's
+/// workspaces, the trial's references (for the slack) and the racket's errors.
 #[derive(Debug, Clone)]
 struct TrialEndWork {
     robot: Robot,
