@@ -195,10 +195,12 @@ pub struct InternalForceLaw {
     pub antagonist_weight: f64,
     /// A muscle that hung slack (at or below T_threshold, its Eq. (2) spring below its
     /// offset) may take load in the least tensions and is shortened by its slack plus what
-    /// they give it, so that twin wires share a load. Default true; false holds a slack
-    /// muscle at its measured tension (measured on robots 1-100: experiment 1 met on 55
-    /// with it and 27 without, the peak halved on 57 and 28; the sharing moves the arm, so
-    /// the motion-2 antagonist need rose on 88 with it and 68 without).
+    /// they give it, so that twin wires share a load; so is one above T_threshold whose
+    /// spring is below its offset (its tension is the motor's drag), where the least
+    /// tensions load it more. Default true; false holds a slack muscle at its measured
+    /// tension (measured on robots 1-100: experiment 1 met on 69 with it and 27 without,
+    /// the peak halved on 74 and 28; the sharing moves the arm, so the motion-2 antagonist
+    /// need rose on 77 with it and 68 without).
     pub slack_shortening: bool,
 }
 

@@ -28,6 +28,18 @@
 //! goes, per motion); T* shares it between the two, and the slack twin is shortened by its
 //! slack, which Eq. (2)'s spring with its sign kept, `T_offset + k (L - L_ref)`, measures.
 //!
+//! Slack is read from that spring, not from the tension alone. Eq. (2)'s spring is
+//! one-sided: while the wire is shorter than its reference the target is the offset, and
+//! what the muscle carries above it is the motor's drag as a stretching motion pays the
+//! wire out (about 20 N on the fake robots' fast antagonists). Such a twin reads well above
+//! T_threshold yet its spring does nothing: shortened by `(T - T*) / k` alone its reference
+//! stays short of the wire and its tension stays the drag, so the loaded twin keeps the
+//! load and one correction takes off only part of it (robot 36: biceps at 128 N beside its
+//! twin on drag at 20 N, 7 mm short; the biceps carried 76, 67 and 58 N after one, two and
+//! three corrections, and 48 N after one with the travel taken up). It is shortened by its
+//! disengaged travel first; and a longer reference cannot lower a drag, so where T* would
+//! unload such a wire it is left.
+//!
 //! What it cannot remove: torque that the arm's actual motion needs. The model error moves
 //! the arm off its plan (up to 130 mm at the hand on the fake robots), and the torque of
 //! that trajectory stays until the pose is corrected, which needs vision.
@@ -167,7 +179,9 @@ impl InternalForce {
     ///
     /// A muscle above T_threshold that T* loads more than it measured gets a negative
     /// correction too: the torque it takes over is what lets the others be loosened
-    /// without turning the joint. Does not allocate.
+    /// without turning the joint. One above T_threshold whose spring is disengaged (below
+    /// its offset: the tension is drag) is shortened by that travel as well, or left where
+    /// T* would unload it (see the module doc). Does not allocate.
     #[allow(clippy::too_many_arguments)]
     pub fn corrections(
         &mut self,
@@ -197,8 +211,20 @@ impl InternalForce {
         for (i, (o, &least)) in out.iter_mut().zip(least).enumerate() {
             let (tension, spring) = (tensions_n[i], spring(spring_n, i));
             let target = least.max(threshold);
+            // How far Eq. (2)'s one-sided spring is below engaging, N (<= 0): the wire is
+            // shorter than its reference, the target is the offset, and what the muscle
+            // carries above it is the motor's drag as the motion pays the wire out.
+            let disengaged = spring.map_or(0.0, |s| (s - t_offset_n[i]).min(0.0));
             *o = if held(tension, spring, threshold) {
                 0.0
+            } else if tension > threshold && disengaged < 0.0 {
+                // Tension from drag alone: a longer reference cannot lower it, and a
+                // shorter one adds tension only once it has taken up the disengaged travel.
+                if target > tension {
+                    c * (tension - target + disengaged)
+                } else {
+                    0.0
+                }
             } else if tension > threshold {
                 c * (tension - target)
             } else if least > threshold {
@@ -315,6 +341,46 @@ mod tests {
         law.corrections(&g, &t, Some(&spring), &AG2, &[8.0, 8.0], &off, &mut out_off)
             .unwrap();
         assert_eq!(out_off, out, "held as without the reference");
+    }
+
+    #[test]
+    fn a_wire_on_drag_alone_takes_up_its_disengaged_travel_first() {
+        // Twin wires on one route (0.02 m/rad), both above T_threshold: one carries 100 N on
+        // its spring, the other 20 N of motor drag while its wire sits 6 mm short of its
+        // reference (signed spring 8 + 18000 * -0.006 = -100 N, 108 N below engaging).
+        let g = DMatrix::from_row_slice(2, 1, &[0.02, 0.02]);
+        let (t, spring, offsets) = ([100.0, 20.0], [100.0, -100.0], [8.0, 8.0]);
+        let mut law = InternalForce::new(2, 1);
+        let mut out = [0.0; 2];
+        law.corrections(&g, &t, Some(&spring), &AG2, &offsets, &params(), &mut out)
+            .unwrap();
+        let least = law.least().to_vec();
+        assert!(
+            close(least[0], 60.0, 0.2) && close(least[1], 60.0, 0.2),
+            "{least:?}"
+        );
+        assert!(close(out[0], C * 40.0, C * 0.2), "loosened: {out:?}");
+        // 6 mm to engage the spring, then 40 N more: not the 40 N alone, which would leave
+        // the reference still short of the wire and the tension at its drag.
+        assert!(
+            close(out[1], C * (20.0 - 60.0 - 108.0), C * 0.2),
+            "shortened past its travel: {out:?}"
+        );
+        // A disengaged wire the least tensions would unload is left: its tension is drag,
+        // and a longer reference would not lower it.
+        let pair = DMatrix::from_row_slice(2, 1, &[0.02, -0.02]);
+        law.corrections(
+            &pair,
+            &t,
+            Some(&spring),
+            &AG2,
+            &offsets,
+            &params(),
+            &mut out,
+        )
+        .unwrap();
+        // The flexor keeps the net torque, 1.6 N m: 80 N plus the extensor's 8 N offset.
+        assert!(close(out[0], C * 12.0, C * 0.5) && out[1] == 0.0, "{out:?}");
     }
 
     #[test]
