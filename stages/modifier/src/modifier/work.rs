@@ -1,0 +1,141 @@
+//! The buffers the antagonist law and the end of a motion work in, allocated with the
+//! modifier, and the model posed along the plan.
+
+use glam::DVec3;
+use myoflow_model::laws::PoseHold;
+use myoflow_model::laws::internal::InternalForce;
+use myoflow_model::{Kinematics, Motion, Robot};
+use nalgebra::DMatrix;
+
+/// What the antagonist law (per cycle, as the states come in) and the end of a motion need,
+/// allocated with the modifier so that the laws run without allocating: the model at each
+/// cycle's planned pose, the law rows, the internal-force law's and the pose hold's
+/// workspaces, the trial's references (for the slack) and the racket's errors.
+#[derive(Debug, Clone)]
+pub(super) struct TrialEndWork {
+    pub(super) robot: Robot,
+    pub(super) kin: Kinematics,
+    /// Planned joint angles, rad, cycle-major (`cycle * joints + j`).
+    pub(super) q_plan: Vec<f64>,
+    /// Each muscle's Eq. (2) gain k, N/m.
+    pub(super) stiffness_n_per_m: Vec<f64>,
+    pub(super) g: DMatrix<f64>,
+    pub(super) solver: PoseHold,
+    /// Compensation per cycle, then its moving average, m, cycle-major.
+    pub(super) raw_m: Vec<f64>,
+    pub(super) smooth_m: Vec<f64>,
+    /// The recorded cycle each cycle's tensions come from (missing ones take the last).
+    pub(super) source: Vec<usize>,
+    /// The antagonist law's row per cycle (Eq. (1), or the internal-force law's
+    /// corrections), m, cycle-major: computed as the states come in
+    /// ([`Frontier`](crate::frontier::Frontier)).
+    pub(super) rows_m: Vec<f64>,
+    /// Per cycle: whether its row knew the reference (the internal-force law's slack).
+    pub(super) referenced: Vec<bool>,
+    /// The racket's model error per observation, (s from the hit, m), for the fit;
+    /// room for every observation the vision ring holds.
+    pub(super) racket_errors: Vec<(f64, DVec3)>,
+    /// A pose, rad (joints).
+    pub(super) q: Vec<f64>,
+    /// The tension the plan needs per cycle, N, cycle-major; empty without
+    /// the role-gated law's `need_threshold` ([`myoflow_model::dynamics::needed_tensions_along`]).
+    pub(super) need_n: Vec<f64>,
+    /// One cycle's tensions less what the plan needs above T_threshold, N: what Eq. (1)
+    /// sees with the role-gated law's `need_threshold`.
+    pub(super) above_need_n: Vec<f64>,
+    /// The internal-force law's workspace ([`myoflow_model::laws::internal`]).
+    pub(super) internal: InternalForce,
+    /// Each muscle's offset tension, N.
+    pub(super) t_offset_n: Vec<f64>,
+    /// One cycle's signed Eq. (2) spring, `T_offset + k (L - L_ref)`, N.
+    pub(super) spring_n: Vec<f64>,
+    /// The references of the trial being recorded, by their cycle.
+    pub(super) refs: RefLog,
+}
+
+/// The converter's references of one trial, m, cycle-major, filed by their cycle: with the
+/// measured wire lengths they give each muscle's slack (Eq. (2)'s spring with its sign).
+#[derive(Debug, Clone)]
+pub(super) struct RefLog {
+    pub(super) trial: u32,
+    pub(super) length_ref_m: Vec<f64>,
+    pub(super) have: Vec<bool>,
+}
+
+impl TrialEndWork {
+    pub(super) fn new(
+        robot: &Robot,
+        motion: &Motion,
+        cycles: usize,
+        period_ns: u64,
+        vision_capacity: usize,
+    ) -> Self {
+        let (m, n) = (robot.muscle_count(), robot.dof());
+        let mut q_plan = vec![0.0; cycles * n];
+        for (c, q) in q_plan.chunks_exact_mut(n.max(1)).enumerate() {
+            motion.sample((c as u64 * period_ns) as f64 / 1e9, q);
+        }
+        Self {
+            robot: robot.clone(),
+            kin: Kinematics::new(robot),
+            q_plan,
+            stiffness_n_per_m: robot.muscles.iter().map(|mu| mu.k).collect(),
+            g: DMatrix::zeros(m, n),
+            solver: PoseHold::new(m, n),
+            raw_m: vec![0.0; cycles * m],
+            smooth_m: vec![0.0; cycles * m],
+            source: vec![0; cycles],
+            rows_m: vec![0.0; cycles * m],
+            referenced: vec![false; cycles],
+            racket_errors: Vec::with_capacity(vision_capacity),
+            q: vec![0.0; n],
+            need_n: Vec::new(),
+            above_need_n: vec![0.0; m],
+            internal: InternalForce::new(m, n),
+            t_offset_n: robot.muscles.iter().map(|mu| mu.t_offset).collect(),
+            spring_n: vec![0.0; m],
+            refs: RefLog {
+                trial: 0,
+                length_ref_m: vec![0.0; cycles * m],
+                have: vec![false; cycles],
+            },
+        }
+    }
+
+    /// Poses the model at cycle `c` of the plan with `theta_rad` added to its first joints
+    /// (the agonist correction the trial played); false past the motion.
+    pub(super) fn pose_at(&mut self, c: usize, theta_rad: &[f64]) -> bool {
+        let n = self.q.len();
+        let Some(plan) = self.q_plan.get(c * n..(c + 1) * n) else {
+            return false;
+        };
+        self.q.copy_from_slice(plan);
+        for (q, &d) in self.q.iter_mut().zip(theta_rad) {
+            *q += d;
+        }
+        self.kin.update(&self.robot, &self.q);
+        true
+    }
+
+    /// The model's racket face centre at that pose ([`Self::pose_at`]), m; None past the
+    /// motion.
+    pub(super) fn racket_at(&mut self, c: usize, theta_rad: &[f64]) -> Option<DVec3> {
+        self.pose_at(c, theta_rad)
+            .then(|| self.kin.racket_face_center(&self.robot))
+    }
+
+    /// The model's racket Jacobian at that pose, m/rad, into `j`; false (and `j` untouched)
+    /// past the motion.
+    pub(super) fn racket_jacobian_at(
+        &mut self,
+        c: usize,
+        theta_rad: &[f64],
+        j: &mut DMatrix<f64>,
+    ) -> bool {
+        let posed = self.pose_at(c, theta_rad);
+        if posed {
+            self.kin.racket_jacobian(&self.robot, j);
+        }
+        posed
+    }
+}
