@@ -250,12 +250,25 @@ pub fn needed_tensions_along(
     period_s: f64,
     weight_m: f64,
 ) -> Result<Vec<f64>, LawError> {
+    needed_tensions_along_weighted(robot, motion, period_s, |_, _| weight_m)
+}
+
+/// [`needed_tensions_along`] with a weight per cycle and muscle, `weight_m(cycle, muscle)`
+/// (> 0), m: a muscle of larger weight is given less of a load that others can share (an
+/// antagonist's, so that what it needs is what no agonist could carry instead).
+pub fn needed_tensions_along_weighted(
+    robot: &Robot,
+    motion: &Motion,
+    period_s: f64,
+    mut weight_m: impl FnMut(usize, usize) -> f64,
+) -> Result<Vec<f64>, LawError> {
     let (m, n) = (robot.muscle_count(), robot.dof());
     let cycles = motion.cycles(period_s) as usize;
     let mut out = vec![0.0; cycles * m];
     let (mut kin, mut dynamics) = (Kinematics::new(robot), Dynamics::new(robot));
     let mut solver = NeededTensions::new(m, n);
     let mut g = DMatrix::zeros(m, n);
+    let mut weights = vec![0.0; m];
     let damping: Vec<f64> = robot.joints.iter().map(|j| j.damping).collect();
     let t_offset: Vec<f64> = robot.muscles.iter().map(|mu| mu.t_offset).collect();
     let (mut q, mut qm, mut qp) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
@@ -285,7 +298,10 @@ pub fn needed_tensions_along(
             let share = if total > 0.0 { k_muscles / total } else { 1.0 };
             tau[j] = share * tau[j] + joint.stiffness * q[j];
         }
-        solver.solve(&g, &tau, &t_offset, weight_m, need)?;
+        for (i, w) in weights.iter_mut().enumerate() {
+            *w = weight_m(c, i);
+        }
+        solver.solve_weighted(&g, &tau, &t_offset, &weights, need)?;
     }
     Ok(out)
 }

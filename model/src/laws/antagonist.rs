@@ -45,7 +45,9 @@
 //! fake arm: peak x0.85 of the first motion's with plain averaging, x0.58 with held edges). So, before averaging, each uncorrected cycle takes the largest correction within
 //! W/2 cycles of it ([`hold_edges`]); the average then reaches the full value at the
 //! phase's first cycle and leaves it only after its last, during the neighbouring agonist
-//! phase. Inside a phase nothing changes.
+//! phase. Inside a phase nothing changes. The internal-force law corrects agonists too, so
+//! it holds its edges by role as well ([`hold_role_edges`], before the same held edges and
+//! average): an agonist phase's shortening is kept out of the antagonist cycles beside it.
 
 use serde::{Deserialize, Serialize};
 
@@ -202,6 +204,13 @@ pub struct InternalForceLaw {
     /// the peak halved on 74 and 28; the sharing moves the arm, so the motion-2 antagonist
     /// need rose on 77 with it and 68 without).
     pub slack_shortening: bool,
+    /// Keep a correction of an agonist phase that shortens more than the antagonist phase
+    /// beside it out of that antagonist phase's last (or first) cycles, where the moving
+    /// average would otherwise spread it while the muscle is still being stretched
+    /// ([`hold_role_edges`]). Default true (measured: experiment 1 met on 72 of robots
+    /// 1-100 with it and 69 without, 36 and 34 of 101-150; experiment 2 on the 30 planned
+    /// misses of 1-100 the same either way).
+    pub role_edges: bool,
 }
 
 impl Default for InternalForceLaw {
@@ -209,6 +218,7 @@ impl Default for InternalForceLaw {
         Self {
             antagonist_weight: 10.0,
             slack_shortening: true,
+            role_edges: true,
         }
     }
 }
@@ -515,6 +525,50 @@ pub fn hold_edges(src: &[f64], muscles: usize, h: usize, out: &mut [f64]) -> Res
     Ok(())
 }
 
+/// The internal-force law's held edges at role changes, per muscle of a cycle-major
+/// trajectory: an agonist cycle within `h` cycles of the muscle's antagonist cycles takes
+/// the largest correction among those antagonist cycles where that is larger than its own;
+/// every other entry is copied. `antagonist_masks[c]`: bit i set where muscle i was an
+/// antagonist at cycle c.
+///
+/// Why: the law shortens a muscle that the least tensions load in its agonist phase (a
+/// slack one by its slack, several millimetres). A centred average of W = 2h + 1 cycles
+/// spreads that step h cycles back into the antagonist phase before it, while the motion
+/// still stretches the muscle, and a stretched muscle with a shorter reference is loaded:
+/// the corrected motion's antagonist peak then sits in those h cycles (robot 15: a
+/// brachioradialis given 120 N for its agonist phase from 0.65 s carried 66 N in the 25 ms
+/// before it). Holding the antagonist's value over the first h agonist cycles moves the
+/// average's ramp into the agonist phase. Does not allocate.
+pub fn hold_role_edges(
+    src: &[f64],
+    antagonist_masks: &[u32],
+    muscles: usize,
+    h: usize,
+    out: &mut [f64],
+) -> Result<(), LawError> {
+    const ITEM: &str = "antagonist::hold_role_edges";
+    check_len(ITEM, "out", out.len(), src.len())?;
+    let cycles = cycles_of(ITEM, src.len(), muscles)?;
+    check_len(ITEM, "antagonist_masks", antagonist_masks.len(), cycles)?;
+    let antagonist = |c: usize, i: usize| i < 32 && antagonist_masks[c] & (1 << i) != 0;
+    for c in 0..cycles {
+        let lo = c.saturating_sub(h);
+        let hi = (c + h).min(cycles.saturating_sub(1));
+        for i in 0..muscles {
+            let v = src[c * muscles + i];
+            out[c * muscles + i] = if antagonist(c, i) {
+                v
+            } else {
+                (lo..=hi)
+                    .filter(|&k| antagonist(k, i))
+                    .map(|k| src[k * muscles + i])
+                    .fold(v, f64::max)
+            };
+        }
+    }
+    Ok(())
+}
+
 /// Records Eq. (1) every cycle of a motion and smooths the record at its end.
 ///
 /// Built for a known number of muscles and a capacity of cycles; all storage is allocated
@@ -713,6 +767,49 @@ mod tests {
         hold_edges(&ramp, 1, 3, &mut held).unwrap();
         assert_eq!(held[1..], ramp[1..]);
         assert_eq!(held[0], 3.0);
+    }
+
+    #[test]
+    fn an_agonist_phase_shortening_stays_out_of_the_antagonist_phase_before_it() {
+        // Muscle 0: an antagonist on cycles 0..10 with no correction, then an agonist that
+        // the law shortens by 6 mm. Muscle 1: an agonist on 0..10 corrected +1 mm, then an
+        // antagonist loosened by 3 mm (the role-gated law's held edge). Muscle 2: an
+        // agonist whose own correction is larger than its antagonist neighbour's.
+        let (m, cycles, h) = (3, 20, 2);
+        let masks: Vec<u32> = (0..cycles)
+            .map(|c| if c < 10 { 0b001 } else { 0b110 })
+            .collect();
+        let mut src = vec![0.0; cycles * m];
+        for c in 0..cycles {
+            let row = &mut src[c * m..(c + 1) * m];
+            row[0] = if c < 10 { 0.0 } else { -6e-3 };
+            row[1] = if c < 10 { 1e-3 } else { 3e-3 };
+            row[2] = if c < 10 { 5e-3 } else { 1e-3 };
+        }
+        let mut held = vec![0.0; cycles * m];
+        hold_role_edges(&src, &masks, m, h, &mut held).unwrap();
+        let at = |v: &[f64], c: usize, i: usize| v[c * m + i];
+        // The first h agonist cycles take the antagonist's 0; the rest keep -6 mm.
+        assert_eq!(at(&held, 10, 0), 0.0);
+        assert_eq!(at(&held, 11, 0), 0.0);
+        assert_eq!(at(&held, 12, 0), -6e-3);
+        // Muscle 1's last h agonist cycles take the loosening, as the held edges do.
+        assert_eq!(at(&held, 7, 1), 1e-3);
+        assert_eq!(at(&held, 8, 1), 3e-3);
+        assert_eq!(at(&held, 9, 1), 3e-3);
+        // Muscle 2 keeps its larger agonist correction; antagonist cycles never change.
+        assert_eq!(at(&held, 9, 2), 5e-3);
+        assert_eq!(at(&held, 10, 2), 1e-3);
+        // Averaged over 2h + 1 cycles: without the hold the last antagonist cycle of muscle 0
+        // is shortened (2/5 of 6 mm), with it not at all.
+        let mut plain = vec![0.0; cycles * m];
+        moving_average(&src, m, 2 * h + 1, &mut plain).unwrap();
+        assert!((at(&plain, 9, 0) + 2.4e-3).abs() < 1e-12);
+        let mut smooth = vec![0.0; cycles * m];
+        moving_average(&held, m, 2 * h + 1, &mut smooth).unwrap();
+        assert_eq!(at(&smooth, 9, 0), 0.0);
+        assert!((at(&smooth, 14, 0) + 6e-3).abs() < 1e-12);
+        assert!(hold_role_edges(&src, &masks[1..], m, h, &mut held).is_err());
     }
 
     #[test]

@@ -44,7 +44,8 @@ pub use agonist::{
 };
 pub use antagonist::{
     AntagonistLaw, AntagonistParams, AntagonistRecorder, CorrectionTrajectory, InternalForceLaw,
-    KGF_N, RoleGatedLaw, antagonist_correction, antagonist_corrections, hold_edges, moving_average,
+    KGF_N, RoleGatedLaw, antagonist_correction, antagonist_corrections, hold_edges,
+    hold_role_edges, moving_average,
 };
 pub use error::LawError;
 pub use motor::{clamp_tension, clamp_tensions, target_tension, target_tensions};

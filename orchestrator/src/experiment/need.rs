@@ -17,11 +17,13 @@
 //! converter called antagonists. The need peak is the largest of those over the motion.
 
 use super::metrics::TrialData;
+use myoflow_model::dynamics::needed_tensions_along_weighted;
 use myoflow_model::laws::internal::InternalForce;
 use myoflow_model::laws::{
-    AntagonistLaw, AntagonistParams, InternalForceLaw, LawError, Role, roles_from_mask,
+    AntagonistLaw, AntagonistParams, DEFAULT_DEAD_BAND_M_PER_S, InternalForceLaw, LawError, Role,
+    classify_trajectory, roles_from_mask,
 };
-use myoflow_model::{Kinematics, Robot};
+use myoflow_model::{Kinematics, Motion, Robot};
 use myoflow_schema::MAX_MUSCLES;
 use nalgebra::DMatrix;
 
@@ -87,6 +89,53 @@ pub fn antagonist_need_peak(
             .reduce(f64::max);
     }
     Ok(peak)
+}
+
+/// The pipelines' control period, s (1 kHz): the plan's need is sampled at every cycle.
+const PERIOD_S: f64 = 1e-3;
+
+/// The largest tension an antagonist needs along `motion`'s plan on `truth`, N: the plan's
+/// joint torque (inverse dynamics) spread over `truth`'s muscles at the planned pose as the
+/// least tensions, antagonists weighted `antagonist_weight` times (>= 1) as in the
+/// internal-force law, roles as the converter gives them from `model`'s planned lengths
+/// (the paper's velocity rule, default dead band).
+///
+/// Why: [`antagonist_need_peak`] is the floor under a motion as it went; this is the floor
+/// under a motion that keeps to its plan, on the robot's own tendon paths. Where it is above
+/// half a robot's first peak, no antagonist modifier can halve that peak, not even one that
+/// also brought the arm back onto its plan. Allocates (analysis, once per robot).
+pub fn plan_antagonist_need_peak(
+    model: &Robot,
+    truth: &Robot,
+    motion: &Motion,
+    antagonist_weight: f64,
+) -> Result<f64, LawError> {
+    let m = model.muscle_count();
+    let (mut kin, mut q) = (Kinematics::new(model), vec![0.0; model.dof()]);
+    let cycles = motion.cycles(PERIOD_S) as usize;
+    let mut lengths = vec![0.0; cycles * m];
+    for (c, l) in lengths.chunks_exact_mut(m.max(1)).enumerate() {
+        motion.sample(c as f64 * PERIOD_S, &mut q);
+        kin.update(model, &q);
+        kin.muscle_lengths(model, l);
+    }
+    let mut roles = vec![Role::Agonist; cycles * m];
+    classify_trajectory(&lengths, m, PERIOD_S, DEFAULT_DEAD_BAND_M_PER_S, &mut roles)?;
+    let weight = |c: usize, i: usize| {
+        NEED_WEIGHT_M
+            * if roles[c * m + i].is_antagonist() {
+                antagonist_weight
+            } else {
+                1.0
+            }
+    };
+    let need = needed_tensions_along_weighted(truth, motion, PERIOD_S, weight)?;
+    Ok(need
+        .iter()
+        .zip(&roles)
+        .filter(|(_, r)| r.is_antagonist())
+        .map(|(t, _)| *t)
+        .fold(0.0, f64::max))
 }
 
 #[cfg(test)]
@@ -201,5 +250,39 @@ normal = [0.0, 0.0, 1.0]
         // No antagonist: nothing needed of one.
         let none = antagonist_need_peak(&trial([100.0, 60.0], 0), &robot, &params).unwrap();
         assert_eq!(none, None);
+    }
+
+    /// The pair robot's elbow swung from rest at -0.1 to rest at 0.1 rad (where its moment arms stay
+    /// about 20 mm) in `duration_s`
+    /// (a cubic: peak acceleration 1.2 / duration^2 rad/s^2 at either end).
+    fn swing(robot: &Robot, duration_s: f64) -> Motion {
+        let text = format!(
+            "[motion]\nname = \"swing\"\njoints = [\"elbow\"]\n\
+             [[keyframe]]\nt = 0.0\nq = [-0.1]\n\
+             [[keyframe]]\nt = {duration_s}\nq = [0.1]\n"
+        );
+        Motion::from_toml_str(&text, std::path::Path::new("swing.toml"), robot).expect("motion")
+    }
+
+    #[test]
+    fn the_plan_needs_of_an_antagonist_what_braking_the_swing_takes() {
+        // A heavy hand, so that braking the swing outweighs the joint's damping.
+        let text_robot = pair_robot();
+        let mut heavy = text_robot.clone();
+        heavy.links[1].mass = 2.0;
+        let slow = plan_antagonist_need_peak(&heavy, &heavy, &swing(&heavy, 0.4), 10.0).unwrap();
+        let fast = plan_antagonist_need_peak(&heavy, &heavy, &swing(&heavy, 0.15), 10.0).unwrap();
+        // Braking torque grows with the square of the speed: 2.7 times as fast needs 7 times
+        // the braking, damping aside (it helps brake and grows only with the speed).
+        assert!(slow > 5.0 + 1.0, "the slow swing brakes: {slow}");
+        assert!(
+            fast - 5.0 > 3.0 * (slow - 5.0),
+            "slow {slow} N, fast {fast} N"
+        );
+        // A lighter hand takes less braking.
+        let light =
+            plan_antagonist_need_peak(&text_robot, &text_robot, &swing(&text_robot, 0.4), 10.0)
+                .unwrap();
+        assert!(light < slow, "light {light} N, heavy {slow} N");
     }
 }

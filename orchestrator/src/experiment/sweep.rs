@@ -10,12 +10,14 @@
 //! The recordings (~30 MB a run) are deleted once read unless `--keep-recordings`.
 
 use super::figures::{SweepOutcomes, SweepPoint};
+use super::need;
 use super::report::{Report, Table, num};
 use super::{Output, StageOverride};
 use crate::InputError;
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
 use myoflow_fakehw::plant::{PlantConfig, TrueRobot};
+use myoflow_model::laws::InternalForceLaw;
 use myoflow_model::{Motion, Robot};
 use serde::Serialize;
 use serde_json::Value;
@@ -108,6 +110,11 @@ pub struct IdentityResult {
     /// a motion that needs more (the model's torque-free correction is not torque-free on
     /// the robot).
     pub experiment1_need2_ratio: Option<f64>,
+    /// What the reach needs of an antagonist at most along its plan on this robot's own
+    /// tendon paths ([`need::plan_antagonist_need_peak`]) over motion 1's peak,
+    /// dimensionless: above 0.5, not even a modifier that also brought the arm back onto
+    /// its plan could halve the peak.
+    pub experiment1_plan_need_ratio: Option<f64>,
     pub antagonist_peak_ratio: Option<f64>,
     pub antagonist_mean_ratio: Option<f64>,
     pub agonist_mean_ratio: Option<f64>,
@@ -145,6 +152,9 @@ pub struct Rates {
     /// Of all robots, the fraction whose motion 2 needed at most half of motion 1's peak
     /// ([`IdentityResult::experiment1_need2_ratio`] <= 0.5).
     pub experiment1_need2_halvable: Option<f64>,
+    /// Of all robots, the fraction whose plan needed at most half of motion 1's peak
+    /// ([`IdentityResult::experiment1_plan_need_ratio`] <= 0.5).
+    pub experiment1_plan_need_halvable: Option<f64>,
 }
 
 /// Experiment 1 on the ideal robot (no path error), run once per sweep beside the others.
@@ -238,8 +248,10 @@ const DEPARTURES: &str = "Departures from the paper, each with its switch (the R
      towards the least tensions (antagonists weighted 10 times) that apply the joint torque \
      the measured ones applied, a slack muscle shortened by its slack where those load it \
      (`--antagonist-internal-force false`: the role-gated Eq. 1 with items 1 and 7; \
-     measured on robots 1-100, experiment 1 met on 55 with it and 34 without; the slack \
-     shortening alone off, `--antagonist-slack-shortening false`, 27); with the \
+     measured on robots 1-100, experiment 1 met on 72 with it and 34 without; the slack \
+     shortening alone off, `--antagonist-slack-shortening false`, 27 before the role edges), its edges held by \
+     role, an agonist phase's shortening kept out of the antagonist cycles beside it before \
+     the moving average (`--antagonist-role-edges false`: 69); with the \
      role-gated law, (1) the pose hold, the loaded agonists lengthened \
      with Eq. 1's antagonists so the model's joint torques stay (`--antagonist-pose-hold \
      false`: Eq. 1 alone); (2) the held edges, each antagonist phase's corrections held W/2 \
@@ -368,6 +380,10 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary> {
     let forehand = robot
         .as_ref()
         .and_then(|r| Motion::load("config/motions/forehand.toml", r).ok());
+    let reach = robot
+        .as_ref()
+        .and_then(|r| Motion::load("config/motions/reach.toml", r).ok())
+        .filter(|_| chosen.contains(&"antagonist"));
     let ideal = chosen
         .contains(&"antagonist")
         .then(|| ideal_reference(results.get(&(None, "antagonist"))));
@@ -385,7 +401,18 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary> {
                 .as_ref()
                 .zip(forehand.as_ref())
                 .and_then(|(r, m)| model_error_rms_m(r, m, i));
-            result(i, get("badminton"), get("antagonist"), size, floor_n)
+            let plan_need = robot
+                .as_ref()
+                .zip(reach.as_ref())
+                .and_then(|(r, m)| plan_need_n(r, m, i));
+            result(
+                i,
+                get("badminton"),
+                get("antagonist"),
+                size,
+                floor_n,
+                plan_need,
+            )
         })
         .collect();
     let mut rates = rates(&rows, &chosen);
@@ -562,6 +589,7 @@ fn result(
     antagonist: Result<Value, String>,
     model_error_rms_m: Option<f64>,
     floor_n: Option<f64>,
+    plan_need_n: Option<f64>,
 ) -> IdentityResult {
     let mut errors = Vec::new();
     let sw = match &badminton {
@@ -608,6 +636,7 @@ fn result(
         .and_then(|((p1, p2), floor)| ratio(Some(p2 - floor), Some(p1 - floor)));
     let experiment1_need1_ratio = ratio(m1.and_then(|m| m.need), antagonist_peak_n);
     let experiment1_need2_ratio = ratio(m2.and_then(|m| m.need), antagonist_peak_n);
+    let experiment1_plan_need_ratio = ratio(plan_need_n, antagonist_peak_n);
     IdentityResult {
         identity,
         planned_miss: first.is_some_and(|s| !s.hit),
@@ -622,6 +651,7 @@ fn result(
         experiment1_excess_ratio,
         experiment1_need1_ratio,
         experiment1_need2_ratio,
+        experiment1_plan_need_ratio,
         antagonist_peak_ratio,
         antagonist_mean_ratio,
         agonist_mean_ratio,
@@ -642,6 +672,15 @@ fn model_error_rms_m(robot: &Robot, forehand: &Motion, identity: u64) -> Option<
     truth.length_errors(robot, &q, &mut e);
     let n = e.len().max(1) as f64;
     Some((e.iter().map(|x| x * x).sum::<f64>() / n).sqrt())
+}
+
+/// What robot `identity`'s reach needs of an antagonist along its plan, N
+/// ([`need::plan_antagonist_need_peak`], the internal-force law's default role weight).
+fn plan_need_n(robot: &Robot, reach: &Motion, identity: u64) -> Option<f64> {
+    let config = PlantConfig::default().with_identity(identity);
+    let truth = TrueRobot::from_config(robot, &config.errors).ok()?;
+    let weight = InternalForceLaw::default().antagonist_weight;
+    need::plan_antagonist_need_peak(robot, truth.robot(), reach, weight).ok()
 }
 
 /// The fraction of `rows` for which `yes` holds, None without rows.
@@ -679,6 +718,7 @@ fn rates(rows: &[IdentityResult], ran: &[&str]) -> Rates {
         .filter(|_| floor_known),
         experiment1_need1_halvable: need_rate(rows, a, |r| r.experiment1_need1_ratio),
         experiment1_need2_halvable: need_rate(rows, a, |r| r.experiment1_need2_ratio),
+        experiment1_plan_need_halvable: need_rate(rows, a, |r| r.experiment1_plan_need_ratio),
     }
 }
 
@@ -704,7 +744,7 @@ fn rates_line(r: &Rates) -> String {
         "{} robots, {} whose planned swing misses: of those {} hit by swing 3, {} by swing 5, \
          {} show experiment 2's outcome; experiment 1 met on {} of all (its peak \
          halvable at all on {}, its peak above the ideal robot's halved on {}; motion 1 \
-         needed at most half its peak on {}, motion 2 on {})",
+         needed at most half its peak on {}, motion 2 on {}, its plan on {})",
         r.identities,
         r.planned_misses,
         pct(r.hit_by_swing_3),
@@ -714,7 +754,8 @@ fn rates_line(r: &Rates) -> String {
         pct(r.experiment1_halvable),
         pct(r.experiment1_excess_halved),
         pct(r.experiment1_need1_halvable),
-        pct(r.experiment1_need2_halvable)
+        pct(r.experiment1_need2_halvable),
+        pct(r.experiment1_plan_need_halvable)
     )
 }
 
@@ -768,6 +809,7 @@ fn table(rows: &[IdentityResult]) -> Table {
             "exp1 excess x",
             "exp1 need1 x",
             "exp1 need2 x",
+            "exp1 plan need x",
             "model error mm",
         ]
         .into_iter()
@@ -792,6 +834,7 @@ fn table(rows: &[IdentityResult]) -> Table {
                     num(r.experiment1_excess_ratio, 2),
                     num(r.experiment1_need1_ratio, 2),
                     num(r.experiment1_need2_ratio, 2),
+                    num(r.experiment1_plan_need_ratio, 2),
                     num(r.model_error_rms_m.map(|m| m * 1e3), 1),
                 ]
             })
@@ -918,7 +961,14 @@ mod tests {
             {"antagonist_peak_N": 40.0, "antagonist_mean_N": 10.0, "agonist_mean_N": 5.0, "hand_rms_error_m": 0.010},
             {"antagonist_peak_N": 19.0, "antagonist_mean_N": 3.0, "agonist_mean_N": 4.0, "hand_rms_error_m": 0.0105},
         ]});
-        let r = result(5, Ok(b.clone()), Ok(a.clone()), Some(0.003), Some(19.0));
+        let r = result(
+            5,
+            Ok(b.clone()),
+            Ok(a.clone()),
+            Some(0.003),
+            Some(19.0),
+            None,
+        );
         assert!(r.planned_miss && r.hit_by_swing_3 && r.experiment1_met && r.experiment2_met);
         assert_eq!(r.first_hit_swing, Some(2));
         assert_eq!(r.planned_miss_m, Some(0.12));
@@ -926,18 +976,18 @@ mod tests {
         // Swing 3's mean only 20 % lower: not experiment 2's outcome.
         let mut b2 = b.clone();
         b2["swings"][2]["antagonist_mean_N"] = 8.0.into();
-        assert!(!result(5, Ok(b2), Ok(a.clone()), None, None).experiment2_met);
+        assert!(!result(5, Ok(b2), Ok(a.clone()), None, None, None).experiment2_met);
         // The peak above half: experiment 1 not met.
         let mut a2 = a.clone();
         a2["motions"][1]["antagonist_peak_N"] = 21.0.into();
-        assert!(!result(5, Ok(b.clone()), Ok(a2), None, None).experiment1_met);
+        assert!(!result(5, Ok(b.clone()), Ok(a2), None, None, None).experiment1_met);
         // Halvable: motion 1's 40 N peak is at least twice the ideal robot's 19 N floor, not
         // twice a 21 N one; without the ideal robot's run it is not known.
         assert_eq!(r.experiment1_halvable, Some(true));
-        let high_floor = result(5, Ok(b.clone()), Ok(a.clone()), None, Some(21.0));
+        let high_floor = result(5, Ok(b.clone()), Ok(a.clone()), None, Some(21.0), None);
         assert_eq!(high_floor.experiment1_halvable, Some(false));
         assert_eq!(
-            result(5, Ok(b.clone()), Ok(a.clone()), None, None).experiment1_halvable,
+            result(5, Ok(b.clone()), Ok(a.clone()), None, None, None).experiment1_halvable,
             None
         );
         let ideal = ideal_reference(Some(&Ok(a.clone())));
@@ -948,7 +998,7 @@ mod tests {
         assert_eq!(r.experiment1_excess_ratio, Some(0.0));
         let high = ratio(Some(19.0 - 21.0), Some(40.0 - 21.0));
         assert_eq!(high_floor.experiment1_excess_ratio, high);
-        let failed = result(6, Err("boom".into()), Ok(a), None, None);
+        let failed = result(6, Err("boom".into()), Ok(a), None, None, None);
         assert!(!failed.planned_miss && failed.error.unwrap().contains("boom"));
         let rates = rates(&[r, high_floor], &EXPERIMENTS);
         assert_eq!(rates.planned_misses, 2);
@@ -967,14 +1017,24 @@ mod tests {
             {"antagonist_peak_N": 62.0, "antagonist_mean_N": 3.0, "agonist_mean_N": 4.0,
              "hand_rms_error_m": 0.0105, "antagonist_need_peak_N": 60.0},
         ]});
-        let r = result(5, Err("not run".into()), Ok(a.clone()), None, None);
+        let r = result(
+            5,
+            Err("not run".into()),
+            Ok(a.clone()),
+            None,
+            None,
+            Some(40.0),
+        );
         assert_eq!(r.experiment1_need1_ratio, Some(0.4));
+        assert_eq!(r.experiment1_plan_need_ratio, Some(0.4));
         assert_eq!(r.experiment1_need2_ratio, Some(0.6));
         assert!(!r.experiment1_met);
         let mut a2 = a;
         a2["motions"][1]["antagonist_need_peak_N"] = 45.0.into();
-        let r2 = result(6, Err("not run".into()), Ok(a2), None, None);
+        let r2 = result(6, Err("not run".into()), Ok(a2), None, None, Some(55.0));
         let both = rates(&[r, r2], &["antagonist"]);
+        // The second robot's plan needs 55 % of its first peak: not halvable even on plan.
+        assert_eq!(both.experiment1_plan_need_halvable, Some(0.5));
         assert_eq!(both.experiment1_need1_halvable, Some(1.0));
         assert_eq!(both.experiment1_need2_halvable, Some(0.5));
         // Without experiment 1 the rates are not known.

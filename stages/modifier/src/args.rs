@@ -78,6 +78,10 @@ pub struct Args {
     /// load, twin wires above all (default true; false holds it at its measured tension).
     #[arg(long)]
     pub antagonist_slack_shortening: Option<bool>,
+    /// With the internal-force law: keep an agonist phase's shortening out of the
+    /// antagonist cycles beside it, where the smoothing would spread it (default true).
+    #[arg(long)]
+    pub antagonist_role_edges: Option<bool>,
     /// Where Eq. (3)'s racket comes from: `model-error` (default: the model's racket plus
     /// its error fitted to every frame that saw the marker) or `bracket` (the two frames
     /// around the hit, interpolated; none when the marker was not seen there).
@@ -234,6 +238,9 @@ impl Args {
             if let Some(s) = self.antagonist_slack_shortening {
                 l.slack_shortening = s;
             }
+            if let Some(e) = self.antagonist_role_edges {
+                l.role_edges = e;
+            }
             AntagonistLaw::InternalForce(l)
         } else {
             refuse_flags_of(
@@ -247,6 +254,10 @@ impl Args {
                     (
                         "--antagonist-slack-shortening",
                         self.antagonist_slack_shortening.is_some(),
+                    ),
+                    (
+                        "--antagonist-role-edges",
+                        self.antagonist_role_edges.is_some(),
                     ),
                 ],
             )?;
@@ -265,7 +276,11 @@ impl Args {
 /// A flag of the antagonist law that does not run would do nothing: a run meant to measure
 /// a switch would measure nothing and say it did. Refused instead, naming the flag, the law
 /// it acts on (`law`) and the one these arguments run (`runs`).
-fn refuse_flags_of(law: &str, runs: &str, flags: [(&str, bool); 2]) -> Result<(), ArgsError> {
+fn refuse_flags_of<const N: usize>(
+    law: &str,
+    runs: &str,
+    flags: [(&str, bool); N],
+) -> Result<(), ArgsError> {
     match flags.iter().find(|(_, given)| *given) {
         Some((flag, _)) => Err(ArgsError(format!(
             "{flag} acts on {law} only, and these arguments run {runs}: it would change nothing"

@@ -3,7 +3,8 @@
 //! role-gated law's pose hold and the running total.
 
 use myoflow_model::laws::{
-    CorrectionTrajectory, LawError, antagonist_corrections, moving_average, roles_from_mask,
+    CorrectionTrajectory, LawError, antagonist_corrections, hold_role_edges, moving_average,
+    roles_from_mask,
 };
 
 use super::Modifier;
@@ -118,17 +119,38 @@ impl Modifier {
             return AntagonistOutcome::Skipped(AntagonistSkip::Law(e));
         }
         let m = self.muscles;
-        let internal = self.params.antagonist.law.internal_force().is_some();
+        let internal = self.params.antagonist.law.internal_force();
+        let role_edges = internal.is_some_and(|l| l.role_edges);
+        if role_edges {
+            // Each cycle's roles are its source state's; the held rows go to the scratch.
+            let h = &mut self.work;
+            for (mask, &s) in h.masks.iter_mut().zip(&h.source).take(self.cycles) {
+                *mask = self.rec.masks[s];
+            }
+            let n = self.cycles * m;
+            let half = self.params.antagonist.window_cycles / 2;
+            if let Err(e) = hold_role_edges(
+                &h.rows_m[..n],
+                &h.masks[..self.cycles],
+                m,
+                half,
+                &mut h.raw_m[..n],
+            ) {
+                return AntagonistOutcome::Skipped(AntagonistSkip::Law(e));
+            }
+        }
+        let rows = if role_edges {
+            &self.work.raw_m
+        } else {
+            &self.work.rows_m
+        };
         let mut filled = 0u64;
         let mut unreferenced = 0u64;
         self.recorder.clear();
         for c in 0..self.cycles {
             filled += u64::from(!self.rec.have[c]);
-            unreferenced += u64::from(internal && !self.work.referenced[c]);
-            if let Err(e) = self
-                .recorder
-                .record_corrections(&self.work.rows_m[c * m..(c + 1) * m])
-            {
+            unreferenced += u64::from(internal.is_some() && !self.work.referenced[c]);
+            if let Err(e) = self.recorder.record_corrections(&rows[c * m..(c + 1) * m]) {
                 self.recorder.clear();
                 return AntagonistOutcome::Skipped(AntagonistSkip::Law(e));
             }

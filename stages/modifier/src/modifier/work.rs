@@ -21,11 +21,14 @@ pub(super) struct TrialEndWork {
     pub(super) stiffness_n_per_m: Vec<f64>,
     pub(super) g: DMatrix<f64>,
     pub(super) solver: PoseHold,
-    /// Compensation per cycle, then its moving average, m, cycle-major.
+    /// The pose hold's compensation per cycle (role-gated law), or the law rows with their
+    /// role edges held (internal-force law), then its moving average, m, cycle-major.
     pub(super) raw_m: Vec<f64>,
     pub(super) smooth_m: Vec<f64>,
     /// The recorded cycle each cycle's tensions come from (missing ones take the last).
     pub(super) source: Vec<usize>,
+    /// Each cycle's antagonist mask (its source's), for the role edges.
+    pub(super) masks: Vec<u32>,
     /// The antagonist law's row per cycle (Eq. (1), or the internal-force law's
     /// corrections), m, cycle-major: computed as the states come in
     /// ([`Frontier`](crate::frontier::Frontier)).
@@ -85,6 +88,7 @@ impl TrialEndWork {
             raw_m: vec![0.0; cycles * m],
             smooth_m: vec![0.0; cycles * m],
             source: vec![0; cycles],
+            masks: vec![0; cycles],
             rows_m: vec![0.0; cycles * m],
             referenced: vec![false; cycles],
             racket_errors: Vec::with_capacity(vision_capacity),
