@@ -666,7 +666,7 @@ fn antagonist_law(p: Option<&AntagonistParams>) -> String {
                 "the antagonist modifier's internal-force law (Eq. 1, C = {:e} m/N, on every \
              muscle against the least tensions that apply the joint torque the measured ones \
              applied, an antagonist's tension weighing {} times an agonist's, never below \
-             T_threshold = {:.2} N; {}; a {}-cycle moving average)",
+             T_threshold = {:.2} N; {}; a {}-cycle moving average{})",
                 p.gain_m_per_n,
                 l.antagonist_weight,
                 p.threshold_n,
@@ -675,7 +675,13 @@ fn antagonist_law(p: Option<&AntagonistParams>) -> String {
                 } else {
                     "a muscle that hung slack held as measured"
                 },
-                p.window_cycles
+                p.window_cycles,
+                if l.role_edges {
+                    " that spreads no agonist phase's shortening into the antagonist cycles \
+                     beside it"
+                } else {
+                    ""
+                }
             );
         }
     };
