@@ -554,9 +554,12 @@ pub fn hold_role_edges(
     for c in 0..cycles {
         let lo = c.saturating_sub(h);
         let hi = (c + h).min(cycles.saturating_sub(1));
+        // The muscles that are an antagonist anywhere in the window: only those are
+        // searched, so the cost is the role changes', not cycles x muscles x W.
+        let near = antagonist_masks[lo..=hi].iter().fold(0u32, |a, &b| a | b);
         for i in 0..muscles {
             let v = src[c * muscles + i];
-            out[c * muscles + i] = if antagonist(c, i) {
+            out[c * muscles + i] = if antagonist(c, i) || i >= 32 || near & (1 << i) == 0 {
                 v
             } else {
                 (lo..=hi)
