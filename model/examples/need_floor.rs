@@ -8,9 +8,10 @@
 //! workspace root (defaults: the shipped robot and `config/motions/reach.toml`).
 
 use myoflow_model::dynamics::needed_tensions_along;
+use myoflow_model::kinematics::muscle_lengths_along;
 use myoflow_model::laws::Role;
 use myoflow_model::laws::{DEFAULT_DEAD_BAND_M_PER_S, DEFAULT_NEED_WEIGHT_M, classify_trajectory};
-use myoflow_model::{Kinematics, Motion, Robot};
+use myoflow_model::{Motion, Robot};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
@@ -20,16 +21,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let motion_file = args.next().unwrap_or("config/motions/reach.toml".into());
     let robot = Robot::load(&robot_file)?;
     let motion = Motion::load(&motion_file, &robot)?;
-    let (m, n, dt) = (robot.muscle_count(), robot.dof(), 1e-3);
+    let (m, dt) = (robot.muscle_count(), 1e-3);
     let need = needed_tensions_along(&robot, &motion, dt, DEFAULT_NEED_WEIGHT_M)?;
     let cycles = need.len() / m;
-    let mut kin = Kinematics::new(&robot);
-    let (mut q, mut lengths) = (vec![0.0; n], vec![0.0; cycles * m]);
-    for (c, l) in lengths.chunks_exact_mut(m).enumerate() {
-        motion.sample(c as f64 * dt, &mut q);
-        kin.update(&robot, &q);
-        kin.muscle_lengths(&robot, l);
-    }
+    let lengths = muscle_lengths_along(&robot, &motion, cycles, (dt * 1e9) as u64);
     let mut roles = vec![Role::Agonist; cycles * m];
     classify_trajectory(&lengths, m, dt, DEFAULT_DEAD_BAND_M_PER_S, &mut roles)?;
     let mut per_muscle = vec![(0.0f64, 0usize); m];

@@ -179,6 +179,28 @@ impl Kinematics {
     }
 }
 
+/// Every muscle's path length along `motion` as planned, m, cycle-major (`cycle * muscles +
+/// i`), for `cycles` control cycles of `period_ns` (cycle c at `c * period_ns`): the model's
+/// reference lengths before any correction, from which the paper's roles come. Allocates
+/// (start-up and analysis).
+pub fn muscle_lengths_along(
+    robot: &Robot,
+    motion: &crate::Motion,
+    cycles: usize,
+    period_ns: u64,
+) -> Vec<f64> {
+    let m = robot.muscle_count();
+    let mut kin = Kinematics::new(robot);
+    let mut q = vec![0.0; robot.dof()];
+    let mut lengths = vec![0.0; cycles * m];
+    for (c, l) in lengths.chunks_exact_mut(m.max(1)).enumerate() {
+        motion.sample((c as u64 * period_ns) as f64 / 1e9, &mut q);
+        kin.update(robot, &q);
+        kin.muscle_lengths(robot, l);
+    }
+    lengths
+}
+
 fn for_each_bit(mut mask: u32, mut f: impl FnMut(usize)) {
     while mask != 0 {
         let j = mask.trailing_zeros() as usize;

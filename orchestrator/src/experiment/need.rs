@@ -18,6 +18,7 @@
 
 use super::metrics::TrialData;
 use myoflow_model::dynamics::needed_tensions_along_weighted;
+use myoflow_model::kinematics::muscle_lengths_along;
 use myoflow_model::laws::internal::InternalForce;
 use myoflow_model::laws::{
     AntagonistLaw, AntagonistParams, DEFAULT_DEAD_BAND_M_PER_S, InternalForceLaw, LawError, Role,
@@ -111,14 +112,8 @@ pub fn plan_antagonist_need_peak(
     antagonist_weight: f64,
 ) -> Result<f64, LawError> {
     let m = model.muscle_count();
-    let (mut kin, mut q) = (Kinematics::new(model), vec![0.0; model.dof()]);
     let cycles = motion.cycles(PERIOD_S) as usize;
-    let mut lengths = vec![0.0; cycles * m];
-    for (c, l) in lengths.chunks_exact_mut(m.max(1)).enumerate() {
-        motion.sample(c as f64 * PERIOD_S, &mut q);
-        kin.update(model, &q);
-        kin.muscle_lengths(model, l);
-    }
+    let lengths = muscle_lengths_along(model, motion, cycles, (PERIOD_S * 1e9) as u64);
     let mut roles = vec![Role::Agonist; cycles * m];
     classify_trajectory(&lengths, m, PERIOD_S, DEFAULT_DEAD_BAND_M_PER_S, &mut roles)?;
     let weight = |c: usize, i: usize| {

@@ -397,14 +397,19 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary> {
                 None if !chosen.contains(&w) => Ok(Value::Null),
                 None => Err(format!("{w} not run")),
             };
-            let size = robot
+            // The robot that played: built once per identity for both analyses.
+            let truth = robot.as_ref().and_then(|r| {
+                let config = PlantConfig::default().with_identity(i);
+                Some((r, TrueRobot::from_config(r, &config.errors).ok()?))
+            });
+            let size = truth
                 .as_ref()
                 .zip(forehand.as_ref())
-                .and_then(|(r, m)| model_error_rms_m(r, m, i));
-            let plan_need = robot
+                .and_then(|((r, t), m)| model_error_rms_m(r, t, m));
+            let plan_need = truth
                 .as_ref()
                 .zip(reach.as_ref())
-                .and_then(|(r, m)| plan_need_n(r, m, i));
+                .and_then(|((r, t), m)| plan_need_n(r, t, m));
             result(
                 i,
                 get("badminton"),
@@ -661,11 +666,9 @@ fn result(
     }
 }
 
-/// The size of robot `identity`'s model error: RMS over the muscles of the true minus the
-/// model's length at the forehand's planned hit pose, m (the shipped scene's error sizes).
-fn model_error_rms_m(robot: &Robot, forehand: &Motion, identity: u64) -> Option<f64> {
-    let config = PlantConfig::default().with_identity(identity);
-    let truth = TrueRobot::from_config(robot, &config.errors).ok()?;
+/// The size of a robot's model error (`truth`, drawn from the model `robot`): RMS over the
+/// muscles of the true minus the model's length at the forehand's planned hit pose, m.
+fn model_error_rms_m(robot: &Robot, truth: &TrueRobot, forehand: &Motion) -> Option<f64> {
     let mut q = vec![0.0; robot.dof()];
     forehand.sample(forehand.hit_time_s?, &mut q);
     let mut e = vec![0.0; robot.muscle_count()];
@@ -674,11 +677,9 @@ fn model_error_rms_m(robot: &Robot, forehand: &Motion, identity: u64) -> Option<
     Some((e.iter().map(|x| x * x).sum::<f64>() / n).sqrt())
 }
 
-/// What robot `identity`'s reach needs of an antagonist along its plan, N
-/// ([`need::plan_antagonist_need_peak`], the internal-force law's default role weight).
-fn plan_need_n(robot: &Robot, reach: &Motion, identity: u64) -> Option<f64> {
-    let config = PlantConfig::default().with_identity(identity);
-    let truth = TrueRobot::from_config(robot, &config.errors).ok()?;
+/// What the reach needs of an antagonist along its plan on `truth` (drawn from the model
+/// `robot`), N ([`need::plan_antagonist_need_peak`], the internal-force law's role weight).
+fn plan_need_n(robot: &Robot, truth: &TrueRobot, reach: &Motion) -> Option<f64> {
     let weight = InternalForceLaw::default().antagonist_weight;
     need::plan_antagonist_need_peak(robot, truth.robot(), reach, weight).ok()
 }

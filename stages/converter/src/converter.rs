@@ -1,5 +1,6 @@
 //! The converter's schedule (lead-in, trials, pauses) and its per-cycle reference.
 
+use myoflow_model::kinematics::muscle_lengths_along;
 use myoflow_model::laws::{
     Role, agonist_length_corrections, classify, mask_from_roles, roles_from_mask,
 };
@@ -91,14 +92,7 @@ impl Converter {
         let period_s = params.period_ns as f64 / 1e9;
         let cycles = wire_fit::motion_cycles(motion, params.period_ns)?;
 
-        let mut kin = Kinematics::new(robot);
-        let mut q = vec![0.0; n];
-        let mut l_model = vec![0.0; cycles * m];
-        for c in 0..cycles {
-            motion.sample(motion_time_s(c as u64, params.period_ns), &mut q);
-            kin.update(robot, &q);
-            kin.muscle_lengths(robot, &mut l_model[c * m..(c + 1) * m]);
-        }
+        let l_model = muscle_lengths_along(robot, motion, cycles, params.period_ns);
         // Cycle 0 follows the hold of the first pose, so its "previous" reference is itself:
         // all agonist, as laws::roles::classify documents for a first cycle.
         let mut masks = vec![0u32; cycles];
@@ -115,6 +109,7 @@ impl Converter {
         }
         roles.fill(Role::Agonist);
 
+        let mut q = vec![0.0; n];
         motion.sample(0.0, &mut q);
         Ok(Self {
             estimator: JointEstimator::new(robot, params.estimator),
@@ -452,9 +447,4 @@ fn add_corrections(
         }
         Err(_) => s.failures += 1,
     }
-}
-
-/// Time of `cycle` from the motion start, s, from integer nanoseconds (one rounding).
-fn motion_time_s(cycle: u64, period_ns: u64) -> f64 {
-    (cycle * period_ns) as f64 / 1e9
 }
