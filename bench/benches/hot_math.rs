@@ -9,6 +9,10 @@
 //!   (`cargo bench -p myoflow-bench -- triangulate`).
 //! * The internal-force law on one cycle: G at the planned pose and the least tensions with
 //!   the measured torque (modifier, once per cycle of the motion after each trial).
+//! * The end of a motion: Eq. (1)'s record held at its role edges and smoothed, over the
+//!   reach's 3451 cycles, and one cycle of the torque-neutral compensation after it: G at
+//!   the planned pose and the bounded least loosening (modifier, once per trial, between
+//!   two motions).
 //! * Rendering one stereo pair (fake camera, 30 Hz).
 //! * The plant step: 1 ms of simulated arm (fake hardware, 1 kHz).
 //!
@@ -21,7 +25,7 @@ use myoflow_fakehw::plant::{Plant, PlantConfig};
 use myoflow_fakehw::truth::scene_from_kinematics;
 use myoflow_model::laws::internal::InternalForce;
 use myoflow_model::laws::motor::{clamp_tensions, target_tensions};
-use myoflow_model::laws::{AntagonistParams, Role};
+use myoflow_model::laws::{AntagonistParams, Role, TorqueNeutral, hold_role_edges, moving_average};
 use myoflow_model::{EstimatorParams, JointEstimator, Kinematics, Robot};
 use nalgebra::DMatrix;
 use std::hint::black_box;
@@ -169,6 +173,86 @@ fn internal_force(c: &mut Criterion) {
     );
 }
 
+/// The reach of experiment 1 (3451 cycles), all 32 muscles: corrections that change every
+/// cycle, roles that change every 200 cycles, as the modifier's end of motion sees them.
+fn end_of_motion(c: &mut Criterion) {
+    let (cycles, m) = (3451usize, 32usize);
+    let w = AntagonistParams::default().window_cycles;
+    let raw: Vec<f64> = (0..cycles * m)
+        .map(|k| 1e-3 * ((k % 97) as f64 / 97.0 - 0.3))
+        .collect();
+    let masks: Vec<u32> = (0..cycles)
+        .map(|c| {
+            if (c / 200) % 2 == 0 {
+                0x5555_5555
+            } else {
+                0xaaaa_aaaa
+            }
+        })
+        .collect();
+    let (mut held, mut out) = (vec![0.0; cycles * m], vec![0.0; cycles * m]);
+    let robot = robot();
+    let (rm, n) = (robot.muscle_count(), robot.dof());
+    let mut kin = Kinematics::new(&robot);
+    let mut g = DMatrix::zeros(rm, n);
+    let q = offset_pose(&robot, 0.0);
+    let stiffness: Vec<f64> = robot.muscles.iter().map(|x| x.k).collect();
+    let offset: Vec<f64> = robot.muscles.iter().map(|x| x.t_offset).collect();
+    // Springs engaged 10-70 N above offset (some disengaged), a correction of up to 2 mm
+    // either way that is not torque-free.
+    let spring: Vec<f64> = (0..rm)
+        .map(|i| offset[i] + 15.0 * (i % 5) as f64 - 10.0)
+        .collect();
+    let correction: Vec<f64> = (0..rm)
+        .map(|i| 1e-3 * ((i % 7) as f64 / 3.0 - 0.8))
+        .collect();
+    let roles: Vec<Role> = (0..rm)
+        .map(|i| {
+            if i % 3 == 0 {
+                Role::Antagonist
+            } else {
+                Role::Agonist
+            }
+        })
+        .collect();
+    let params = AntagonistParams::default();
+    let mut neutral = TorqueNeutral::new(rm, n);
+    let mut row = vec![0.0; rm];
+    c.bench_function(
+        "end of motion: role edges + moving average (3451 cycles x 32 muscles, W 51)",
+        |b| {
+            b.iter(|| {
+                hold_role_edges(black_box(&raw), &masks, m, w / 2, &mut held)
+                    .expect("consistent sizes");
+                moving_average(&held, m, w, &mut out).expect("consistent sizes");
+                black_box(&out);
+            })
+        },
+    );
+    c.bench_function(
+        "torque-neutral compensation, one cycle: G(theta) + bounded least loosening",
+        |b| {
+            b.iter(|| {
+                kin.update(&robot, black_box(&q));
+                kin.muscle_jacobian(&robot, &mut g);
+                neutral
+                    .compensate(
+                        &g,
+                        &stiffness,
+                        &spring,
+                        &offset,
+                        &roles,
+                        &correction,
+                        &params,
+                        &mut row,
+                    )
+                    .expect("consistent sizes");
+                black_box(&row);
+            })
+        },
+    );
+}
+
 /// What the cameras see at the hit pose, built from the robot description as the fake
 /// hardware's ground truth builds it.
 fn hit_scene(robot: &Robot) -> Scene {
@@ -224,6 +308,7 @@ criterion_group!(
     estimation,
     motor_law,
     internal_force,
+    end_of_motion,
     vision,
     plant
 );

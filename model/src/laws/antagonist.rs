@@ -211,6 +211,11 @@ pub struct InternalForceLaw {
     /// 1-100 with it and 69 without, 36 and 34 of 101-150; experiment 2 on the 30 planned
     /// misses of 1-100 the same either way).
     pub role_edges: bool,
+    /// Take off the joint torque the smoothed corrections still apply in the model
+    /// ([`super::neutral`]): at each cycle the least loosening of the engaged muscles that
+    /// balances it, so that the corrected motion's arm keeps the first one's path.
+    /// Default true.
+    pub torque_neutral: bool,
 }
 
 impl Default for InternalForceLaw {
@@ -219,6 +224,7 @@ impl Default for InternalForceLaw {
             antagonist_weight: 10.0,
             slack_shortening: true,
             role_edges: true,
+            torque_neutral: true,
         }
     }
 }
@@ -323,7 +329,9 @@ pub fn antagonist_corrections(
 /// (`src[cycle * muscles + i]`), written to `out` in the same layout. `window_cycles` odd;
 /// truncated at the ends (see the module doc). Direct sums, no running sum, so a stretch of
 /// zeros more than W/2 cycles from any non-zero sample stays exactly 0. Cost
-/// `cycles x muscles x W`; does not allocate.
+/// `cycles x muscles x W`, summed a whole cycle's row at a time (contiguous memory: 4-5
+/// times faster than a muscle at a time, with the same sums in the same order); does not
+/// allocate.
 pub fn moving_average(
     src: &[f64],
     muscles: usize,
@@ -335,16 +343,22 @@ pub fn moving_average(
     check_window(ITEM, window_cycles)?;
     let cycles = cycles_of(ITEM, src.len(), muscles)?;
     let h = window_cycles / 2;
-    for c in 0..cycles {
+    for (c, row) in out
+        .chunks_exact_mut(muscles.max(1))
+        .enumerate()
+        .take(cycles)
+    {
         let lo = c.saturating_sub(h);
         let hi = (c + h).min(cycles - 1);
-        let n = (hi - lo + 1) as f64;
-        for i in 0..muscles {
-            let mut sum = 0.0;
-            for k in lo..=hi {
-                sum += src[k * muscles + i];
+        row.fill(0.0);
+        for sample in src[lo * muscles..(hi + 1) * muscles].chunks_exact(muscles) {
+            for (sum, &x) in row.iter_mut().zip(sample) {
+                *sum += x;
             }
-            out[c * muscles + i] = sum / n;
+        }
+        let n = (hi - lo + 1) as f64;
+        for sum in row.iter_mut() {
+            *sum /= n;
         }
     }
     Ok(())
@@ -550,23 +564,31 @@ pub fn hold_role_edges(
     check_len(ITEM, "out", out.len(), src.len())?;
     let cycles = cycles_of(ITEM, src.len(), muscles)?;
     check_len(ITEM, "antagonist_masks", antagonist_masks.len(), cycles)?;
-    let antagonist = |c: usize, i: usize| i < 32 && antagonist_masks[c] & (1 << i) != 0;
-    for c in 0..cycles {
+    // Muscles past the mask's 32 bits have no role and are copied.
+    let valid = if muscles >= 32 {
+        u32::MAX
+    } else {
+        (1u32 << muscles) - 1
+    };
+    out.copy_from_slice(src);
+    for (c, row) in out
+        .chunks_exact_mut(muscles.max(1))
+        .enumerate()
+        .take(cycles)
+    {
         let lo = c.saturating_sub(h);
-        let hi = (c + h).min(cycles.saturating_sub(1));
-        // The muscles that are an antagonist anywhere in the window: only those are
-        // searched, so the cost is the role changes', not cycles x muscles x W.
-        let near = antagonist_masks[lo..=hi].iter().fold(0u32, |a, &b| a | b);
-        for i in 0..muscles {
-            let v = src[c * muscles + i];
-            out[c * muscles + i] = if antagonist(c, i) || i >= 32 || near & (1 << i) == 0 {
-                v
-            } else {
-                (lo..=hi)
-                    .filter(|&k| antagonist(k, i))
-                    .map(|k| src[k * muscles + i])
-                    .fold(v, f64::max)
-            };
+        let hi = (c + h).min(cycles - 1);
+        // Only the agonists of cycle c that are an antagonist at cycle k are raised to its
+        // value, so the cost follows the role changes, not cycles x muscles x W; the
+        // cycles are visited in order, as a fold over them would.
+        let agonists = !antagonist_masks[c] & valid;
+        for k in lo..=hi {
+            let mut raise = antagonist_masks[k] & agonists;
+            while raise != 0 {
+                let i = raise.trailing_zeros() as usize;
+                raise &= raise - 1;
+                row[i] = row[i].max(src[k * muscles + i]);
+            }
         }
     }
     Ok(())
@@ -888,6 +910,68 @@ mod tests {
         close(&out, &[1.5, 0.0, 1.0, 2.0, 0.0, 3.0]);
         assert!(moving_average(&x, 2, 4, &mut out).is_err());
         assert!(moving_average(&x, 4, 3, &mut out).is_err());
+    }
+
+    /// Why bit for bit: the lockstep runs' log hashes and the exact zeros far from any
+    /// correction depend on the same sums in the same order, whatever the loop layout.
+    #[test]
+    fn row_sums_and_role_edges_equal_the_per_muscle_fold_bit_for_bit() {
+        use rand::{RngExt, SeedableRng};
+        let (cycles, m, w) = (301usize, 7usize, 51usize);
+        let h = w / 2;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        // Corrections with stretches of exact zeros, roles that change now and then.
+        let src: Vec<f64> = (0..cycles * m)
+            .map(|k| {
+                if (k / m) % 120 < 60 {
+                    0.0
+                } else {
+                    rng.random_range(-2e-3..2e-3)
+                }
+            })
+            .collect();
+        let masks: Vec<u32> = (0..cycles)
+            .map(|c| {
+                if (c / 37) % 2 == 0 {
+                    0b0101_0011
+                } else {
+                    0b0010_1100
+                }
+            })
+            .collect();
+        let mut held = vec![0.0; cycles * m];
+        hold_role_edges(&src, &masks, m, h, &mut held).unwrap();
+        let mut smooth = vec![0.0; cycles * m];
+        moving_average(&held, m, w, &mut smooth).unwrap();
+        for c in 0..cycles {
+            let (lo, hi) = (c.saturating_sub(h), (c + h).min(cycles - 1));
+            for i in 0..m {
+                let is_anta = |k: usize| masks[k] & (1 << i) != 0;
+                let v = src[c * m + i];
+                let want_held = if is_anta(c) {
+                    v
+                } else {
+                    (lo..=hi)
+                        .filter(|&k| is_anta(k))
+                        .map(|k| src[k * m + i])
+                        .fold(v, f64::max)
+                };
+                assert_eq!(
+                    held[c * m + i].to_bits(),
+                    want_held.to_bits(),
+                    "c {c} i {i}"
+                );
+                let mut sum = 0.0;
+                for k in lo..=hi {
+                    sum += held[k * m + i];
+                }
+                let want = sum / (hi - lo + 1) as f64;
+                assert_eq!(smooth[c * m + i].to_bits(), want.to_bits(), "c {c} i {i}");
+            }
+        }
+        // Some rows far from any non-zero sample are exactly 0, some edges were raised.
+        assert!(smooth[..m].iter().all(|&x| x == 0.0));
+        assert!(held.iter().zip(&src).any(|(a, b)| a > b));
     }
 
     #[test]

@@ -34,6 +34,7 @@ mod error;
 pub mod internal;
 pub mod motor;
 pub mod need;
+pub mod neutral;
 pub mod pose_hold;
 pub mod racket_error;
 pub mod roles;
@@ -50,6 +51,7 @@ pub use antagonist::{
 pub use error::LawError;
 pub use motor::{clamp_tension, clamp_tensions, target_tension, target_tensions};
 pub use need::{DEFAULT_NEED_WEIGHT_M, NeededTensions};
+pub use neutral::TorqueNeutral;
 pub use pose_hold::PoseHold;
 pub use racket_error::{RacketErrorFit, RacketErrorParams, fit_racket_error};
 pub use roles::{

@@ -666,7 +666,7 @@ fn antagonist_law(p: Option<&AntagonistParams>) -> String {
                 "the antagonist modifier's internal-force law (Eq. 1, C = {:e} m/N, on every \
              muscle against the least tensions that apply the joint torque the measured ones \
              applied, an antagonist's tension weighing {} times an agonist's, never below \
-             T_threshold = {:.2} N; {}; a {}-cycle moving average{})",
+             T_threshold = {:.2} N; {}; a {}-cycle moving average{}{})",
                 p.gain_m_per_n,
                 l.antagonist_weight,
                 p.threshold_n,
@@ -679,6 +679,12 @@ fn antagonist_law(p: Option<&AntagonistParams>) -> String {
                 if l.role_edges {
                     " that spreads no agonist phase's shortening into the antagonist cycles \
                      beside it"
+                } else {
+                    ""
+                },
+                if l.torque_neutral {
+                    "; then, cycle by cycle, the least loosening of the engaged muscles that \
+                     takes off the joint torque the smoothed corrections still apply in the model"
                 } else {
                     ""
                 }

@@ -248,10 +248,12 @@ const DEPARTURES: &str = "Departures from the paper, each with its switch (the R
      towards the least tensions (antagonists weighted 10 times) that apply the joint torque \
      the measured ones applied, a slack muscle shortened by its slack where those load it \
      (`--antagonist-internal-force false`: the role-gated Eq. 1 with items 1 and 7; \
-     measured on robots 1-100, experiment 1 met on 72 with it and 34 without; the slack \
+     measured on robots 1-100, experiment 1 met on 74 with it and 34 without; the slack \
      shortening alone off, `--antagonist-slack-shortening false`, 27 before the role edges), its edges held by \
      role, an agonist phase's shortening kept out of the antagonist cycles beside it before \
-     the moving average (`--antagonist-role-edges false`: 69); with the \
+     the moving average (`--antagonist-role-edges false`: 69), and the torque the smoothed \
+     corrections still apply in the model balanced per cycle by loosening the engaged muscles \
+     (`--antagonist-torque-neutral false`: 72 instead of 74); with the \
      role-gated law, (1) the pose hold, the loaded agonists lengthened \
      with Eq. 1's antagonists so the model's joint torques stay (`--antagonist-pose-hold \
      false`: Eq. 1 alone); (2) the held edges, each antagonist phase's corrections held W/2 \

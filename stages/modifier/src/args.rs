@@ -82,6 +82,10 @@ pub struct Args {
     /// antagonist cycles beside it, where the smoothing would spread it (default true).
     #[arg(long)]
     pub antagonist_role_edges: Option<bool>,
+    /// With the internal-force law: balance the joint torque the smoothed corrections still
+    /// apply in the model by loosening engaged muscles (default true).
+    #[arg(long)]
+    pub antagonist_torque_neutral: Option<bool>,
     /// Where Eq. (3)'s racket comes from: `model-error` (default: the model's racket plus
     /// its error fitted to every frame that saw the marker) or `bracket` (the two frames
     /// around the hit, interpolated; none when the marker was not seen there).
@@ -241,6 +245,9 @@ impl Args {
             if let Some(e) = self.antagonist_role_edges {
                 l.role_edges = e;
             }
+            if let Some(t) = self.antagonist_torque_neutral {
+                l.torque_neutral = t;
+            }
             AntagonistLaw::InternalForce(l)
         } else {
             refuse_flags_of(
@@ -258,6 +265,10 @@ impl Args {
                     (
                         "--antagonist-role-edges",
                         self.antagonist_role_edges.is_some(),
+                    ),
+                    (
+                        "--antagonist-torque-neutral",
+                        self.antagonist_torque_neutral.is_some(),
                     ),
                 ],
             )?;

@@ -61,6 +61,9 @@ pub enum AntagonistOutcome {
         max_shortening_m: f64,
         /// Largest agonist lengthening of the pose hold in it, m (0 with it off).
         max_pose_hold_m: f64,
+        /// Largest joint torque the smoothed corrections applied in the model before the
+        /// torque-neutral compensation balanced it, N m (0 with it off).
+        max_neutral_torque_n_m: f64,
         /// Cycles without a state, filled from the nearest earlier recorded cycle (the
         /// first recorded one for a leading gap).
         filled_cycles: u64,
@@ -85,6 +88,7 @@ impl AntagonistOutcome {
                 max_correction_m,
                 max_shortening_m,
                 max_pose_hold_m,
+                max_neutral_torque_n_m,
                 filled_cycles,
                 unreferenced_cycles,
                 ..
@@ -103,6 +107,11 @@ impl AntagonistOutcome {
                     line.push_str(&format!(
                         " (pose hold up to {:.2} mm on agonists)",
                         max_pose_hold_m * 1e3
+                    ));
+                }
+                if *max_neutral_torque_n_m > 0.0 {
+                    line.push_str(&format!(
+                        " (torque-neutral: up to {max_neutral_torque_n_m:.2} N m balanced)"
                     ));
                 }
                 if *filled_cycles > 0 {
@@ -340,6 +349,7 @@ mod tests {
             max_correction_m: 0.00842,
             max_shortening_m: 0.0,
             max_pose_hold_m: 0.0051,
+            max_neutral_torque_n_m: 0.0,
             filled_cycles: 0,
             unreferenced_cycles: 0,
             end_cycles: 1,
@@ -352,14 +362,15 @@ mod tests {
             max_correction_m: 0.001,
             max_shortening_m: 0.0032,
             max_pose_hold_m: 0.0,
+            max_neutral_torque_n_m: 1.234,
             filled_cycles: 3,
             unreferenced_cycles: 2,
             end_cycles: 1,
         };
         assert_eq!(
             filled.describe(),
-            "antagonist: loosening up to 1.00 mm, shortening up to 3.20 mm, \
-             3 cycles without a state filled, 2 cycles without a reference (slack left as \
+            "antagonist: loosening up to 1.00 mm, shortening up to 3.20 mm (torque-neutral: \
+             up to 1.23 N m balanced), 3 cycles without a state filled, 2 cycles without a reference (slack left as \
              measured)"
         );
 

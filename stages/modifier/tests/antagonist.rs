@@ -528,6 +528,8 @@ fn a_slack_twin_is_shortened_when_its_references_are_known() {
             let mut r = MuscleRef::zeroed();
             (r.trial, r.cycle, r.count) = (1, c, m as u32);
             r.length_ref_m[..m].copy_from_slice(&s.length_m[..m]);
+            // The loaded twin's spring carries its load, the slack twin's wire is short.
+            r.length_ref_m[a] -= (t[a] - offsets[a]) / robot.muscles[a].k;
             r.length_ref_m[b] += slack_m;
             match refs {
                 Refs::Before => md.on_ref(&r),
@@ -579,4 +581,106 @@ fn a_slack_twin_is_shortened_when_its_references_are_known() {
         );
         assert!(u[a] < c[a], "and its loaded twin keeps more of the load");
     }
+}
+
+/// The internal-force law's corrections, once clipped at T_threshold and smoothed, still
+/// turn the joints in the model; the torque-neutral compensation takes that torque off, so
+/// that the corrected motion's arm keeps the first one's path.
+#[test]
+fn the_torque_neutral_compensation_leaves_the_corrections_little_model_torque() {
+    use myoflow_model::Kinematics;
+    use nalgebra::DMatrix;
+    let robot = robot();
+    let motion = short_motion(&robot);
+    let (m, n) = (robot.muscle_count(), robot.dof());
+    let k: Vec<f64> = robot.muscles.iter().map(|mu| mu.k).collect();
+    let off: Vec<f64> = robot.muscles.iter().map(|mu| mu.t_offset).collect();
+    // Loads of 14 to 80 N, every spring engaged at its measured tension; loads and roles
+    // (every third muscle an antagonist) that hold over the motion, as a reach's change
+    // little over tens of cycles: what is left to balance is what the law itself leaves.
+    let loads: Vec<f64> = trial(m, 5).tensions[0].iter().map(|x| 3.0 * x).collect();
+    let tensions = vec![loads; 21];
+    let mask = (0..m)
+        .filter(|i| i % 3 == 0)
+        .fold(0u32, |a, i| a | (1 << i));
+    let run = |neutral: bool| {
+        let mut p = ModifierParams {
+            antagonist: AntagonistParams {
+                window_cycles: 5,
+                ..AntagonistParams::default()
+            },
+            agonist_enabled: false,
+            ..ModifierParams::default()
+        };
+        let AntagonistLaw::InternalForce(l) = &mut p.antagonist.law else {
+            panic!("the default law is the internal-force law");
+        };
+        l.torque_neutral = neutral;
+        let mut md = Modifier::new(&robot, &motion, p).unwrap();
+        let start = 10_000 * MS;
+        md.on_event(&event(K::STARTED, 1, 21, start)).unwrap();
+        for c in 0..21u64 {
+            let s = state(1, c, mask, &tensions[c as usize], start + (c + 1) * MS);
+            let mut r = MuscleRef::zeroed();
+            (r.trial, r.cycle, r.count) = (1, c, m as u32);
+            for i in 0..m {
+                r.length_ref_m[i] = s.length_m[i] - (s.tension_n[i] - off[i]) / k[i];
+            }
+            md.on_ref(&r);
+            assert!(md.on_state(&s).is_none());
+        }
+        let report = md
+            .on_event(&event(K::ENDED, 1, 21, start + 20 * MS))
+            .unwrap()
+            .expect("the trial ends");
+        (payload(&md).1, report.antagonist)
+    };
+    // The largest joint torque a correction makes through Eq. (2) with the arm where it
+    // was, in the model at the planned pose, N m.
+    let mut kin = Kinematics::new(&robot);
+    let mut g = DMatrix::zeros(m, n);
+    let mut q = vec![0.0; n];
+    let mut torque = |p: &[f64]| {
+        let mut largest = 0.0f64;
+        for (c, d) in p.chunks(m).enumerate() {
+            motion.sample(c as f64 * 1e-3, &mut q);
+            kin.update(&robot, &q);
+            kin.muscle_jacobian(&robot, &mut g);
+            let row = &tensions[c];
+            for j in 0..n {
+                let tau: f64 = (0..m)
+                    .map(|i| g[(i, j)] * ((row[i] - k[i] * d[i]).max(off[i]) - row[i].max(off[i])))
+                    .sum();
+                largest = largest.max(tau.abs());
+            }
+        }
+        largest
+    };
+    let (plain, plain_outcome) = run(false);
+    let (neutral, outcome) = run(true);
+    let (before, after) = (torque(&plain), torque(&neutral));
+    assert!(before > 0.05, "not a vacuous test: {before} N m before");
+    // Not all of it: an antagonist is only loosened and an agonist gets back no more than
+    // the law took off it, and some joint directions would need more.
+    assert!(after < 0.5 * before, "{after} N m left of {before}");
+    for (c, (p, q)) in plain.chunks(m).zip(neutral.chunks(m)).enumerate() {
+        for i in (0..m).filter(|i| mask & (1 << i) != 0) {
+            assert!(
+                q[i] >= p[i] - 1e-12,
+                "antagonist {i} tightened at cycle {c}"
+            );
+        }
+    }
+    let balanced = |o: &AntagonistOutcome| match o {
+        AntagonistOutcome::Updated {
+            max_neutral_torque_n_m,
+            ..
+        } => *max_neutral_torque_n_m,
+        other => panic!("{other:?}"),
+    };
+    assert_eq!(balanced(&plain_outcome), 0.0);
+    assert!(balanced(&outcome) > 0.05, "the log says what it balanced");
+    // It changes the references, but no muscle by more than the corrections themselves.
+    let largest = |p: &[f64]| p.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+    assert!(neutral != plain && largest(&neutral) <= 2.0 * largest(&plain));
 }

@@ -62,16 +62,18 @@ fn a_bad_cost_or_joint_is_named() {
 }
 
 #[test]
-fn slack_shortening_and_role_edges_are_on_unless_switched_off() {
+fn slack_shortening_role_edges_and_torque_neutral_are_on_unless_switched_off() {
     let parse = |extra: &[&str]| with(extra).unwrap();
     let law = |p: myoflow_modifier::ModifierParams| p.antagonist.law.internal_force().copied();
     let default = law(parse(&[])).unwrap();
-    assert!(default.slack_shortening && default.role_edges);
+    assert!(default.slack_shortening && default.role_edges && default.torque_neutral);
     let off = law(parse(&["--antagonist-slack-shortening", "false"]));
     let off = off.expect("only the slack part is switched, not the law");
-    assert!(!off.slack_shortening && off.role_edges);
+    assert!(!off.slack_shortening && off.role_edges && off.torque_neutral);
     let off = law(parse(&["--antagonist-role-edges", "false"])).unwrap();
-    assert!(off.slack_shortening && !off.role_edges);
+    assert!(off.slack_shortening && !off.role_edges && off.torque_neutral);
+    let off = law(parse(&["--antagonist-torque-neutral", "false"])).unwrap();
+    assert!(off.slack_shortening && off.role_edges && !off.torque_neutral);
 }
 
 #[test]
@@ -89,6 +91,7 @@ fn a_flag_of_the_law_that_does_not_run_is_refused() {
         ("--antagonist-slack-shortening", "false"),
         ("--antagonist-internal-weight", "3"),
         ("--antagonist-role-edges", "false"),
+        ("--antagonist-torque-neutral", "false"),
     ] {
         let err = params(&["--antagonist-internal-force", "false", flag, value]).unwrap_err();
         assert!(

@@ -3,8 +3,7 @@
 //! role-gated law's pose hold and the running total.
 
 use myoflow_model::laws::{
-    CorrectionTrajectory, LawError, antagonist_corrections, hold_role_edges, moving_average,
-    roles_from_mask,
+    CorrectionTrajectory, LawError, antagonist_corrections, hold_role_edges, roles_from_mask,
 };
 
 use super::Modifier;
@@ -121,6 +120,7 @@ impl Modifier {
         let m = self.muscles;
         let internal = self.params.antagonist.law.internal_force();
         let role_edges = internal.is_some_and(|l| l.role_edges);
+        let torque_neutral = internal.is_some_and(|l| l.torque_neutral);
         if role_edges {
             // Each cycle's roles are its source state's; the held rows go to the scratch.
             let h = &mut self.work;
@@ -169,6 +169,13 @@ impl Modifier {
                 Err(e) => return AntagonistOutcome::Skipped(AntagonistSkip::Law(e)),
             }
         }
+        let mut max_neutral_torque_n_m = 0.0;
+        if torque_neutral {
+            match self.torque_neutral(&mut trajectory) {
+                Ok(max) => max_neutral_torque_n_m = max,
+                Err(e) => return AntagonistOutcome::Skipped(AntagonistSkip::Law(e)),
+            }
+        }
         let max_correction_m = trajectory.as_slice().iter().copied().fold(0.0, f64::max);
         let max_shortening_m = -trajectory.as_slice().iter().copied().fold(0.0, f64::min);
         if self.params.accumulate_antagonist {
@@ -182,6 +189,7 @@ impl Modifier {
             max_correction_m,
             max_shortening_m,
             max_pose_hold_m,
+            max_neutral_torque_n_m,
             filled_cycles: filled,
             unreferenced_cycles: unreferenced,
             end_cycles,
@@ -193,21 +201,13 @@ impl Modifier {
     /// Returns whether the cycle's reference was known (without it a slack muscle's slack
     /// is not, and it is left as measured).
     pub(super) fn internal_cycle(&mut self, c: usize, source: usize) -> Result<bool, LawError> {
-        let (m, n) = (self.muscles, self.joints);
+        let m = self.muscles;
         let h = &mut self.work;
-        h.kin.update(&h.robot, &h.q_plan[c * n..(c + 1) * n]);
-        h.kin.muscle_jacobian(&h.robot, &mut h.g);
+        h.plan_moment_arms(c);
         let tensions = &self.rec.tension_n[source * m..(source + 1) * m];
-        let spring = if h.refs.trial == self.rec.trial && h.refs.have[source] {
-            let lengths = &self.rec.length_m[source * m..(source + 1) * m];
-            let refs = &h.refs.length_ref_m[source * m..(source + 1) * m];
-            for i in 0..m {
-                h.spring_n[i] = h.t_offset_n[i] + h.stiffness_n_per_m[i] * (lengths[i] - refs[i]);
-            }
-            Some(&h.spring_n[..])
-        } else {
-            None
-        };
+        let spring = h
+            .spring_at(self.rec.trial, source, &self.rec.length_m)
+            .then_some(&h.spring_n[..]);
         let referenced = spring.is_some();
         h.internal.corrections(
             &h.g,
@@ -229,19 +229,13 @@ impl Modifier {
         &mut self,
         trajectory: &mut CorrectionTrajectory,
     ) -> Result<f64, LawError> {
-        let (m, n) = (self.muscles, self.joints);
+        let m = self.muscles;
         let h = &mut self.work;
         for c in 0..self.cycles {
             let source = h.source[c];
             roles_from_mask(self.rec.masks[source], &mut self.roles);
-            h.kin.update(&h.robot, &h.q_plan[c * n..(c + 1) * n]);
-            h.kin.muscle_jacobian(&h.robot, &mut h.g);
-            let correction = trajectory.cycle(c).ok_or(LawError::LengthMismatch {
-                item: "modifier::pose_hold",
-                arg: "trajectory",
-                got: trajectory.cycles(),
-                expected: self.cycles,
-            })?;
+            h.plan_moment_arms(c);
+            let correction = trajectory_row(trajectory, c, self.cycles, "modifier::pose_hold")?;
             h.solver.compensate(
                 &h.g,
                 &h.stiffness_n_per_m,
@@ -252,17 +246,66 @@ impl Modifier {
                 &mut h.raw_m[c * m..(c + 1) * m],
             )?;
         }
-        moving_average(
-            &h.raw_m,
-            m,
-            self.params.antagonist.window_cycles,
-            &mut h.smooth_m,
-        )?;
-        let mut max = 0.0f64;
-        for (d, &s) in trajectory.as_mut_slice().iter_mut().zip(&h.smooth_m) {
-            *d += s;
-            max = max.max(s);
-        }
-        Ok(max)
+        h.add_smoothed_raw(trajectory, self.params.antagonist.window_cycles)
     }
+
+    /// Adds the torque-neutral compensation to the internal-force law's smoothed
+    /// corrections ([`myoflow_model::laws::neutral`]): per cycle from the model at the
+    /// planned pose and Eq. (2)'s spring as the motion measured it (a cycle without its
+    /// reference is left as it is), then smoothed with Eq. (1)'s window, because the set of
+    /// engaged muscles changes from one cycle to the next and the reference must not step
+    /// with it. Returns the largest joint torque balanced, N m.
+    pub(super) fn torque_neutral(
+        &mut self,
+        trajectory: &mut CorrectionTrajectory,
+    ) -> Result<f64, LawError> {
+        let mut largest = 0.0f64;
+        let m = self.muscles;
+        let half = self.params.antagonist.window_cycles / 2;
+        let h = &mut self.work;
+        for c in 0..self.cycles {
+            let source = h.source[c];
+            if !h.spring_at(self.rec.trial, source, &self.rec.length_m) {
+                h.raw_m[c * m..(c + 1) * m].fill(0.0);
+                continue;
+            }
+            // A muscle that is an antagonist within W/2 cycles counts as one here: the
+            // compensation is smoothed over W cycles too, and what it gave back to an
+            // agonist must not reach the antagonist cycles beside it.
+            let (lo, hi) = (c.saturating_sub(half), (c + half).min(self.cycles - 1));
+            let near = (lo..=hi).fold(0u32, |a, k| a | self.rec.masks[h.source[k]]);
+            roles_from_mask(near, &mut self.roles);
+            h.plan_moment_arms(c);
+            let correction =
+                trajectory_row(trajectory, c, self.cycles, "modifier::torque_neutral")?;
+            let balanced = h.neutral.compensate(
+                &h.g,
+                &h.stiffness_n_per_m,
+                &h.spring_n,
+                &h.t_offset_n,
+                &self.roles,
+                correction,
+                &self.params.antagonist,
+                &mut h.raw_m[c * m..(c + 1) * m],
+            )?;
+            largest = largest.max(balanced);
+        }
+        h.add_smoothed_raw(trajectory, self.params.antagonist.window_cycles)?;
+        Ok(largest)
+    }
+}
+
+/// Row `c` of `trajectory`, or the error naming `item` when it has fewer than `cycles`.
+fn trajectory_row<'a>(
+    trajectory: &'a CorrectionTrajectory,
+    c: usize,
+    cycles: usize,
+    item: &'static str,
+) -> Result<&'a [f64], LawError> {
+    trajectory.cycle(c).ok_or(LawError::LengthMismatch {
+        item,
+        arg: "trajectory",
+        got: trajectory.cycles(),
+        expected: cycles,
+    })
 }

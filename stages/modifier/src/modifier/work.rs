@@ -2,8 +2,10 @@
 //! modifier, and the model posed along the plan.
 
 use glam::DVec3;
-use myoflow_model::laws::PoseHold;
 use myoflow_model::laws::internal::InternalForce;
+use myoflow_model::laws::{
+    CorrectionTrajectory, LawError, PoseHold, TorqueNeutral, moving_average,
+};
 use myoflow_model::{Kinematics, Motion, Robot};
 use nalgebra::DMatrix;
 
@@ -21,8 +23,11 @@ pub(super) struct TrialEndWork {
     pub(super) stiffness_n_per_m: Vec<f64>,
     pub(super) g: DMatrix<f64>,
     pub(super) solver: PoseHold,
+    /// The internal-force law's torque-neutral compensation's workspace.
+    pub(super) neutral: TorqueNeutral,
     /// The pose hold's compensation per cycle (role-gated law), or the law rows with their
-    /// role edges held (internal-force law), then its moving average, m, cycle-major.
+    /// role edges held and then the torque-neutral compensation (internal-force law), then
+    /// its moving average, m, cycle-major.
     pub(super) raw_m: Vec<f64>,
     pub(super) smooth_m: Vec<f64>,
     /// The recorded cycle each cycle's tensions come from (missing ones take the last).
@@ -85,6 +90,7 @@ impl TrialEndWork {
             stiffness_n_per_m: robot.muscles.iter().map(|mu| mu.k).collect(),
             g: DMatrix::zeros(m, n),
             solver: PoseHold::new(m, n),
+            neutral: TorqueNeutral::new(m, n),
             raw_m: vec![0.0; cycles * m],
             smooth_m: vec![0.0; cycles * m],
             source: vec![0; cycles],
@@ -104,6 +110,49 @@ impl TrialEndWork {
                 have: vec![false; cycles],
             },
         }
+    }
+
+    /// Poses the model at cycle `c` of the plan and takes its moment arms into `g`, m/rad.
+    pub(super) fn plan_moment_arms(&mut self, c: usize) {
+        let n = self.q.len();
+        self.kin
+            .update(&self.robot, &self.q_plan[c * n..(c + 1) * n]);
+        self.kin.muscle_jacobian(&self.robot, &mut self.g);
+    }
+
+    /// Eq. (2)'s spring with its sign kept at recorded cycle `source` of `trial`,
+    /// `T_offset + k (L - L_ref)`, N, into `spring_n`, from the recorded wire lengths
+    /// `lengths_m` (m, cycle-major) and the trial's references; false, and `spring_n` left
+    /// as it was, where that cycle's reference is not known.
+    pub(super) fn spring_at(&mut self, trial: u32, source: usize, lengths_m: &[f64]) -> bool {
+        if !(self.refs.trial == trial && self.refs.have[source]) {
+            return false;
+        }
+        let m = self.spring_n.len();
+        let lengths = &lengths_m[source * m..(source + 1) * m];
+        let refs = &self.refs.length_ref_m[source * m..(source + 1) * m];
+        for i in 0..m {
+            self.spring_n[i] =
+                self.t_offset_n[i] + self.stiffness_n_per_m[i] * (lengths[i] - refs[i]);
+        }
+        true
+    }
+
+    /// Adds `raw_m`, smoothed with Eq. (1)'s `window_cycles`, to `trajectory`; returns the
+    /// largest value added, m.
+    pub(super) fn add_smoothed_raw(
+        &mut self,
+        trajectory: &mut CorrectionTrajectory,
+        window_cycles: usize,
+    ) -> Result<f64, LawError> {
+        let m = self.spring_n.len();
+        moving_average(&self.raw_m, m, window_cycles, &mut self.smooth_m)?;
+        let mut max = 0.0f64;
+        for (d, &s) in trajectory.as_mut_slice().iter_mut().zip(&self.smooth_m) {
+            *d += s;
+            max = max.max(s);
+        }
+        Ok(max)
     }
 
     /// Poses the model at cycle `c` of the plan with `theta_rad` added to its first joints
