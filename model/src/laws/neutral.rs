@@ -295,35 +295,43 @@ mod tests {
         DMatrix::from_row_slice(3, 1, &[0.03, -0.02, -0.01])
     }
 
-    fn torque(g: &DMatrix<f64>, spring: &[f64], off: &[f64], d: &[f64]) -> f64 {
+    const OFF: [f64; 3] = [8.0; 3];
+    const SPRING: [f64; 3] = [120.0, 90.0, 60.0];
+
+    fn torque(spring: &[f64], d: &[f64]) -> f64 {
+        let g = joint();
         (0..3)
-            .map(|i| g[(i, 0)] * ((spring[i] - K * d[i]).max(off[i]) - spring[i].max(off[i])))
+            .map(|i| g[(i, 0)] * ((spring[i] - K * d[i]).max(OFF[i]) - spring[i].max(OFF[i])))
             .sum()
     }
 
-    #[test]
-    fn a_correction_that_turns_the_joint_is_balanced_on_the_engaged_muscles() {
-        let g = joint();
-        let (spring, off) = ([120.0, 90.0, 60.0], [8.0; 3]);
-        // Loosening the flexor by 50 N alone releases 1.5 N m.
-        let d = [50.0 / K, 0.0, 0.0];
-        let mut tn = TorqueNeutral::new(3, 1);
+    /// The compensation on [`joint`] (k = 18 N/mm, offsets 8 N, default parameters) and the
+    /// torque it balanced.
+    fn on_joint(spring: &[f64], roles: &[Role], d: &[f64]) -> ([f64; 3], f64) {
         let mut out = [9.0; 3];
-        let before = tn
+        let before = TorqueNeutral::new(3, 1)
             .compensate(
-                &g,
+                &joint(),
                 &[K; 3],
-                &spring,
-                &off,
-                &[Agonist; 3],
-                &d,
+                spring,
+                &OFF,
+                roles,
+                d,
                 &AntagonistParams::default(),
                 &mut out,
             )
             .unwrap();
+        (out, before)
+    }
+
+    #[test]
+    fn a_correction_that_turns_the_joint_is_balanced_on_the_engaged_muscles() {
+        // Loosening the flexor by 50 N alone releases 1.5 N m.
+        let d = [50.0 / K, 0.0, 0.0];
+        let (out, before) = on_joint(&SPRING, &[Agonist; 3], &d);
         assert!((before - 1.5).abs() < 1e-9, "{before}");
         let total: Vec<f64> = d.iter().zip(&out).map(|(a, b)| a + b).collect();
-        let after = torque(&g, &spring, &off, &total);
+        let after = torque(&SPRING, &total);
         assert!(after.abs() < 1e-3 * 1.5, "{after} N m left of 1.5");
         // The least change: the flexor gets back part of its 50 N (a shorter reference),
         // the extensors are loosened, the one on the longer arm more.
@@ -333,22 +341,11 @@ mod tests {
 
     #[test]
     fn antagonists_are_only_loosened_and_springs_only_down_to_engaging() {
-        let g = joint();
-        let off = [8.0; 3];
         let d = [50.0 / K, 0.0, 0.0];
-        let params = AntagonistParams::default();
-        let spring = [120.0, 90.0, 60.0];
-        let mut tn = TorqueNeutral::new(3, 1);
-        let run = |tn: &mut TorqueNeutral, spring: &[f64], roles: &[Role]| {
-            let mut out = [0.0; 3];
-            tn.compensate(&g, &[K; 3], spring, &off, roles, &d, &params, &mut out)
-                .unwrap();
-            out
-        };
-        let ag = run(&mut tn, &spring, &[Agonist; 3]);
+        let (ag, _) = on_joint(&SPRING, &[Agonist; 3], &d);
         // Extensor 1 an antagonist: it weighs 10 times as much, so it gives less and the
         // others more.
-        let an = run(&mut tn, &spring, &[Agonist, Antagonist, Agonist]);
+        let (an, _) = on_joint(&SPRING, &[Agonist, Antagonist, Agonist], &d);
         assert!(
             an[1] < ag[1] && an[2] > ag[2] && an[0] < ag[0],
             "{ag:?} vs {an:?}"
@@ -357,64 +354,35 @@ mod tests {
         // extensor 1 with its wire 2 mm short of its reference (no stiffness) gets
         // nothing: extensor 2 is loosened to its spring's 52 N and no further.
         let slack = [120.0, 8.0 - K * 0.002, 60.0];
-        let out = run(&mut tn, &slack, &[Antagonist, Agonist, Agonist]);
+        let (out, _) = on_joint(&slack, &[Antagonist, Agonist, Agonist], &d);
         assert_eq!(out[0], 0.0, "{out:?}");
         assert_eq!(out[1], 0.0, "{out:?}");
         assert!((out[2] - 52.0 / K).abs() < 1e-12, "{out:?}");
         // An agonist gets back no more than the correction took off it: 1 N off the flexor
         // and 30 N onto extensor 1 leave 0.63 N m, of which the flexor alone would take
         // 13.5 N; it gets its 1 N back, the extensors the rest.
-        let out = {
-            let mut out = [0.0; 3];
-            let d = [1.0 / K, -30.0 / K, 0.0];
-            tn.compensate(
-                &g,
-                &[K; 3],
-                &spring,
-                &off,
-                &[Agonist; 3],
-                &d,
-                &params,
-                &mut out,
-            )
-            .unwrap();
-            out
-        };
+        let (out, _) = on_joint(&SPRING, &[Agonist; 3], &[1.0 / K, -30.0 / K, 0.0]);
         assert!((out[0] + 1.0 / K).abs() < 1e-12, "{out:?}");
         assert!(out[1] > 0.0 && out[2] > 0.0, "{out:?}");
     }
 
     #[test]
     fn a_torque_free_correction_is_left_alone_and_sizes_are_checked() {
-        let g = joint();
-        let (spring, off) = ([120.0, 90.0, 60.0], [8.0; 3]);
         // 20 N off the flexor, 30 N off the 20 mm extensor: 0.6 - 0.6 = 0 N m.
         let d = [20.0 / K, 30.0 / K, 0.0];
-        let params = AntagonistParams::default();
-        let mut tn = TorqueNeutral::new(3, 1);
-        let mut out = [1.0; 3];
-        let before = tn
-            .compensate(
-                &g,
-                &[K; 3],
-                &spring,
-                &off,
-                &[Agonist; 3],
-                &d,
-                &params,
-                &mut out,
-            )
-            .unwrap();
+        let (out, before) = on_joint(&SPRING, &[Agonist; 3], &d);
         assert!(
             before < 1e-12 && out.iter().all(|x| x.abs() < 1e-15),
             "{out:?}"
         );
+        let (g, params, mut out) = (joint(), AntagonistParams::default(), [0.0; 3]);
+        let mut tn = TorqueNeutral::new(3, 1);
         assert!(
             tn.compensate(
                 &g,
                 &[K; 2],
-                &spring,
-                &off,
+                &SPRING,
+                &OFF,
                 &[Agonist; 3],
                 &d,
                 &params,
