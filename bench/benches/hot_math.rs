@@ -7,12 +7,12 @@
 //! * Eq. (2) over all muscles, then the tension clamp (motor driver, 1 kHz).
 //! * Triangulation of one rendered stereo pair: its own bench, `benches/triangulate.rs`
 //!   (`cargo bench -p myoflow-bench -- triangulate`).
-//! * The internal-force law on one cycle: G at the planned pose and the least tensions with
-//!   the measured torque (modifier, once per cycle of the motion after each trial).
+//! * The internal-force law on one cycle: the least tensions with the measured torque
+//!   (modifier, once per cycle as the states come in; G at the planned pose is posed once
+//!   at start-up, so it is given here too).
 //! * The end of a motion: Eq. (1)'s record held at its role edges and smoothed, over the
-//!   reach's 3451 cycles, and one cycle of the torque-neutral compensation after it: G at
-//!   the planned pose and the bounded least loosening (modifier, once per trial, between
-//!   two motions).
+//!   reach's 3451 cycles; and one cycle of the torque-neutral compensation after it, the
+//!   bounded least loosening (modifier, once per cycle per trial, between two motions).
 //! * Rendering one stereo pair (fake camera, 30 Hz).
 //! * The plant step: 1 ms of simulated arm (fake hardware, 1 kHz).
 //!
@@ -128,42 +128,60 @@ fn motor_law(c: &mut Criterion) {
     );
 }
 
+/// One cycle of the antagonist laws as the modifier sees it: the model's moment arms at the
+/// hit pose (posed once, as the modifier poses its plan at start-up), a third of the muscles
+/// antagonists, the offsets and gains, default parameters.
+struct LawCycle {
+    g: DMatrix<f64>,
+    roles: Vec<Role>,
+    offset: Vec<f64>,
+    stiffness: Vec<f64>,
+    params: AntagonistParams,
+}
+
+impl LawCycle {
+    fn new(robot: &Robot) -> Self {
+        let mut kin = Kinematics::new(robot);
+        let mut g = DMatrix::zeros(robot.muscle_count(), robot.dof());
+        kin.update(robot, &offset_pose(robot, 0.0));
+        kin.muscle_jacobian(robot, &mut g);
+        Self {
+            g,
+            roles: (0..robot.muscle_count())
+                .map(|i| {
+                    if i % 3 == 0 {
+                        Role::Antagonist
+                    } else {
+                        Role::Agonist
+                    }
+                })
+                .collect(),
+            offset: robot.muscles.iter().map(|x| x.t_offset).collect(),
+            stiffness: robot.muscles.iter().map(|x| x.k).collect(),
+            params: AntagonistParams::default(),
+        }
+    }
+}
+
 fn internal_force(c: &mut Criterion) {
-    let robot = robot();
-    let (m, n) = (robot.muscle_count(), robot.dof());
-    let mut kin = Kinematics::new(&robot);
-    let mut g = DMatrix::zeros(m, n);
-    let q = offset_pose(&robot, 0.0);
-    // Every muscle loaded above its offset, a third of them as antagonists; the spring term
-    // known, some wires slack.
+    let f = LawCycle::new(&robot());
+    let (m, n) = f.g.shape();
+    // Every muscle loaded above its offset; the spring term known, some wires slack.
     let tensions: Vec<f64> = (0..m).map(|i| 15.0 + 7.0 * (i % 5) as f64).collect();
     let spring: Vec<f64> = (0..m).map(|i| 5.0 + 10.0 * (i % 4) as f64 - 12.0).collect();
-    let roles: Vec<Role> = (0..m)
-        .map(|i| {
-            if i % 3 == 0 {
-                Role::Antagonist
-            } else {
-                Role::Agonist
-            }
-        })
-        .collect();
-    let offset: Vec<f64> = robot.muscles.iter().map(|x| x.t_offset).collect();
-    let params = AntagonistParams::default();
     let mut law = InternalForce::new(m, n);
     let mut out = vec![0.0; m];
     c.bench_function(
-        "internal-force law, one cycle: G(theta) + least tensions (weighted NNLS)",
+        "internal-force law, one cycle: least tensions (weighted NNLS), G given",
         |b| {
             b.iter(|| {
-                kin.update(&robot, black_box(&q));
-                kin.muscle_jacobian(&robot, &mut g);
                 law.corrections(
-                    &g,
+                    black_box(&f.g),
                     &tensions,
                     Some(&spring),
-                    &roles,
-                    &offset,
-                    &params,
+                    &f.roles,
+                    &f.offset,
+                    &f.params,
                     &mut out,
                 )
                 .expect("consistent sizes");
@@ -191,33 +209,6 @@ fn end_of_motion(c: &mut Criterion) {
         })
         .collect();
     let (mut held, mut out) = (vec![0.0; cycles * m], vec![0.0; cycles * m]);
-    let robot = robot();
-    let (rm, n) = (robot.muscle_count(), robot.dof());
-    let mut kin = Kinematics::new(&robot);
-    let mut g = DMatrix::zeros(rm, n);
-    let q = offset_pose(&robot, 0.0);
-    let stiffness: Vec<f64> = robot.muscles.iter().map(|x| x.k).collect();
-    let offset: Vec<f64> = robot.muscles.iter().map(|x| x.t_offset).collect();
-    // Springs engaged 10-70 N above offset (some disengaged), a correction of up to 2 mm
-    // either way that is not torque-free.
-    let spring: Vec<f64> = (0..rm)
-        .map(|i| offset[i] + 15.0 * (i % 5) as f64 - 10.0)
-        .collect();
-    let correction: Vec<f64> = (0..rm)
-        .map(|i| 1e-3 * ((i % 7) as f64 / 3.0 - 0.8))
-        .collect();
-    let roles: Vec<Role> = (0..rm)
-        .map(|i| {
-            if i % 3 == 0 {
-                Role::Antagonist
-            } else {
-                Role::Agonist
-            }
-        })
-        .collect();
-    let params = AntagonistParams::default();
-    let mut neutral = TorqueNeutral::new(rm, n);
-    let mut row = vec![0.0; rm];
     c.bench_function(
         "end of motion: role edges + moving average (3451 cycles x 32 muscles, W 51)",
         |b| {
@@ -229,21 +220,35 @@ fn end_of_motion(c: &mut Criterion) {
             })
         },
     );
+}
+
+/// One cycle of the end of motion's torque-neutral compensation.
+fn torque_neutral(c: &mut Criterion) {
+    let f = LawCycle::new(&robot());
+    let (m, n) = f.g.shape();
+    // Springs engaged 10-70 N above offset (some disengaged), a correction of up to 2 mm
+    // either way that is not torque-free.
+    let spring: Vec<f64> = (0..m)
+        .map(|i| f.offset[i] + 15.0 * (i % 5) as f64 - 10.0)
+        .collect();
+    let correction: Vec<f64> = (0..m)
+        .map(|i| 1e-3 * ((i % 7) as f64 / 3.0 - 0.8))
+        .collect();
+    let mut neutral = TorqueNeutral::new(m, n);
+    let mut row = vec![0.0; m];
     c.bench_function(
-        "torque-neutral compensation, one cycle: G(theta) + bounded least loosening",
+        "torque-neutral compensation, one cycle: bounded least loosening, G given",
         |b| {
             b.iter(|| {
-                kin.update(&robot, black_box(&q));
-                kin.muscle_jacobian(&robot, &mut g);
                 neutral
                     .compensate(
-                        &g,
-                        &stiffness,
+                        black_box(&f.g),
+                        &f.stiffness,
                         &spring,
-                        &offset,
-                        &roles,
+                        &f.offset,
+                        &f.roles,
                         &correction,
-                        &params,
+                        &f.params,
                         &mut row,
                     )
                     .expect("consistent sizes");
@@ -309,6 +314,7 @@ criterion_group!(
     motor_law,
     internal_force,
     end_of_motion,
+    torque_neutral,
     vision,
     plant
 );

@@ -201,6 +201,31 @@ pub fn muscle_lengths_along(
     lengths
 }
 
+/// The model's moment arms G (muscles x joints, m/rad) at every cycle of `motion` as
+/// planned, for `cycles` control cycles of `period_ns` (cycle c at `c * period_ns`, as
+/// [`muscle_lengths_along`]). The plan does not change between motions, so a stage that
+/// needs G at the planned pose on every cycle (the modifier's antagonist laws, per cycle
+/// and again at the end of each motion) poses the model once here at start-up instead of
+/// once per use. Allocates (start-up).
+pub fn moment_arms_along(
+    robot: &Robot,
+    motion: &crate::Motion,
+    cycles: usize,
+    period_ns: u64,
+) -> Vec<DMatrix<f64>> {
+    let mut kin = Kinematics::new(robot);
+    let mut q = vec![0.0; robot.dof()];
+    (0..cycles)
+        .map(|c| {
+            motion.sample((c as u64 * period_ns) as f64 / 1e9, &mut q);
+            kin.update(robot, &q);
+            let mut g = DMatrix::zeros(robot.muscle_count(), robot.dof());
+            kin.muscle_jacobian(robot, &mut g);
+            g
+        })
+        .collect()
+}
+
 fn for_each_bit(mut mask: u32, mut f: impl FnMut(usize)) {
     while mask != 0 {
         let j = mask.trailing_zeros() as usize;

@@ -35,6 +35,7 @@ pub mod internal;
 pub mod motor;
 pub mod need;
 pub mod neutral;
+mod normal;
 pub mod pose_hold;
 pub mod racket_error;
 pub mod roles;
@@ -56,5 +57,5 @@ pub use pose_hold::PoseHold;
 pub use racket_error::{RacketErrorFit, RacketErrorParams, fit_racket_error};
 pub use roles::{
     DEFAULT_DEAD_BAND_M_PER_S, Role, classify, classify_trajectory, mask_from_roles,
-    roles_from_mask,
+    near_antagonist_mask, roles_from_mask,
 };

@@ -34,12 +34,13 @@
 //! back 74 and 98; letting every muscle be tightened without bound balanced the most but
 //! put the corrected motion's peak at up to 2.8 times the first's (robot 93).
 
-use nalgebra::{DMatrix, DVector, linalg::Cholesky};
+use nalgebra::DMatrix;
 
 use super::antagonist::AntagonistParams;
 #[cfg(doc)]
 use super::antagonist::InternalForceLaw;
 use super::error::{LawError, check_len};
+use super::normal::NormalEquations;
 use super::roles::Role;
 
 /// Active-set rounds per cycle: each takes out every muscle the last solve would tighten or
@@ -59,8 +60,9 @@ const REGULARIZATION_M2_PER_RAD2: f64 = 1e-8;
 pub struct TorqueNeutral {
     muscles: usize,
     joints: usize,
-    a: DMatrix<f64>,
-    rhs: DVector<f64>,
+    /// The solve; its right-hand side holds the residual's torque with its sign flipped,
+    /// then each round's joint-space solution.
+    normal: NormalEquations,
     /// The torque the compensation must still give, N m.
     tau_left: Vec<f64>,
     /// One cycle's tension change, N.
@@ -82,8 +84,7 @@ impl TorqueNeutral {
         Self {
             muscles,
             joints,
-            a: DMatrix::zeros(joints, joints),
-            rhs: DVector::zeros(joints),
+            normal: NormalEquations::new(joints),
             tau_left: vec![0.0; joints],
             dt: vec![0.0; muscles],
             headroom: vec![0.0; muscles],
@@ -123,7 +124,7 @@ impl TorqueNeutral {
         let mut largest = 0.0f64;
         for j in 0..self.joints {
             let tau: f64 = (0..self.muscles).map(|i| g[(i, j)] * self.dt[i]).sum();
-            self.rhs[j] = -tau;
+            self.normal.rhs[j] = -tau;
             largest = largest.max(tau.abs());
         }
         largest
@@ -186,7 +187,7 @@ impl TorqueNeutral {
         }
         // The torque still to balance: the residual less what the held muscles give.
         for j in 0..n {
-            self.tau_left[j] = self.rhs[j];
+            self.tau_left[j] = self.normal.rhs[j];
         }
         for round in 0..ROUNDS {
             if self.inv_w.iter().all(|&w| w == 0.0) {
@@ -237,49 +238,24 @@ impl TorqueNeutral {
         Ok(largest)
     }
 
-    /// Solves `(G_s^T W^-1 G_s + r I) y = tau_left` over the muscles in the set; `y` in `rhs`.
+    /// Solves `(G_s^T W^-1 G_s + r I) y = tau_left` over the muscles in the set; `y` in
+    /// the solve's right-hand side.
     fn solve(&mut self, g: &DMatrix<f64>) -> Result<(), LawError> {
-        const ITEM: &str = "neutral::TorqueNeutral::compensate";
-        let n = self.joints;
-        self.a.fill(0.0);
-        for i in 0..self.muscles {
-            let w = self.inv_w[i];
-            if w == 0.0 {
-                continue;
-            }
-            let gi = g.row(i);
-            for p in 0..n {
-                let wp = w * gi[p];
-                if wp == 0.0 {
-                    continue;
-                }
-                for q in 0..n {
-                    self.a[(p, q)] += wp * gi[q];
-                }
+        let ne = &mut self.normal;
+        ne.clear();
+        for (i, &w) in self.inv_w.iter().enumerate() {
+            if w != 0.0 {
+                ne.add_row(w, g, i);
             }
         }
-        for p in 0..n {
-            self.a[(p, p)] += REGULARIZATION_M2_PER_RAD2;
-            self.rhs[p] = self.tau_left[p];
-        }
-        let a = std::mem::replace(&mut self.a, DMatrix::zeros(0, 0));
-        let Some(ch) = Cholesky::new(a) else {
-            self.a = DMatrix::zeros(n, n);
-            return Err(LawError::NotPositiveDefinite { item: ITEM });
-        };
-        ch.solve_mut(&mut self.rhs);
-        self.a = ch.unpack();
-        Ok(())
+        ne.add_diagonal(REGULARIZATION_M2_PER_RAD2);
+        ne.rhs.copy_from_slice(&self.tau_left);
+        ne.solve("neutral::TorqueNeutral::compensate")
     }
 
     /// Muscle i's tension change from the last solve, N.
     fn u_of(&self, g: &DMatrix<f64>, i: usize) -> f64 {
-        self.inv_w[i]
-            * g.row(i)
-                .iter()
-                .zip(self.rhs.iter())
-                .map(|(a, b)| a * b)
-                .sum::<f64>()
+        self.inv_w[i] * self.normal.row_dot(g, i)
     }
 }
 

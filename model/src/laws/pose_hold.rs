@@ -27,10 +27,11 @@
 //! - `lambda` (N m/rad) keeps the solve finite where no loaded agonist spans a joint: a
 //!   joint direction stiffer than lambda is held, a softer one is left alone.
 
-use nalgebra::{DMatrix, DVector, linalg::Cholesky};
+use nalgebra::DMatrix;
 
 use super::antagonist::AntagonistParams;
 use super::error::{LawError, check_len};
+use super::normal::NormalEquations;
 use super::roles::Role;
 
 /// Workspace of the pose-hold solve for one robot (muscles x joints), allocated once.
@@ -38,8 +39,7 @@ use super::roles::Role;
 pub struct PoseHold {
     muscles: usize,
     joints: usize,
-    a: DMatrix<f64>,
-    rhs: DVector<f64>,
+    normal: NormalEquations,
 }
 
 impl PoseHold {
@@ -48,8 +48,7 @@ impl PoseHold {
         Self {
             muscles,
             joints,
-            a: DMatrix::zeros(joints, joints),
-            rhs: DVector::zeros(joints),
+            normal: NormalEquations::new(joints),
         }
     }
 
@@ -88,57 +87,36 @@ impl PoseHold {
             .role_gated_law(ITEM)?
             .pose_hold_regularization_n_m_per_rad;
         let loaded = |i: usize| tensions_n[i].is_finite() && tensions_n[i] > params.threshold_n;
-        self.a.fill(0.0);
-        self.rhs.fill(0.0);
+        let ne = &mut self.normal;
+        ne.clear();
+        ne.rhs.fill(0.0);
         let mut any_agonist = false;
         for i in 0..m {
             if !loaded(i) {
                 continue;
             }
             let k = stiffness_n_per_m[i];
-            let gi = g.row(i);
             if correction_m[i] != 0.0 && correction_m[i].is_finite() {
                 // -G^T K dl: the torque the loosening releases, with its sign flipped.
-                for (r, &gij) in self.rhs.iter_mut().zip(gi.iter()) {
+                for (r, &gij) in ne.rhs.iter_mut().zip(g.row(i).iter()) {
                     *r -= k * correction_m[i] * gij;
                 }
             }
             if roles[i] == Role::Agonist {
                 any_agonist = true;
-                for p in 0..n {
-                    let kp = k * gi[p];
-                    if kp == 0.0 {
-                        continue;
-                    }
-                    for q in 0..n {
-                        self.a[(p, q)] += kp * gi[q];
-                    }
-                }
+                ne.add_row(k, g, i);
             }
         }
-        if !any_agonist || self.rhs.iter().all(|&r| r == 0.0) {
+        if !any_agonist || ne.rhs.iter().all(|&r| r == 0.0) {
             return Ok(());
         }
-        for p in 0..n {
-            self.a[(p, p)] += lambda;
-        }
-        let a = std::mem::replace(&mut self.a, DMatrix::zeros(0, 0));
-        let Some(ch) = Cholesky::new(a) else {
-            self.a = DMatrix::zeros(n, n);
-            return Err(LawError::NotPositiveDefinite { item: ITEM });
-        };
-        ch.solve_mut(&mut self.rhs);
-        self.a = ch.unpack();
+        ne.add_diagonal(lambda);
+        ne.solve(ITEM)?;
         for i in 0..m {
             if roles[i] != Role::Agonist || !loaded(i) {
                 continue;
             }
-            let lengthening: f64 = g
-                .row(i)
-                .iter()
-                .zip(self.rhs.iter())
-                .map(|(a, b)| a * b)
-                .sum();
+            let lengthening = ne.row_dot(g, i);
             let cap = params.gain_m_per_n * (tensions_n[i] - params.threshold_n);
             out[i] = lengthening.clamp(0.0, cap.max(0.0));
         }

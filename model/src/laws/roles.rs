@@ -77,6 +77,19 @@ pub fn mask_from_roles(roles: &[Role]) -> u32 {
         .fold(0, |mask, (i, _)| mask | (1 << i))
 }
 
+/// The muscles that are an antagonist at some cycle within `h` cycles of cycle `c` (the
+/// masks clipped at both ends of the motion): the roles of a quantity that is smoothed
+/// with a centred window of `2h + 1` cycles afterwards, since any of those cycles' values
+/// reaches cycle `c`. 0 past the end.
+pub fn near_antagonist_mask(masks: &[u32], c: usize, h: usize) -> u32 {
+    let hi = c.saturating_add(h).min(masks.len().saturating_sub(1));
+    masks
+        .get(c.saturating_sub(h)..=hi)
+        .unwrap_or(&[])
+        .iter()
+        .fold(0, |a, &m| a | m)
+}
+
 fn check_dt(item: &'static str, dt_s: f64) -> Result<(), LawError> {
     if dt_s.is_finite() && dt_s > 0.0 {
         Ok(())
@@ -277,5 +290,21 @@ mod tests {
         let mut wide = [A; 34];
         roles_from_mask(u32::MAX, &mut wide);
         assert_eq!(&wide[32..], &[G, G], "no bit for muscles past 32");
+    }
+
+    #[test]
+    fn near_antagonists_are_the_masks_within_the_window_clipped_at_the_ends() {
+        let masks = [0b001, 0b010, 0b000, 0b100, 0b000];
+        assert_eq!(near_antagonist_mask(&masks, 0, 1), 0b011);
+        assert_eq!(near_antagonist_mask(&masks, 2, 1), 0b110);
+        assert_eq!(
+            near_antagonist_mask(&masks, 4, 1),
+            0b100,
+            "clipped at the end"
+        );
+        assert_eq!(near_antagonist_mask(&masks, 2, 0), 0, "its own cycle only");
+        assert_eq!(near_antagonist_mask(&masks, 9, 1), 0, "past the end");
+        assert_eq!(near_antagonist_mask(&masks, 1, usize::MAX), 0b111);
+        assert_eq!(near_antagonist_mask(&[], 0, 3), 0);
     }
 }

@@ -3,7 +3,8 @@
 //! role-gated law's pose hold and the running total.
 
 use myoflow_model::laws::{
-    CorrectionTrajectory, LawError, antagonist_corrections, hold_role_edges, roles_from_mask,
+    CorrectionTrajectory, LawError, antagonist_corrections, hold_role_edges, near_antagonist_mask,
+    roles_from_mask,
 };
 
 use super::Modifier;
@@ -121,12 +122,14 @@ impl Modifier {
         let internal = self.params.antagonist.law.internal_force();
         let role_edges = internal.is_some_and(|l| l.role_edges);
         let torque_neutral = internal.is_some_and(|l| l.torque_neutral);
+        // Each cycle's roles are its source state's.
+        let h = &mut self.work;
+        for (mask, &s) in h.masks.iter_mut().zip(&h.source).take(self.cycles) {
+            *mask = self.rec.masks[s];
+        }
         if role_edges {
-            // Each cycle's roles are its source state's; the held rows go to the scratch.
+            // The held rows go to the scratch.
             let h = &mut self.work;
-            for (mask, &s) in h.masks.iter_mut().zip(&h.source).take(self.cycles) {
-                *mask = self.rec.masks[s];
-            }
             let n = self.cycles * m;
             let half = self.params.antagonist.window_cycles / 2;
             if let Err(e) = hold_role_edges(
@@ -203,14 +206,13 @@ impl Modifier {
     pub(super) fn internal_cycle(&mut self, c: usize, source: usize) -> Result<bool, LawError> {
         let m = self.muscles;
         let h = &mut self.work;
-        h.plan_moment_arms(c);
         let tensions = &self.rec.tension_n[source * m..(source + 1) * m];
         let spring = h
             .spring_at(self.rec.trial, source, &self.rec.length_m)
             .then_some(&h.spring_n[..]);
         let referenced = spring.is_some();
         h.internal.corrections(
-            &h.g,
+            &h.g_plan[c],
             tensions,
             spring,
             &self.roles,
@@ -234,10 +236,9 @@ impl Modifier {
         for c in 0..self.cycles {
             let source = h.source[c];
             roles_from_mask(self.rec.masks[source], &mut self.roles);
-            h.plan_moment_arms(c);
             let correction = trajectory_row(trajectory, c, self.cycles, "modifier::pose_hold")?;
             h.solver.compensate(
-                &h.g,
+                &h.g_plan[c],
                 &h.stiffness_n_per_m,
                 &self.rec.tension_n[source * m..(source + 1) * m],
                 &self.roles,
@@ -272,14 +273,12 @@ impl Modifier {
             // A muscle that is an antagonist within W/2 cycles counts as one here: the
             // compensation is smoothed over W cycles too, and what it gave back to an
             // agonist must not reach the antagonist cycles beside it.
-            let (lo, hi) = (c.saturating_sub(half), (c + half).min(self.cycles - 1));
-            let near = (lo..=hi).fold(0u32, |a, k| a | self.rec.masks[h.source[k]]);
+            let near = near_antagonist_mask(&h.masks[..self.cycles], c, half);
             roles_from_mask(near, &mut self.roles);
-            h.plan_moment_arms(c);
             let correction =
                 trajectory_row(trajectory, c, self.cycles, "modifier::torque_neutral")?;
             let balanced = h.neutral.compensate(
-                &h.g,
+                &h.g_plan[c],
                 &h.stiffness_n_per_m,
                 &h.spring_n,
                 &h.t_offset_n,

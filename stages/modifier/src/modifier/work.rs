@@ -2,6 +2,7 @@
 //! modifier, and the model posed along the plan.
 
 use glam::DVec3;
+use myoflow_model::kinematics::moment_arms_along;
 use myoflow_model::laws::internal::InternalForce;
 use myoflow_model::laws::{
     CorrectionTrajectory, LawError, PoseHold, TorqueNeutral, moving_average,
@@ -21,7 +22,10 @@ pub(super) struct TrialEndWork {
     pub(super) q_plan: Vec<f64>,
     /// Each muscle's Eq. (2) gain k, N/m.
     pub(super) stiffness_n_per_m: Vec<f64>,
-    pub(super) g: DMatrix<f64>,
+    /// The model's moment arms at each cycle's planned pose, m/rad (muscles x joints), posed
+    /// once at start-up ([`myoflow_model::kinematics::moment_arms_along`]): the law rows at
+    /// 1 kHz and the end of each motion read them without posing the model again.
+    pub(super) g_plan: Vec<DMatrix<f64>>,
     pub(super) solver: PoseHold,
     /// The internal-force law's torque-neutral compensation's workspace.
     pub(super) neutral: TorqueNeutral,
@@ -32,7 +36,8 @@ pub(super) struct TrialEndWork {
     pub(super) smooth_m: Vec<f64>,
     /// The recorded cycle each cycle's tensions come from (missing ones take the last).
     pub(super) source: Vec<usize>,
-    /// Each cycle's antagonist mask (its source's), for the role edges.
+    /// Each cycle's antagonist mask (its source's), for the role edges and the
+    /// torque-neutral compensation's near-antagonists.
     pub(super) masks: Vec<u32>,
     /// The antagonist law's row per cycle (Eq. (1), or the internal-force law's
     /// corrections), m, cycle-major: computed as the states come in
@@ -88,7 +93,7 @@ impl TrialEndWork {
             kin: Kinematics::new(robot),
             q_plan,
             stiffness_n_per_m: robot.muscles.iter().map(|mu| mu.k).collect(),
-            g: DMatrix::zeros(m, n),
+            g_plan: moment_arms_along(robot, motion, cycles, period_ns),
             solver: PoseHold::new(m, n),
             neutral: TorqueNeutral::new(m, n),
             raw_m: vec![0.0; cycles * m],
@@ -110,14 +115,6 @@ impl TrialEndWork {
                 have: vec![false; cycles],
             },
         }
-    }
-
-    /// Poses the model at cycle `c` of the plan and takes its moment arms into `g`, m/rad.
-    pub(super) fn plan_moment_arms(&mut self, c: usize) {
-        let n = self.q.len();
-        self.kin
-            .update(&self.robot, &self.q_plan[c * n..(c + 1) * n]);
-        self.kin.muscle_jacobian(&self.robot, &mut self.g);
     }
 
     /// Eq. (2)'s spring with its sign kept at recorded cycle `source` of `trial`,
