@@ -265,16 +265,39 @@ pub fn needed_tensions_along_weighted(
     let (m, n) = (robot.muscle_count(), robot.dof());
     let cycles = motion.cycles(period_s) as usize;
     let mut out = vec![0.0; cycles * m];
-    let (mut kin, mut dynamics) = (Kinematics::new(robot), Dynamics::new(robot));
     let mut solver = NeededTensions::new(m, n);
-    let mut g = DMatrix::zeros(m, n);
     let mut weights = vec![0.0; m];
-    let damping: Vec<f64> = robot.joints.iter().map(|j| j.damping).collect();
     let t_offset: Vec<f64> = robot.muscles.iter().map(|mu| mu.t_offset).collect();
+    planned_torques_along(robot, motion, period_s, |c, g, tau| {
+        for (i, w) in weights.iter_mut().enumerate() {
+            *w = weight_m(c, i);
+        }
+        solver.solve_weighted(g, tau, &t_offset, &weights, &mut out[c * m..(c + 1) * m])
+    })?;
+    Ok(out)
+}
+
+/// Visits every control cycle of `motion` (period `period_s`, s) in order with the model's
+/// moment arms at the planned pose (muscles x joints, m/rad) and the joint torque the
+/// muscles must apply there, N m, as [`needed_tensions_along`] spreads it: the plan's
+/// inverse dynamics less a passively stiff joint's share. For analyses that spread the same
+/// torque another way (the least largest antagonist tension, say). Stops at the first
+/// error `visit` returns. Allocates (start-up and analysis).
+pub fn planned_torques_along<E>(
+    robot: &Robot,
+    motion: &Motion,
+    period_s: f64,
+    mut visit: impl FnMut(usize, &DMatrix<f64>, &[f64]) -> Result<(), E>,
+) -> Result<(), E> {
+    let (m, n) = (robot.muscle_count(), robot.dof());
+    let cycles = motion.cycles(period_s) as usize;
+    let (mut kin, mut dynamics) = (Kinematics::new(robot), Dynamics::new(robot));
+    let mut g = DMatrix::zeros(m, n);
+    let damping: Vec<f64> = robot.joints.iter().map(|j| j.damping).collect();
     let (mut q, mut qm, mut qp) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     let (mut qd, mut qdd, mut tau) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     const H_S: f64 = 1e-3;
-    for (c, need) in out.chunks_exact_mut(m.max(1)).enumerate() {
+    for c in 0..cycles {
         let t = c as f64 * period_s;
         motion.sample(t, &mut q);
         motion.sample(t - H_S, &mut qm);
@@ -298,12 +321,9 @@ pub fn needed_tensions_along_weighted(
             let share = if total > 0.0 { k_muscles / total } else { 1.0 };
             tau[j] = share * tau[j] + joint.stiffness * q[j];
         }
-        for (i, w) in weights.iter_mut().enumerate() {
-            *w = weight_m(c, i);
-        }
-        solver.solve_weighted(&g, &tau, &t_offset, &weights, need)?;
+        visit(c, &g, &tau)?;
     }
-    Ok(out)
+    Ok(())
 }
 
 /// In-place Cholesky factorisation and solve of a small dense SPD matrix (row-major),

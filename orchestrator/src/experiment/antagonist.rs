@@ -44,6 +44,11 @@ pub struct MotionResult {
     /// motion as it went can remove. Null without the plant's truth.
     #[serde(rename = "antagonist_need_peak_N")]
     pub antagonist_need_peak_n: Option<f64>,
+    /// The least largest antagonist tension any spread of the same torque allows, N
+    /// ([`need::NeedPeak::floor_n`]): the floor under a modifier that leaves the motion as
+    /// it went, whatever law spreads the load. Null without the plant's truth.
+    #[serde(rename = "antagonist_floor_peak_N")]
+    pub antagonist_floor_peak_n: Option<f64>,
 }
 
 impl Trial for MotionResult {
@@ -67,6 +72,7 @@ impl Trial for MotionResult {
                     "hand RMS error mm",
                     "antagonist peak at",
                     "antagonist need N",
+                    "antagonist floor N",
                 ])
                 .map(String::from)
                 .collect(),
@@ -82,6 +88,7 @@ impl Trial for MotionResult {
                                 _ => "—".into(),
                             },
                             num(m.antagonist_need_peak_n, 1),
+                            num(m.antagonist_floor_peak_n, 1),
                         ])
                         .collect()
                 })
@@ -150,7 +157,8 @@ pub fn analyse_antagonist(
                     .and_then(|(i, _)| robot.muscles.get(i))
                     .map(|mu| mu.name.clone()),
                 antagonist_peak_s: peak.map(|(_, c)| t.cycle_time_s(c)),
-                antagonist_need_peak_n: need,
+                antagonist_need_peak_n: need.map(|n| n.least_squares_n),
+                antagonist_floor_peak_n: need.map(|n| n.floor_n),
             })
         })
         .collect::<Result<Vec<_>>>()?;

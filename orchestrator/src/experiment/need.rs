@@ -17,7 +17,7 @@
 //! converter called antagonists. The need peak is the largest of those over the motion.
 
 use super::metrics::TrialData;
-use myoflow_model::dynamics::needed_tensions_along_weighted;
+use myoflow_model::dynamics::{needed_tensions_along_weighted, planned_torques_along};
 use myoflow_model::kinematics::muscle_lengths_along;
 use myoflow_model::laws::internal::InternalForce;
 use myoflow_model::laws::{
@@ -34,14 +34,25 @@ use nalgebra::DMatrix;
 /// some torque for less tension; a need must not.
 const NEED_WEIGHT_M: f64 = 1e-4;
 
-/// The largest least tension of an antagonist over `trial` on `truth` (the robot that
-/// played it), N; `None` without a cycle that has both a muscle state and a world state.
-/// `params`: the antagonist law's role weights and threshold (the pipeline's modifier's).
+/// What a motion needed of its antagonists at most, N.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NeedPeak {
+    /// The largest least tension of an antagonist, the load spread as the internal-force
+    /// law spreads it (weighted least squares).
+    pub least_squares_n: f64,
+    /// The least largest antagonist tension any spread of the same torque allows, per
+    /// cycle, over the motion ([`plan_antagonist_floor_peak`]'s program): the floor itself.
+    pub floor_n: f64,
+}
+
+/// What `trial` needed of its antagonists at most on `truth` (the robot that played it),
+/// N; `None` without a cycle that has both a muscle state and a world state. `params`: the
+/// antagonist law's role weights and threshold (the pipeline's modifier's).
 pub fn antagonist_need_peak(
     trial: &TrialData,
     truth: &Robot,
     params: &AntagonistParams,
-) -> Result<Option<f64>, LawError> {
+) -> Result<Option<NeedPeak>, FloorError> {
     // The pipeline's role weight (under the role-gated law, which has none, the
     // internal-force law's default), every muscle free to take load whatever the law did
     // with slack ones.
@@ -63,7 +74,8 @@ pub fn antagonist_need_peak(
     let mut q = vec![0.0; n];
     let mut world = trial.world.iter().peekable();
     let mut pose = None;
-    let mut peak: Option<f64> = None;
+    let mut peak: Option<NeedPeak> = None;
+    let mut tau = vec![0.0; n];
     for (c, state) in trial.states.iter().enumerate() {
         let t = trial.cycle_time_s(c);
         // The last world state at or before the cycle (both come from the plant's step).
@@ -81,13 +93,34 @@ pub fn antagonist_need_peak(
         let tensions = &s.tension_n[..m];
         // The measured tensions as every muscle's spring: a slack muscle may take load.
         let least = law.least_tensions(&g, tensions, Some(tensions), &roles, &offsets, params)?;
-        peak = least
+        let Some(least_squares_n) = least
             .iter()
             .zip(&roles)
             .filter(|(l, r)| r.is_antagonist() && l.is_finite())
             .map(|(l, _)| *l)
-            .chain(peak)
-            .reduce(f64::max);
+            .reduce(f64::max)
+        else {
+            continue;
+        };
+        // The torque the measured tensions applied, -G^T T, spread the least-peak way.
+        for (j, t) in tau.iter_mut().enumerate() {
+            *t = -(0..m)
+                .filter(|&i| tensions[i].is_finite())
+                .map(|i| g[(i, j)] * tensions[i])
+                .sum::<f64>();
+        }
+        let floor_n = least_largest_antagonist_n(&g, &tau, &roles, truth)
+            .map_err(|source| FloorError::Program { cycle: c, source })?;
+        peak = Some(peak.map_or(
+            NeedPeak {
+                least_squares_n,
+                floor_n,
+            },
+            |p| NeedPeak {
+                least_squares_n: p.least_squares_n.max(least_squares_n),
+                floor_n: p.floor_n.max(floor_n),
+            },
+        ));
     }
     Ok(peak)
 }
@@ -112,10 +145,7 @@ pub fn plan_antagonist_need_peak(
     antagonist_weight: f64,
 ) -> Result<f64, LawError> {
     let m = model.muscle_count();
-    let cycles = motion.cycles(PERIOD_S) as usize;
-    let lengths = muscle_lengths_along(model, motion, cycles, (PERIOD_S * 1e9) as u64);
-    let mut roles = vec![Role::Agonist; cycles * m];
-    classify_trajectory(&lengths, m, PERIOD_S, DEFAULT_DEAD_BAND_M_PER_S, &mut roles)?;
+    let roles = plan_roles(model, motion)?;
     let weight = |c: usize, i: usize| {
         NEED_WEIGHT_M
             * if roles[c * m + i].is_antagonist() {
@@ -133,6 +163,114 @@ pub fn plan_antagonist_need_peak(
         .fold(0.0, f64::max))
 }
 
+/// A torque the muscles cannot apply costs this much per N m in [`plan_antagonist_floor_peak`]'s
+/// program, N: far above any tension, so the torque is met wherever the muscles can meet
+/// it, and a cycle where they cannot (a joint pushed past what offset tensions allow) gives
+/// its least-violating floor instead of no answer.
+const TORQUE_SLACK_COST_N_PER_N_M: f64 = 1e4;
+
+/// Why [`plan_antagonist_floor_peak`] gave no floor.
+#[derive(Debug, thiserror::Error)]
+pub enum FloorError {
+    #[error(transparent)]
+    Law(#[from] LawError),
+    #[error("need::plan_antagonist_floor_peak: the linear program of cycle {cycle}: {source}")]
+    Program {
+        cycle: usize,
+        #[source]
+        source: microlp::Error,
+    },
+}
+
+/// The least largest tension an antagonist can have along `motion`'s plan on `truth`, N: per
+/// cycle, the smallest `t` for which tensions `T_offset <= T <= T_max` exist that apply the
+/// plan's joint torque ([`planned_torques_along`] on `truth`) with every antagonist (roles as
+/// [`plan_antagonist_need_peak`]'s) at most `t`, a linear program; the largest over the
+/// motion.
+///
+/// Why: [`plan_antagonist_need_peak`] spreads the load as the internal-force law would, by
+/// weighted least squares, which can load one antagonist more than it must. This is the
+/// floor itself: any tensions that keep the arm on its plan on this robot put at least this
+/// much on some antagonist at some cycle, whatever law chose them. Where it is above half
+/// of a robot's first peak, no antagonist modifier whose corrected motion keeps to the plan
+/// can halve that peak. Allocates (analysis, once per robot; a few seconds for the reach).
+pub fn plan_antagonist_floor_peak(
+    model: &Robot,
+    truth: &Robot,
+    motion: &Motion,
+) -> Result<f64, FloorError> {
+    let m = model.muscle_count();
+    let roles = plan_roles(model, motion)?;
+    let mut peak = 0.0f64;
+    planned_torques_along(truth, motion, PERIOD_S, |c, g, tau| {
+        let floor = least_largest_antagonist_n(g, tau, &roles[c * m..(c + 1) * m], truth)
+            .map_err(|source| FloorError::Program { cycle: c, source })?;
+        peak = peak.max(floor);
+        Ok::<(), FloorError>(())
+    })?;
+    Ok(peak)
+}
+
+/// Each cycle's roles along `motion`'s plan as the converter gives them: the paper's
+/// velocity rule on `model`'s planned lengths, default dead band; cycle-major.
+fn plan_roles(model: &Robot, motion: &Motion) -> Result<Vec<Role>, LawError> {
+    let m = model.muscle_count();
+    let cycles = motion.cycles(PERIOD_S) as usize;
+    let lengths = muscle_lengths_along(model, motion, cycles, (PERIOD_S * 1e9) as u64);
+    let mut roles = vec![Role::Agonist; cycles * m];
+    classify_trajectory(&lengths, m, PERIOD_S, DEFAULT_DEAD_BAND_M_PER_S, &mut roles)?;
+    Ok(roles)
+}
+
+/// The least largest tension of an antagonist (by `roles`) among tensions
+/// `T_offset <= T <= T_max` of `truth`'s first `roles.len()` muscles that apply the joint
+/// torque `tau_n_m` (N m, what the muscles must apply: `-G^T T`) through `g` (muscles x
+/// joints, m/rad), N; 0 without an antagonist. A linear program: minimise `t` with every
+/// antagonist's `T <= t`; a torque the muscles cannot apply is met as nearly as they can
+/// ([`TORQUE_SLACK_COST_N_PER_N_M`]).
+fn least_largest_antagonist_n(
+    g: &DMatrix<f64>,
+    tau_n_m: &[f64],
+    roles: &[Role],
+    truth: &Robot,
+) -> Result<f64, microlp::Error> {
+    use microlp::{ComparisonOp, OptimizationDirection, Problem};
+    if !roles.iter().any(|r| r.is_antagonist()) {
+        return Ok(0.0);
+    }
+    let mut lp = Problem::new(OptimizationDirection::Minimize);
+    let t = lp.add_var(1.0, (0.0, f64::INFINITY));
+    let tension: Vec<_> = truth
+        .muscles
+        .iter()
+        .take(roles.len())
+        .map(|mu| lp.add_var(0.0, (mu.t_offset, mu.t_max)))
+        .collect();
+    for (j, &tau_j) in tau_n_m.iter().enumerate() {
+        let (over, under) = (
+            lp.add_var(TORQUE_SLACK_COST_N_PER_N_M, (0.0, f64::INFINITY)),
+            lp.add_var(TORQUE_SLACK_COST_N_PER_N_M, (0.0, f64::INFINITY)),
+        );
+        let mut row: Vec<_> = tension
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| (v, -g[(i, j)]))
+            .collect();
+        row.extend([(over, 1.0), (under, -1.0)]);
+        lp.add_constraint(row.as_slice(), ComparisonOp::Eq, tau_j);
+    }
+    for (&v, r) in tension.iter().zip(roles) {
+        if r.is_antagonist() {
+            lp.add_constraint(&[(v, 1.0), (t, -1.0)][..], ComparisonOp::Le, 0.0);
+        }
+    }
+    let solved = lp.solve()?;
+    let solution = solved
+        .solution()
+        .ok_or_else(|| microlp::Error::InternalError("the solve was interrupted".into()))?;
+    Ok(solution.var_value(t))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -140,7 +278,10 @@ mod tests {
 
     /// A one-joint arm: a flexor and an extensor 20 mm either side of the elbow.
     fn pair_robot() -> Robot {
-        let text = r#"
+        Robot::from_toml_str(PAIR_TOML, std::path::Path::new("pair.toml")).expect("test robot")
+    }
+
+    const PAIR_TOML: &str = r#"
 [robot]
 name = "pair"
 gravity = [0.0, 0.0, 0.0]
@@ -202,8 +343,6 @@ center = [0.2, 0.0, -0.2]
 x_axis = [1.0, 0.0, 0.0]
 normal = [0.0, 0.0, 1.0]
 "#;
-        Robot::from_toml_str(text, std::path::Path::new("pair.toml")).expect("test robot")
-    }
 
     fn trial(tensions: [f64; 2], antagonist_mask: u32) -> TrialData {
         let mut s = MuscleState::zeroed();
@@ -235,13 +374,18 @@ normal = [0.0, 0.0, 1.0]
         let need = antagonist_need_peak(&trial([100.0, 60.0], 0b10), &robot, &params)
             .unwrap()
             .unwrap();
-        assert!((need - 5.0).abs() < 0.5, "{need}");
+        // With one muscle a side there is one spread: the floor is the least-squares need.
+        for n in [need.least_squares_n, need.floor_n] {
+            assert!((n - 5.0).abs() < 0.5, "{need:?}");
+        }
         // The same tensions with the flexor the antagonist: it carries the net torque,
         // which no other muscle can, so its need is about 45 N of its 100.
         let need = antagonist_need_peak(&trial([100.0, 60.0], 0b01), &robot, &params)
             .unwrap()
             .unwrap();
-        assert!((need - 45.0).abs() < 1.0, "{need}");
+        for n in [need.least_squares_n, need.floor_n] {
+            assert!((n - 45.0).abs() < 1.0, "{need:?}");
+        }
         // No antagonist: nothing needed of one.
         let none = antagonist_need_peak(&trial([100.0, 60.0], 0), &robot, &params).unwrap();
         assert_eq!(none, None);
@@ -279,5 +423,46 @@ normal = [0.0, 0.0, 1.0]
             plan_antagonist_need_peak(&text_robot, &text_robot, &swing(&text_robot, 0.4), 10.0)
                 .unwrap();
         assert!(light < slow, "light {light} N, heavy {slow} N");
+    }
+
+    #[test]
+    fn the_floor_shares_a_braking_load_evenly_where_least_squares_loads_the_longer_arm() {
+        // A second flexor three times as far off the joint as the first: least squares
+        // (equal weights, both antagonists while the swing lengthens them) gives the longer
+        // arm three times the shorter's share of the braking; the floor loads both alike.
+        let text = format!(
+            "{PAIR_TOML}\n[[muscle]]\nname = \"flexor2\"\nk = 18000.0\nt_offset = 5.0\n\
+             t_max = 300.0\npath = [\n  {{ link = \"torso\", pos = [0.06, 0, 0.2] }},\n  \
+             {{ link = \"hand\", pos = [0.06, 0, -0.1] }},\n]\n"
+        );
+        let mut robot = Robot::from_toml_str(&text, std::path::Path::new("triple.toml")).unwrap();
+        robot.links[1].mass = 2.0;
+        let motion = swing(&robot, 0.15);
+        let l2 = plan_antagonist_need_peak(&robot, &robot, &motion, 10.0).unwrap();
+        let floor = plan_antagonist_floor_peak(&robot, &robot, &motion).unwrap();
+        assert!(floor > 5.0 + 1.0, "the swing brakes: {floor} N");
+        // Above offset, per N m with arms r and 3r: 3 / (10 r) against 1 / (4 r), so the
+        // floor is 5/6 of least squares' (the arms are not exactly in that ratio at every
+        // angle).
+        let r = (floor - 5.0) / (l2 - 5.0);
+        assert!(
+            (0.78..0.88).contains(&r),
+            "floor {floor} N, least squares {l2} N"
+        );
+        // With one flexor the braking has one way: the floor is the least-squares need.
+        let pair = {
+            let mut p = pair_robot();
+            p.links[1].mass = 2.0;
+            p
+        };
+        let m = swing(&pair, 0.15);
+        let (l2, floor) = (
+            plan_antagonist_need_peak(&pair, &pair, &m, 10.0).unwrap(),
+            plan_antagonist_floor_peak(&pair, &pair, &m).unwrap(),
+        );
+        assert!(
+            (floor - l2).abs() < 0.01 * l2,
+            "floor {floor} N, least squares {l2} N"
+        );
     }
 }

@@ -110,11 +110,25 @@ pub struct IdentityResult {
     /// a motion that needs more (the model's torque-free correction is not torque-free on
     /// the robot).
     pub experiment1_need2_ratio: Option<f64>,
+    /// The floor under motion 1 as it went (experiment 1's `antagonist_floor_peak_N`, the
+    /// least largest antagonist tension any spread of its torque allows) over motion 1's
+    /// peak: above 0.5, no modifier that leaves motion 1 as it went can halve the peak,
+    /// whatever law spreads the load. The need ratio above spreads it as the law does.
+    pub experiment1_need1_floor_ratio: Option<f64>,
+    /// The same floor under motion 2 as it went, over motion 1's peak.
+    pub experiment1_need2_floor_ratio: Option<f64>,
     /// What the reach needs of an antagonist at most along its plan on this robot's own
     /// tendon paths ([`need::plan_antagonist_need_peak`]) over motion 1's peak,
     /// dimensionless: above 0.5, not even a modifier that also brought the arm back onto
     /// its plan could halve the peak.
     pub experiment1_plan_need_ratio: Option<f64>,
+    /// The least largest antagonist tension the reach's plan allows on this robot
+    /// ([`need::plan_antagonist_floor_peak`], a linear program per cycle) over motion 1's
+    /// peak, dimensionless: the floor itself, whatever law spreads the load. Above 0.5, no
+    /// modifier whose corrected motion keeps to the plan can halve the peak. The
+    /// least-squares ratio above is the load as the internal-force law spreads it, and can
+    /// be above 0.5 where this is not.
+    pub experiment1_plan_floor_ratio: Option<f64>,
     pub antagonist_peak_ratio: Option<f64>,
     pub antagonist_mean_ratio: Option<f64>,
     pub agonist_mean_ratio: Option<f64>,
@@ -155,6 +169,25 @@ pub struct Rates {
     /// Of all robots, the fraction whose plan needed at most half of motion 1's peak
     /// ([`IdentityResult::experiment1_plan_need_ratio`] <= 0.5).
     pub experiment1_plan_need_halvable: Option<f64>,
+    /// Of all robots, the fraction whose plan's floor is at most half of motion 1's peak
+    /// ([`IdentityResult::experiment1_plan_floor_ratio`] <= 0.5): the most robots a
+    /// modifier that keeps the arm on its plan can meet experiment 1's peak criterion on.
+    pub experiment1_plan_floor_halvable: Option<f64>,
+    /// Of all robots, the fraction whose floor under motion 1 as it went is at most half
+    /// its peak ([`IdentityResult::experiment1_need1_floor_ratio`] <= 0.5): the most robots a
+    /// modifier that leaves motion 1 as it went can meet the peak criterion on.
+    pub experiment1_need1_floor_halvable: Option<f64>,
+}
+
+/// What the reach's plan needs of the antagonists on one robot, N.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PlanNeed {
+    /// The largest antagonist tension with the load spread as the internal-force law
+    /// spreads it ([`need::plan_antagonist_need_peak`]).
+    pub least_squares_n: Option<f64>,
+    /// The least largest antagonist tension any spread allows
+    /// ([`need::plan_antagonist_floor_peak`]).
+    pub floor_n: Option<f64>,
 }
 
 /// Experiment 1 on the ideal robot (no path error), run once per sweep beside the others.
@@ -411,7 +444,8 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepSummary> {
             let plan_need = truth
                 .as_ref()
                 .zip(reach.as_ref())
-                .and_then(|((r, t), m)| plan_need_n(r, t, m));
+                .map(|((r, t), m)| plan_need(r, t, m))
+                .unwrap_or_default();
             result(
                 i,
                 get("badminton"),
@@ -527,6 +561,7 @@ struct MotionNumbers {
     agonist: Option<f64>,
     hand: Option<f64>,
     need: Option<f64>,
+    floor: Option<f64>,
 }
 
 fn swings(v: &Value) -> Vec<Swing> {
@@ -555,6 +590,7 @@ fn motions(v: &Value) -> Vec<MotionNumbers> {
                     agonist: m["agonist_mean_N"].as_f64(),
                     hand: m["hand_rms_error_m"].as_f64(),
                     need: m["antagonist_need_peak_N"].as_f64(),
+                    floor: m["antagonist_floor_peak_N"].as_f64(),
                 })
                 .collect()
         })
@@ -596,7 +632,7 @@ fn result(
     antagonist: Result<Value, String>,
     model_error_rms_m: Option<f64>,
     floor_n: Option<f64>,
-    plan_need_n: Option<f64>,
+    plan: PlanNeed,
 ) -> IdentityResult {
     let mut errors = Vec::new();
     let sw = match &badminton {
@@ -643,7 +679,10 @@ fn result(
         .and_then(|((p1, p2), floor)| ratio(Some(p2 - floor), Some(p1 - floor)));
     let experiment1_need1_ratio = ratio(m1.and_then(|m| m.need), antagonist_peak_n);
     let experiment1_need2_ratio = ratio(m2.and_then(|m| m.need), antagonist_peak_n);
-    let experiment1_plan_need_ratio = ratio(plan_need_n, antagonist_peak_n);
+    let experiment1_need1_floor_ratio = ratio(m1.and_then(|m| m.floor), antagonist_peak_n);
+    let experiment1_need2_floor_ratio = ratio(m2.and_then(|m| m.floor), antagonist_peak_n);
+    let experiment1_plan_need_ratio = ratio(plan.least_squares_n, antagonist_peak_n);
+    let experiment1_plan_floor_ratio = ratio(plan.floor_n, antagonist_peak_n);
     IdentityResult {
         identity,
         planned_miss: first.is_some_and(|s| !s.hit),
@@ -658,7 +697,10 @@ fn result(
         experiment1_excess_ratio,
         experiment1_need1_ratio,
         experiment1_need2_ratio,
+        experiment1_need1_floor_ratio,
+        experiment1_need2_floor_ratio,
         experiment1_plan_need_ratio,
+        experiment1_plan_floor_ratio,
         antagonist_peak_ratio,
         antagonist_mean_ratio,
         agonist_mean_ratio,
@@ -679,11 +721,14 @@ fn model_error_rms_m(robot: &Robot, truth: &TrueRobot, forehand: &Motion) -> Opt
     Some((e.iter().map(|x| x * x).sum::<f64>() / n).sqrt())
 }
 
-/// What the reach needs of an antagonist along its plan on `truth` (drawn from the model
-/// `robot`), N ([`need::plan_antagonist_need_peak`], the internal-force law's role weight).
-fn plan_need_n(robot: &Robot, truth: &TrueRobot, reach: &Motion) -> Option<f64> {
+/// What the reach needs of the antagonists along its plan on `truth` (drawn from the model
+/// `robot`), N: as the internal-force law spreads it (its role weight) and the floor.
+fn plan_need(robot: &Robot, truth: &TrueRobot, reach: &Motion) -> PlanNeed {
     let weight = InternalForceLaw::default().antagonist_weight;
-    need::plan_antagonist_need_peak(robot, truth.robot(), reach, weight).ok()
+    PlanNeed {
+        least_squares_n: need::plan_antagonist_need_peak(robot, truth.robot(), reach, weight).ok(),
+        floor_n: need::plan_antagonist_floor_peak(robot, truth.robot(), reach).ok(),
+    }
 }
 
 /// The fraction of `rows` for which `yes` holds, None without rows.
@@ -722,6 +767,8 @@ fn rates(rows: &[IdentityResult], ran: &[&str]) -> Rates {
         experiment1_need1_halvable: need_rate(rows, a, |r| r.experiment1_need1_ratio),
         experiment1_need2_halvable: need_rate(rows, a, |r| r.experiment1_need2_ratio),
         experiment1_plan_need_halvable: need_rate(rows, a, |r| r.experiment1_plan_need_ratio),
+        experiment1_plan_floor_halvable: need_rate(rows, a, |r| r.experiment1_plan_floor_ratio),
+        experiment1_need1_floor_halvable: need_rate(rows, a, |r| r.experiment1_need1_floor_ratio),
     }
 }
 
@@ -747,7 +794,8 @@ fn rates_line(r: &Rates) -> String {
         "{} robots, {} whose planned swing misses: of those {} hit by swing 3, {} by swing 5, \
          {} show experiment 2's outcome; experiment 1 met on {} of all (its peak \
          halvable at all on {}, its peak above the ideal robot's halved on {}; motion 1 \
-         needed at most half its peak on {}, motion 2 on {}, its plan on {})",
+         needed at most half its peak on {}, motion 2 on {}, its plan on {}; the floor \
+         under motion 1 was at most half on {}, under the plan on {})",
         r.identities,
         r.planned_misses,
         pct(r.hit_by_swing_3),
@@ -758,7 +806,9 @@ fn rates_line(r: &Rates) -> String {
         pct(r.experiment1_excess_halved),
         pct(r.experiment1_need1_halvable),
         pct(r.experiment1_need2_halvable),
-        pct(r.experiment1_plan_need_halvable)
+        pct(r.experiment1_plan_need_halvable),
+        pct(r.experiment1_need1_floor_halvable),
+        pct(r.experiment1_plan_floor_halvable)
     )
 }
 
@@ -812,7 +862,9 @@ fn table(rows: &[IdentityResult]) -> Table {
             "exp1 excess x",
             "exp1 need1 x",
             "exp1 need2 x",
+            "exp1 floor1 x",
             "exp1 plan need x",
+            "exp1 plan floor x",
             "model error mm",
         ]
         .into_iter()
@@ -837,7 +889,9 @@ fn table(rows: &[IdentityResult]) -> Table {
                     num(r.experiment1_excess_ratio, 2),
                     num(r.experiment1_need1_ratio, 2),
                     num(r.experiment1_need2_ratio, 2),
+                    num(r.experiment1_need1_floor_ratio, 2),
                     num(r.experiment1_plan_need_ratio, 2),
+                    num(r.experiment1_plan_floor_ratio, 2),
                     num(r.model_error_rms_m.map(|m| m * 1e3), 1),
                 ]
             })
@@ -970,7 +1024,7 @@ mod tests {
             Ok(a.clone()),
             Some(0.003),
             Some(19.0),
-            None,
+            PlanNeed::default(),
         );
         assert!(r.planned_miss && r.hit_by_swing_3 && r.experiment1_met && r.experiment2_met);
         assert_eq!(r.first_hit_swing, Some(2));
@@ -979,18 +1033,33 @@ mod tests {
         // Swing 3's mean only 20 % lower: not experiment 2's outcome.
         let mut b2 = b.clone();
         b2["swings"][2]["antagonist_mean_N"] = 8.0.into();
-        assert!(!result(5, Ok(b2), Ok(a.clone()), None, None, None).experiment2_met);
+        assert!(!result(5, Ok(b2), Ok(a.clone()), None, None, PlanNeed::default()).experiment2_met);
         // The peak above half: experiment 1 not met.
         let mut a2 = a.clone();
         a2["motions"][1]["antagonist_peak_N"] = 21.0.into();
-        assert!(!result(5, Ok(b.clone()), Ok(a2), None, None, None).experiment1_met);
+        assert!(!result(5, Ok(b.clone()), Ok(a2), None, None, PlanNeed::default()).experiment1_met);
         // Halvable: motion 1's 40 N peak is at least twice the ideal robot's 19 N floor, not
         // twice a 21 N one; without the ideal robot's run it is not known.
         assert_eq!(r.experiment1_halvable, Some(true));
-        let high_floor = result(5, Ok(b.clone()), Ok(a.clone()), None, Some(21.0), None);
+        let high_floor = result(
+            5,
+            Ok(b.clone()),
+            Ok(a.clone()),
+            None,
+            Some(21.0),
+            PlanNeed::default(),
+        );
         assert_eq!(high_floor.experiment1_halvable, Some(false));
         assert_eq!(
-            result(5, Ok(b.clone()), Ok(a.clone()), None, None, None).experiment1_halvable,
+            result(
+                5,
+                Ok(b.clone()),
+                Ok(a.clone()),
+                None,
+                None,
+                PlanNeed::default()
+            )
+            .experiment1_halvable,
             None
         );
         let ideal = ideal_reference(Some(&Ok(a.clone())));
@@ -1001,7 +1070,14 @@ mod tests {
         assert_eq!(r.experiment1_excess_ratio, Some(0.0));
         let high = ratio(Some(19.0 - 21.0), Some(40.0 - 21.0));
         assert_eq!(high_floor.experiment1_excess_ratio, high);
-        let failed = result(6, Err("boom".into()), Ok(a), None, None, None);
+        let failed = result(
+            6,
+            Err("boom".into()),
+            Ok(a),
+            None,
+            None,
+            PlanNeed::default(),
+        );
         assert!(!failed.planned_miss && failed.error.unwrap().contains("boom"));
         let rates = rates(&[r, high_floor], &EXPERIMENTS);
         assert_eq!(rates.planned_misses, 2);
@@ -1016,7 +1092,8 @@ mod tests {
     fn the_need_ratios_say_whether_a_motion_as_it_went_could_meet_the_peak() {
         let a = serde_json::json!({"motions": [
             {"antagonist_peak_N": 100.0, "antagonist_mean_N": 10.0, "agonist_mean_N": 5.0,
-             "hand_rms_error_m": 0.010, "antagonist_need_peak_N": 40.0},
+             "hand_rms_error_m": 0.010, "antagonist_need_peak_N": 40.0,
+             "antagonist_floor_peak_N": 30.0},
             {"antagonist_peak_N": 62.0, "antagonist_mean_N": 3.0, "agonist_mean_N": 4.0,
              "hand_rms_error_m": 0.0105, "antagonist_need_peak_N": 60.0},
         ]});
@@ -1026,19 +1103,35 @@ mod tests {
             Ok(a.clone()),
             None,
             None,
-            Some(40.0),
+            PlanNeed {
+                least_squares_n: Some(40.0),
+                floor_n: Some(35.0),
+            },
         );
         assert_eq!(r.experiment1_need1_ratio, Some(0.4));
         assert_eq!(r.experiment1_plan_need_ratio, Some(0.4));
+        assert_eq!(r.experiment1_plan_floor_ratio, Some(0.35));
         assert_eq!(r.experiment1_need2_ratio, Some(0.6));
+        assert_eq!(r.experiment1_need1_floor_ratio, Some(0.3));
+        assert_eq!(
+            r.experiment1_need2_floor_ratio, None,
+            "motion 2 has no floor here"
+        );
         assert!(!r.experiment1_met);
         let mut a2 = a;
         a2["motions"][1]["antagonist_need_peak_N"] = 45.0.into();
-        let r2 = result(6, Err("not run".into()), Ok(a2), None, None, Some(55.0));
+        let plan = PlanNeed {
+            least_squares_n: Some(55.0),
+            floor_n: Some(45.0),
+        };
+        let r2 = result(6, Err("not run".into()), Ok(a2), None, None, plan);
         let both = rates(&[r, r2], &["antagonist"]);
         // The second robot's plan needs 55 % of its first peak: not halvable even on plan.
         assert_eq!(both.experiment1_plan_need_halvable, Some(0.5));
+        // Its floor is 45 %: a spread other than the law's could halve it on plan.
+        assert_eq!(both.experiment1_plan_floor_halvable, Some(1.0));
         assert_eq!(both.experiment1_need1_halvable, Some(1.0));
+        assert_eq!(both.experiment1_need1_floor_halvable, Some(1.0));
         assert_eq!(both.experiment1_need2_halvable, Some(0.5));
         // Without experiment 1 the rates are not known.
         assert_eq!(rates(&[], &["badminton"]).experiment1_need2_halvable, None);
