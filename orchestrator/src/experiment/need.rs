@@ -5,9 +5,11 @@
 //! motion lengthens it is an antagonist by the paper's roles). The ideal robot's corrected
 //! peak measures that need along the plan only. A robot with model error moves off its plan
 //! (up to 0.6 rad over the 13 joints on the fake robots), and the torque its own trajectory
-//! needs can put 60 N on one antagonist where the ideal robot needs 43 N; no modifier that
-//! leaves the motion as it went can take that off. This measures it per motion, so that a
-//! sweep can tell a law that left internal force from a robot that needed the load.
+//! needs can put 60 N on one antagonist where the ideal robot needs 43 N. This measures it
+//! per motion, so that a sweep can tell a law that left internal force from a robot that
+//! needed the load: spread as the internal-force law spreads it (weighted least squares),
+//! and its floor, the least largest antagonist tension any spread allows, which is what no
+//! modifier that leaves the motion as it went can take off.
 //!
 //! What: at each cycle, the joint torque the measured tensions applied through the true
 //! robot's moment arms at the true pose (the plant's ground truth: analysis only, no stage
@@ -134,10 +136,11 @@ const PERIOD_S: f64 = 1e-3;
 /// internal-force law, roles as the converter gives them from `model`'s planned lengths
 /// (the paper's velocity rule, default dead band).
 ///
-/// Why: [`antagonist_need_peak`] is the floor under a motion as it went; this is the floor
-/// under a motion that keeps to its plan, on the robot's own tendon paths. Where it is above
-/// half a robot's first peak, no antagonist modifier can halve that peak, not even one that
-/// also brought the arm back onto its plan. Allocates (analysis, once per robot).
+/// Why: [`antagonist_need_peak`] measures a motion as it went; this measures a motion that
+/// keeps to its plan, on the robot's own tendon paths, with the load spread as the law
+/// spreads it. The floor under the plan, whatever the spread, is
+/// [`plan_antagonist_floor_peak`]: on the fake robots 10–20 % lower. Allocates (analysis,
+/// once per robot).
 pub fn plan_antagonist_need_peak(
     model: &Robot,
     truth: &Robot,

@@ -102,11 +102,12 @@ pub struct IdentityResult {
     /// criterion; what explains it). Null without the floor or when motion 1 is at it.
     pub experiment1_excess_ratio: Option<f64>,
     /// What motion 1 needed of an antagonist at most on this robot over motion 1's peak,
-    /// dimensionless (experiment 1's `antagonist_need_peak_N`): above 0.5, no modifier that
-    /// leaves motion 1 as it went can halve the peak.
+    /// dimensionless (experiment 1's `antagonist_need_peak_N`, the load spread as the law
+    /// spreads it): above 0.5, the law cannot halve the peak of motion 1 as it went (the
+    /// floor under any law is [`Self::experiment1_need1_floor_ratio`]).
     pub experiment1_need1_ratio: Option<f64>,
     /// The same of motion 2 over motion 1's peak: above 0.5, motion 2 as it went could not
-    /// meet the peak criterion. Above the motion-1 ratio, the correction moved the arm into
+    /// meet the peak criterion with the load spread as the law spreads it. Above the motion-1 ratio, the correction moved the arm into
     /// a motion that needs more (the model's torque-free correction is not torque-free on
     /// the robot).
     pub experiment1_need2_ratio: Option<f64>,
@@ -119,8 +120,8 @@ pub struct IdentityResult {
     pub experiment1_need2_floor_ratio: Option<f64>,
     /// What the reach needs of an antagonist at most along its plan on this robot's own
     /// tendon paths ([`need::plan_antagonist_need_peak`]) over motion 1's peak,
-    /// dimensionless: above 0.5, not even a modifier that also brought the arm back onto
-    /// its plan could halve the peak.
+    /// dimensionless: above 0.5, the law could not halve the peak even with the arm back
+    /// on its plan (the floor under any law is [`Self::experiment1_plan_floor_ratio`]).
     pub experiment1_plan_need_ratio: Option<f64>,
     /// The least largest antagonist tension the reach's plan allows on this robot
     /// ([`need::plan_antagonist_floor_peak`], a linear program per cycle) over motion 1's
