@@ -115,6 +115,13 @@ impl AntagonistParams {
         }
         match &self.law {
             AntagonistLaw::InternalForce(l) => {
+                if l.torque_neutral_passes == 0 {
+                    return Err(LawError::InvalidParameter {
+                        item: ITEM,
+                        param: "law.torque_neutral_passes",
+                        problem: "must be >= 1, got 0".into(),
+                    });
+                }
                 let w = l.antagonist_weight;
                 if !(w.is_finite() && w >= 1.0) {
                     return Err(LawError::InvalidParameter {
@@ -216,6 +223,12 @@ pub struct InternalForceLaw {
     /// balances it, so that the corrected motion's arm keeps the first one's path.
     /// Default true.
     pub torque_neutral: bool,
+    /// How many times the compensation runs over the trajectory (>= 1), each on what the
+    /// last left: its own moving average mixes cycles whose moment arms and engaged muscles
+    /// differ, and so puts back part of the torque it took off. Default 2 (measured on
+    /// robots 1-100: experiment 1 met on 77 with 2 and 74 with 1, the corrected peak's
+    /// median x0.414 and x0.426; on 101-150 see the README).
+    pub torque_neutral_passes: u32,
 }
 
 impl Default for InternalForceLaw {
@@ -225,6 +238,7 @@ impl Default for InternalForceLaw {
             slack_shortening: true,
             role_edges: true,
             torque_neutral: true,
+            torque_neutral_passes: 2,
         }
     }
 }
@@ -1072,5 +1086,13 @@ mod tests {
             ..AntagonistParams::default()
         };
         assert!(bad_weight.validate().is_err());
+        let no_pass = AntagonistParams {
+            law: AntagonistLaw::InternalForce(InternalForceLaw {
+                torque_neutral_passes: 0,
+                ..InternalForceLaw::default()
+            }),
+            ..AntagonistParams::default()
+        };
+        assert!(no_pass.validate().is_err());
     }
 }

@@ -683,10 +683,18 @@ fn antagonist_law(p: Option<&AntagonistParams>) -> String {
                     ""
                 },
                 if l.torque_neutral {
-                    "; then, cycle by cycle, the least loosening of the engaged muscles that \
-                     takes off the joint torque the smoothed corrections still apply in the model"
+                    format!(
+                        "; then, cycle by cycle, the least loosening of the engaged muscles \
+                         that takes off the joint torque the smoothed corrections still apply \
+                         in the model, {} over",
+                        match l.torque_neutral_passes {
+                            1 => "once".to_owned(),
+                            2 => "twice".to_owned(),
+                            n => format!("{n} times"),
+                        }
+                    )
                 } else {
-                    ""
+                    String::new()
                 }
             );
         }

@@ -130,6 +130,12 @@ pub struct IdentityResult {
     /// least-squares ratio above is the load as the internal-force law spreads it, and can
     /// be above 0.5 where this is not.
     pub experiment1_plan_floor_ratio: Option<f64>,
+    /// The muscle of motion 2's antagonist peak (experiment 1's `antagonist_peak_muscle`):
+    /// where the corrected motion's load ended up. On the robots that fall short it is
+    /// mostly one muscle at one phase of the motion (report.md counts them).
+    pub experiment1_peak2_muscle: Option<String>,
+    /// When in motion 2 that peak was, s from the motion's start.
+    pub experiment1_peak2_s: Option<f64>,
     pub antagonist_peak_ratio: Option<f64>,
     pub antagonist_mean_ratio: Option<f64>,
     pub agonist_mean_ratio: Option<f64>,
@@ -282,12 +288,13 @@ const DEPARTURES: &str = "Departures from the paper, each with its switch (the R
      towards the least tensions (antagonists weighted 10 times) that apply the joint torque \
      the measured ones applied, a slack muscle shortened by its slack where those load it \
      (`--antagonist-internal-force false`: the role-gated Eq. 1 with items 1 and 7; \
-     measured on robots 1-100, experiment 1 met on 74 with it and 34 without; the slack \
+     measured on robots 1-100, experiment 1 met on 77 with it and 34 without; the slack \
      shortening alone off, `--antagonist-slack-shortening false`, 27 before the role edges), its edges held by \
      role, an agonist phase's shortening kept out of the antagonist cycles beside it before \
      the moving average (`--antagonist-role-edges false`: 69), and the torque the smoothed \
-     corrections still apply in the model balanced per cycle by loosening the engaged muscles \
-     (`--antagonist-torque-neutral false`: 72 instead of 74); with the \
+     corrections still apply in the model balanced per cycle by loosening the engaged muscles, \
+     twice, the second pass on what the first left (`--antagonist-torque-neutral false`: 72 \
+     instead of 77; `--antagonist-torque-neutral-passes 1`: 74); with the \
      role-gated law, (1) the pose hold, the loaded agonists lengthened \
      with Eq. 1's antagonists so the model's joint torques stay (`--antagonist-pose-hold \
      false`: Eq. 1 alone); (2) the held edges, each antagonist phase's corrections held W/2 \
@@ -555,9 +562,11 @@ struct Swing {
     antagonist_mean_n: Option<f64>,
 }
 
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 struct MotionNumbers {
     peak: Option<f64>,
+    peak_muscle: Option<String>,
+    peak_s: Option<f64>,
     mean: Option<f64>,
     agonist: Option<f64>,
     hand: Option<f64>,
@@ -587,6 +596,8 @@ fn motions(v: &Value) -> Vec<MotionNumbers> {
             a.iter()
                 .map(|m| MotionNumbers {
                     peak: m["antagonist_peak_N"].as_f64(),
+                    peak_muscle: m["antagonist_peak_muscle"].as_str().map(String::from),
+                    peak_s: m["antagonist_peak_s"].as_f64(),
                     mean: m["antagonist_mean_N"].as_f64(),
                     agonist: m["agonist_mean_N"].as_f64(),
                     hand: m["hand_rms_error_m"].as_f64(),
@@ -702,6 +713,8 @@ fn result(
         experiment1_need2_floor_ratio,
         experiment1_plan_need_ratio,
         experiment1_plan_floor_ratio,
+        experiment1_peak2_muscle: m2.and_then(|m| m.peak_muscle.clone()),
+        experiment1_peak2_s: m2.and_then(|m| m.peak_s),
         antagonist_peak_ratio,
         antagonist_mean_ratio,
         agonist_mean_ratio,
@@ -842,6 +855,56 @@ fn ideal_line(ideal: &IdealReference, rows: &[IdentityResult]) -> String {
     )
 }
 
+/// Where motion 2's antagonist peak was, "muscle t s", for the table.
+fn peak_at(r: &IdentityResult) -> String {
+    match (&r.experiment1_peak2_muscle, r.experiment1_peak2_s) {
+        (Some(m), Some(t)) => format!("{m} {t:.2} s"),
+        (Some(m), None) => m.clone(),
+        _ => "-".into(),
+    }
+}
+
+/// Which muscles carried motion 2's antagonist peak on the robots that did not meet
+/// experiment 1, most frequent first (ties by name), with counts; None when every robot
+/// with experiment 1 met it. Why: a law that falls short for one reason falls short on the
+/// same muscle at the same phase, and that points at the cause.
+fn unmet_peak_muscles(rows: &[IdentityResult]) -> Option<String> {
+    let mut counts: BTreeMap<&str, (usize, f64, f64)> = BTreeMap::new();
+    for r in rows.iter().filter(|r| !r.experiment1_met) {
+        let (Some(m), Some(t)) = (r.experiment1_peak2_muscle.as_deref(), r.experiment1_peak2_s)
+        else {
+            continue;
+        };
+        let e = counts
+            .entry(m)
+            .or_insert((0, f64::INFINITY, f64::NEG_INFINITY));
+        e.0 += 1;
+        e.1 = e.1.min(t);
+        e.2 = e.2.max(t);
+    }
+    let total: usize = counts.values().map(|c| c.0).sum();
+    if total == 0 {
+        return None;
+    }
+    let mut by_count: Vec<_> = counts.into_iter().collect();
+    by_count.sort_by(|a, b| b.1.0.cmp(&a.1.0).then(a.0.cmp(b.0)));
+    let parts: Vec<String> = by_count
+        .iter()
+        .map(|(m, (n, lo, hi))| {
+            if n > &1 {
+                format!("{m} {n} ({lo:.2}-{hi:.2} s)")
+            } else {
+                format!("{m} 1 ({lo:.2} s)")
+            }
+        })
+        .collect();
+    Some(format!(
+        "Motion 2's antagonist peak on the {total} robots that did not meet experiment 1 \
+         (muscle, robots, when): {}.",
+        parts.join(", ")
+    ))
+}
+
 fn yes(b: bool) -> String {
     if b { "yes" } else { "no" }.into()
 }
@@ -866,6 +929,7 @@ fn table(rows: &[IdentityResult]) -> Table {
             "exp1 floor1 x",
             "exp1 plan need x",
             "exp1 plan floor x",
+            "exp1 peak2 at",
             "model error mm",
         ]
         .into_iter()
@@ -893,6 +957,7 @@ fn table(rows: &[IdentityResult]) -> Table {
                     num(r.experiment1_need1_floor_ratio, 2),
                     num(r.experiment1_plan_need_ratio, 2),
                     num(r.experiment1_plan_floor_ratio, 2),
+                    peak_at(r),
                     num(r.model_error_rms_m.map(|m| m * 1e3), 1),
                 ]
             })
@@ -955,7 +1020,8 @@ fn write_report(
              x = the most motion 1 and motion 2 needed of an antagonist on the robot (least \
              tensions with the torque the measured ones applied, the robot's true moment arms \
              at its true pose) over motion 1's peak: above {PEAK_RATIO_MET}, no modifier \
-             that leaves that motion as it went could meet the peak criterion; model error = \
+             that leaves that motion as it went could meet the peak criterion; exp1 peak2 at = \
+             the muscle of motion 2's antagonist peak and its time; model error = \
              RMS of the true minus the model's tendon lengths at the planned hit pose.",
             SWING3_MEAN_DROP * 100.0
         ),
@@ -963,6 +1029,7 @@ fn write_report(
     if let Some(ideal) = ideal {
         intro.push(ideal_line(ideal, rows));
     }
+    intro.extend(unmet_peak_muscles(rows));
     intro.push(DEPARTURES.into());
     if !failed.is_empty() {
         intro.push(format!("Runs that failed: {}.", failed.join("; ")));
@@ -1096,7 +1163,8 @@ mod tests {
              "hand_rms_error_m": 0.010, "antagonist_need_peak_N": 40.0,
              "antagonist_floor_peak_N": 30.0},
             {"antagonist_peak_N": 62.0, "antagonist_mean_N": 3.0, "agonist_mean_N": 4.0,
-             "hand_rms_error_m": 0.0105, "antagonist_need_peak_N": 60.0},
+             "hand_rms_error_m": 0.0105, "antagonist_need_peak_N": 60.0,
+             "antagonist_peak_muscle": "infraspinatus", "antagonist_peak_s": 1.45},
         ]});
         let r = result(
             5,
@@ -1119,6 +1187,8 @@ mod tests {
             "motion 2 has no floor here"
         );
         assert!(!r.experiment1_met);
+        assert_eq!(r.experiment1_peak2_muscle.as_deref(), Some("infraspinatus"));
+        assert_eq!(peak_at(&r), "infraspinatus 1.45 s");
         let mut a2 = a;
         a2["motions"][1]["antagonist_need_peak_N"] = 45.0.into();
         let plan = PlanNeed {
@@ -1136,5 +1206,39 @@ mod tests {
         assert_eq!(both.experiment1_need2_halvable, Some(0.5));
         // Without experiment 1 the rates are not known.
         assert_eq!(rates(&[], &["badminton"]).experiment1_need2_halvable, None);
+    }
+
+    #[test]
+    fn the_unmet_robots_peak_muscles_are_counted_most_frequent_first() {
+        let row = |id: u64, met: bool, muscle: &str, t: f64| {
+            let a = serde_json::json!({"motions": [
+                {"antagonist_peak_N": 100.0, "agonist_mean_N": 5.0, "hand_rms_error_m": 0.01},
+                {"antagonist_peak_N": if met { 40.0 } else { 60.0 }, "agonist_mean_N": 4.0,
+                 "hand_rms_error_m": 0.01, "antagonist_peak_muscle": muscle,
+                 "antagonist_peak_s": t},
+            ]});
+            result(
+                id,
+                Err("not run".into()),
+                Ok(a),
+                None,
+                None,
+                PlanNeed::default(),
+            )
+        };
+        let rows = [
+            row(1, false, "infraspinatus", 1.5),
+            row(2, false, "biceps", 2.8),
+            row(3, true, "biceps", 1.0),
+            row(4, false, "infraspinatus", 1.4),
+        ];
+        assert!(rows[2].experiment1_met && !rows[0].experiment1_met);
+        let line = unmet_peak_muscles(&rows).unwrap();
+        assert!(
+            line.contains("the 3 robots")
+                && line.contains("infraspinatus 2 (1.40-1.50 s), biceps 1 (2.80 s)"),
+            "{line}"
+        );
+        assert_eq!(unmet_peak_muscles(&rows[2..3]), None, "every robot met");
     }
 }

@@ -86,6 +86,10 @@ pub struct Args {
     /// apply in the model by loosening engaged muscles (default true).
     #[arg(long)]
     pub antagonist_torque_neutral: Option<bool>,
+    /// With the torque-neutral compensation: how many times it runs, each on the torque
+    /// the last one's smoothing left (>= 1; default 2).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub antagonist_torque_neutral_passes: Option<u32>,
     /// Where Eq. (3)'s racket comes from: `model-error` (default: the model's racket plus
     /// its error fitted to every frame that saw the marker) or `bracket` (the two frames
     /// around the hit, interpolated; none when the marker was not seen there).
@@ -248,6 +252,9 @@ impl Args {
             if let Some(t) = self.antagonist_torque_neutral {
                 l.torque_neutral = t;
             }
+            if let Some(n) = self.antagonist_torque_neutral_passes {
+                l.torque_neutral_passes = n;
+            }
             AntagonistLaw::InternalForce(l)
         } else {
             refuse_flags_of(
@@ -269,6 +276,10 @@ impl Args {
                     (
                         "--antagonist-torque-neutral",
                         self.antagonist_torque_neutral.is_some(),
+                    ),
+                    (
+                        "--antagonist-torque-neutral-passes",
+                        self.antagonist_torque_neutral_passes.is_some(),
                     ),
                 ],
             )?;

@@ -599,11 +599,19 @@ fn the_torque_neutral_compensation_leaves_the_corrections_little_model_torque() 
     // (every third muscle an antagonist) that hold over the motion, as a reach's change
     // little over tens of cycles: what is left to balance is what the law itself leaves.
     let loads: Vec<f64> = trial(m, 5).tensions[0].iter().map(|x| 3.0 * x).collect();
-    let tensions = vec![loads; 21];
+    let steady = vec![loads.clone(); 21];
+    // The same loads rising and falling by 40 % from cycle to cycle: each cycle's
+    // compensation differs from its neighbours', and its own moving average mixes them.
+    let varying: Vec<Vec<f64>> = (0..21)
+        .map(|c| {
+            let f = 1.0 + 0.4 * (0.9 * c as f64).sin();
+            loads.iter().map(|x| x * f).collect()
+        })
+        .collect();
     let mask = (0..m)
         .filter(|i| i % 3 == 0)
         .fold(0u32, |a, i| a | (1 << i));
-    let run = |neutral: bool| {
+    let run = |neutral: bool, passes: u32, tensions: &[Vec<f64>]| {
         let mut p = ModifierParams {
             antagonist: AntagonistParams {
                 window_cycles: 5,
@@ -616,6 +624,7 @@ fn the_torque_neutral_compensation_leaves_the_corrections_little_model_torque() 
             panic!("the default law is the internal-force law");
         };
         l.torque_neutral = neutral;
+        l.torque_neutral_passes = passes;
         let mut md = Modifier::new(&robot, &motion, p).unwrap();
         let start = 10_000 * MS;
         md.on_event(&event(K::STARTED, 1, 21, start)).unwrap();
@@ -636,12 +645,13 @@ fn the_torque_neutral_compensation_leaves_the_corrections_little_model_torque() 
         (payload(&md).1, report.antagonist)
     };
     // The largest joint torque a correction makes through Eq. (2) with the arm where it
-    // was, in the model at the planned pose, N m.
+    // was, in the model at the planned pose, N m, and the sum of their squares over the
+    // joints and cycles, N² m².
     let mut kin = Kinematics::new(&robot);
     let mut g = DMatrix::zeros(m, n);
     let mut q = vec![0.0; n];
-    let mut torque = |p: &[f64]| {
-        let mut largest = 0.0f64;
+    let mut torques = |p: &[f64], tensions: &[Vec<f64>]| {
+        let (mut largest, mut squares) = (0.0f64, 0.0);
         for (c, d) in p.chunks(m).enumerate() {
             motion.sample(c as f64 * 1e-3, &mut q);
             kin.update(&robot, &q);
@@ -652,17 +662,32 @@ fn the_torque_neutral_compensation_leaves_the_corrections_little_model_torque() 
                     .map(|i| g[(i, j)] * ((row[i] - k[i] * d[i]).max(off[i]) - row[i].max(off[i])))
                     .sum();
                 largest = largest.max(tau.abs());
+                squares += tau * tau;
             }
         }
-        largest
+        (largest, squares)
     };
-    let (plain, plain_outcome) = run(false);
-    let (neutral, outcome) = run(true);
-    let (before, after) = (torque(&plain), torque(&neutral));
+    let (plain, plain_outcome) = run(false, 2, &steady);
+    let (neutral, outcome) = run(true, 2, &steady);
+    let (before, after) = (torques(&plain, &steady).0, torques(&neutral, &steady).0);
     assert!(before > 0.05, "not a vacuous test: {before} N m before");
     // Not all of it: an antagonist is only loosened and an agonist gets back no more than
     // the law took off it, and some joint directions would need more.
     assert!(after < 0.5 * before, "{after} N m left of {before}");
+    // The second pass takes off part of what the first one's smoothing put back.
+    let (once, _) = run(true, 1, &varying);
+    let (twice, _) = run(true, 2, &varying);
+    let (plain_varying, _) = run(false, 1, &varying);
+    let (raw, once, twice) = (
+        torques(&plain_varying, &varying),
+        torques(&once, &varying),
+        torques(&twice, &varying),
+    );
+    assert!(once.1 < raw.1, "one pass balances: {once:?} of {raw:?}");
+    assert!(
+        twice.1 < 0.95 * once.1 && twice.0 < once.0,
+        "two passes leave less than one: {twice:?} against {once:?} (largest N m, squares N² m²)"
+    );
     for (c, (p, q)) in plain.chunks(m).zip(neutral.chunks(m)).enumerate() {
         for i in (0..m).filter(|i| mask & (1 << i) != 0) {
             assert!(

@@ -74,6 +74,14 @@ fn slack_shortening_role_edges_and_torque_neutral_are_on_unless_switched_off() {
     assert!(off.slack_shortening && !off.role_edges && off.torque_neutral);
     let off = law(parse(&["--antagonist-torque-neutral", "false"])).unwrap();
     assert!(off.slack_shortening && off.role_edges && !off.torque_neutral);
+    assert_eq!(default.torque_neutral_passes, 2);
+    let once = law(parse(&["--antagonist-torque-neutral-passes", "1"])).unwrap();
+    assert!(once.torque_neutral && once.torque_neutral_passes == 1);
+    let none = with(&["--antagonist-torque-neutral-passes", "0"]).unwrap_err();
+    assert!(
+        none.contains("--antagonist-torque-neutral-passes"),
+        "{none}"
+    );
 }
 
 #[test]
@@ -92,6 +100,7 @@ fn a_flag_of_the_law_that_does_not_run_is_refused() {
         ("--antagonist-internal-weight", "3"),
         ("--antagonist-role-edges", "false"),
         ("--antagonist-torque-neutral", "false"),
+        ("--antagonist-torque-neutral-passes", "1"),
     ] {
         let err = params(&["--antagonist-internal-force", "false", flag, value]).unwrap_err();
         assert!(

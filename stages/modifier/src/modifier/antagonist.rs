@@ -121,7 +121,10 @@ impl Modifier {
         let m = self.muscles;
         let internal = self.params.antagonist.law.internal_force();
         let role_edges = internal.is_some_and(|l| l.role_edges);
-        let torque_neutral = internal.is_some_and(|l| l.torque_neutral);
+        // Zero passes without the compensation.
+        let torque_neutral_passes = internal
+            .filter(|l| l.torque_neutral)
+            .map_or(0, |l| l.torque_neutral_passes);
         // Each cycle's roles are its source state's.
         let h = &mut self.work;
         for (mask, &s) in h.masks.iter_mut().zip(&h.source).take(self.cycles) {
@@ -173,9 +176,12 @@ impl Modifier {
             }
         }
         let mut max_neutral_torque_n_m = 0.0;
-        if torque_neutral {
+        for pass in 0..torque_neutral_passes {
             match self.torque_neutral(&mut trajectory) {
-                Ok(max) => max_neutral_torque_n_m = max,
+                // The outcome says what the smoothed law left; a later pass balances what
+                // the compensation's own smoothing and bounds left.
+                Ok(max) if pass == 0 => max_neutral_torque_n_m = max,
+                Ok(_) => {}
                 Err(e) => return AntagonistOutcome::Skipped(AntagonistSkip::Law(e)),
             }
         }
