@@ -10,9 +10,10 @@
 //! * The internal-force law on one cycle: the least tensions with the measured torque
 //!   (modifier, once per cycle as the states come in; G at the planned pose is posed once
 //!   at start-up, so it is given here too).
-//! * The end of a motion: Eq. (1)'s record held at its role edges and smoothed, over the
-//!   reach's 3451 cycles; and one cycle of the torque-neutral compensation after it, the
-//!   bounded least loosening (modifier, once per cycle per trial, between two motions).
+//! * Eq. (1)'s record held at its role edges and smoothed, over the reach's 3451 cycles (what
+//!   the end of a motion did before the modifier ran these stages as the states come); and
+//!   one cycle of the torque-neutral compensation after it, the bounded least loosening
+//!   (modifier, once per cycle and pass, a few window halves behind the states).
 //! * Rendering one stereo pair (fake camera, 30 Hz).
 //! * The plant step: 1 ms of simulated arm (fake hardware, 1 kHz).
 //!
@@ -222,7 +223,7 @@ fn end_of_motion(c: &mut Criterion) {
     );
 }
 
-/// One cycle of the end of motion's torque-neutral compensation.
+/// One cycle of the torque-neutral compensation (one pass, one cycle behind the states).
 fn torque_neutral(c: &mut Criterion) {
     let f = LawCycle::new(&robot());
     let (m, n) = f.g.shape();

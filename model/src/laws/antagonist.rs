@@ -352,16 +352,27 @@ pub fn moving_average(
     window_cycles: usize,
     out: &mut [f64],
 ) -> Result<(), LawError> {
+    let cycles = cycles_of("antagonist::moving_average", src.len(), muscles)?;
+    moving_average_rows(src, muscles, window_cycles, 0..cycles, out)
+}
+
+/// Rows `rows` of [`moving_average`] only, into the same rows of `out` (the others are left
+/// as they are), with the same sums in the same order: a caller that has the source up to
+/// W/2 cycles past `rows` can smooth a motion as it goes and get the whole motion's result.
+pub fn moving_average_rows(
+    src: &[f64],
+    muscles: usize,
+    window_cycles: usize,
+    rows: std::ops::Range<usize>,
+    out: &mut [f64],
+) -> Result<(), LawError> {
     const ITEM: &str = "antagonist::moving_average";
     check_len(ITEM, "out", out.len(), src.len())?;
     check_window(ITEM, window_cycles)?;
     let cycles = cycles_of(ITEM, src.len(), muscles)?;
     let h = window_cycles / 2;
-    for (c, row) in out
-        .chunks_exact_mut(muscles.max(1))
-        .enumerate()
-        .take(cycles)
-    {
+    for c in rows.start..rows.end.min(cycles) {
+        let row = &mut out[c * muscles..(c + 1) * muscles];
         let lo = c.saturating_sub(h);
         let hi = (c + h).min(cycles - 1);
         row.fill(0.0);
@@ -535,10 +546,22 @@ impl CorrectionTrajectory {
 /// cycle-major trajectory: `out[c] = src[c]` where it is non-zero, else the largest
 /// `src[k]` with `|k - c| <= h` (0 if none). Does not allocate.
 pub fn hold_edges(src: &[f64], muscles: usize, h: usize, out: &mut [f64]) -> Result<(), LawError> {
+    let cycles = cycles_of("antagonist::hold_edges", src.len(), muscles)?;
+    hold_edges_rows(src, muscles, h, 0..cycles, out)
+}
+
+/// Rows `rows` of [`hold_edges`] only (as [`moving_average_rows`]).
+pub fn hold_edges_rows(
+    src: &[f64],
+    muscles: usize,
+    h: usize,
+    rows: std::ops::Range<usize>,
+    out: &mut [f64],
+) -> Result<(), LawError> {
     const ITEM: &str = "antagonist::hold_edges";
     check_len(ITEM, "out", out.len(), src.len())?;
     let cycles = cycles_of(ITEM, src.len(), muscles)?;
-    for c in 0..cycles {
+    for c in rows.start..rows.end.min(cycles) {
         let lo = c.saturating_sub(h);
         let hi = (c + h).min(cycles.saturating_sub(1));
         for i in 0..muscles {
@@ -574,6 +597,20 @@ pub fn hold_role_edges(
     h: usize,
     out: &mut [f64],
 ) -> Result<(), LawError> {
+    let cycles = cycles_of("antagonist::hold_role_edges", src.len(), muscles)?;
+    hold_role_edges_rows(src, antagonist_masks, muscles, h, 0..cycles, out)
+}
+
+/// Rows `rows` of [`hold_role_edges`] only (as [`moving_average_rows`]; the masks too must
+/// be final W/2 cycles past them).
+pub fn hold_role_edges_rows(
+    src: &[f64],
+    antagonist_masks: &[u32],
+    muscles: usize,
+    h: usize,
+    rows: std::ops::Range<usize>,
+    out: &mut [f64],
+) -> Result<(), LawError> {
     const ITEM: &str = "antagonist::hold_role_edges";
     check_len(ITEM, "out", out.len(), src.len())?;
     let cycles = cycles_of(ITEM, src.len(), muscles)?;
@@ -584,12 +621,9 @@ pub fn hold_role_edges(
     } else {
         (1u32 << muscles) - 1
     };
-    out.copy_from_slice(src);
-    for (c, row) in out
-        .chunks_exact_mut(muscles.max(1))
-        .enumerate()
-        .take(cycles)
-    {
+    for c in rows.start..rows.end.min(cycles) {
+        let row = &mut out[c * muscles..(c + 1) * muscles];
+        row.copy_from_slice(&src[c * muscles..(c + 1) * muscles]);
         let lo = c.saturating_sub(h);
         let hi = (c + h).min(cycles - 1);
         // Only the agonists of cycle c that are an antagonist at cycle k are raised to its

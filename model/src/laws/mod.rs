@@ -47,7 +47,7 @@ pub use agonist::{
 pub use antagonist::{
     AntagonistLaw, AntagonistParams, AntagonistRecorder, CorrectionTrajectory, InternalForceLaw,
     KGF_N, RoleGatedLaw, antagonist_correction, antagonist_corrections, hold_edges,
-    hold_role_edges, moving_average,
+    hold_edges_rows, hold_role_edges, hold_role_edges_rows, moving_average, moving_average_rows,
 };
 pub use error::LawError;
 pub use motor::{clamp_tension, clamp_tensions, target_tension, target_tensions};

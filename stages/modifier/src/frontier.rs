@@ -5,7 +5,8 @@
 //! 2-core machine (3451 cycles of least-tension solves), one stage step with no heartbeat.
 //! In real time the supervisor's 300 ms hang timeout killed the modifier there, and the
 //! next motion played uncorrected. Cycle by cycle as the states come in, the same solves
-//! cost a few tens of microseconds per state and the end of a motion only smooths.
+//! cost a few tens of microseconds per state (the stages after them, the smoothing and the
+//! torque-neutral passes, follow a few window halves behind: `modifier::passes`).
 //!
 //! A cycle's law row reads the state of its source cycle: its own, or for a cycle without
 //! one the last earlier cycle that has one (before the first, the first). Every cycle
@@ -19,6 +20,8 @@ pub struct Frontier {
     done: usize,
     first: Option<usize>,
     newest: Option<usize>,
+    /// The lowest row put back to be computed again since [`Frontier::take_redone`].
+    redone: Option<usize>,
 }
 
 impl Frontier {
@@ -42,7 +45,7 @@ impl Frontier {
         if self.first.is_none_or(|f| c < f) {
             // The cycles before the first take its state: all of them change.
             self.first = Some(c);
-            self.done = 0;
+            self.back_to(0);
         } else {
             self.invalidate(c);
         }
@@ -53,10 +56,22 @@ impl Frontier {
     /// or from 0 when the cycles before the first read it, is computed again.
     pub fn invalidate(&mut self, c: usize) {
         if self.first.is_some_and(|f| c <= f) {
-            self.done = 0;
-        } else {
-            self.done = self.done.min(c);
+            self.back_to(0);
+        } else if c < self.done {
+            self.back_to(c);
         }
+    }
+
+    fn back_to(&mut self, c: usize) {
+        self.done = self.done.min(c);
+        self.redone = Some(self.redone.map_or(c, |r| r.min(c)));
+    }
+
+    /// The lowest row put back to be computed again since the last call, if any: what is
+    /// derived from the rows (their smoothing, the compensation) is stale from there, less
+    /// its look-ahead.
+    pub fn take_redone(&mut self) -> Option<usize> {
+        self.redone.take()
     }
 
     /// The rows whose inputs are final now: up to, not including, the newest filed cycle
@@ -102,9 +117,11 @@ mod tests {
         f.filed(5);
         f.filed(9);
         f.advanced(9);
+        f.take_redone();
         // Cycle 7 comes late: 7 and 8 read it now.
         f.filed(7);
         assert_eq!(f.ready(), 7..9);
+        assert_eq!((f.take_redone(), f.take_redone()), (Some(7), None));
         f.advanced(9);
         // A reference of cycle 5 comes late.
         f.invalidate(5);
@@ -118,8 +135,10 @@ mod tests {
         assert_eq!((f.first(), f.ready()), (Some(1), 0..9));
         // A reference of a cycle not yet computed changes nothing.
         f.advanced(9);
+        f.take_redone();
         f.invalidate(12);
         assert!(f.ready().is_empty());
+        assert_eq!(f.take_redone(), None);
         f.reset();
         assert_eq!((f.done(), f.first()), (0, None));
     }

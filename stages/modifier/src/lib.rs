@@ -25,9 +25,11 @@
 //!
 //! Only what the stage is given is used: muscle states, motion events and vision targets.
 //! The core reads no clock, does no I/O, and after [`Modifier::new`] allocates only at the
-//! end of a motion (the smoothed trajectory and the pose hold's solves, once per trial).
-//! The antagonist law's per-cycle solves run as the states come in (`frontier`), so that
-//! the end of a motion, one stage step, stays short enough for the supervisor's heartbeat.
+//! end of a motion (the corrections' trajectory and the pose hold's solves, once per trial).
+//! The antagonist law's per-cycle solves run as the states come in (`frontier`), and so do
+//! the internal-force law's smoothing and torque-neutral passes behind them
+//! (`modifier::passes`), so that the end of a motion, one stage step, stays short enough
+//! for the supervisor's heartbeat.
 
 mod args;
 mod error;

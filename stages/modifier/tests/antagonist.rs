@@ -709,3 +709,110 @@ fn the_torque_neutral_compensation_leaves_the_corrections_little_model_torque() 
     let largest = |p: &[f64]| p.iter().fold(0.0f64, |a, x| a.max(x.abs()));
     assert!(neutral != plain && largest(&neutral) <= 2.0 * largest(&plain));
 }
+
+/// The internal-force law's stages after its rows (role edges, smoothing, the compensation
+/// passes) run while the motion goes on; states and references that come late, out of
+/// order or twice must leave the corrections the in-order motion gives, to the bit.
+#[test]
+fn the_corrections_do_not_depend_on_the_order_states_and_references_come_in() {
+    let robot = robot();
+    let motion = short_motion(&robot);
+    let m = robot.muscle_count();
+    let k: Vec<f64> = robot.muscles.iter().map(|mu| mu.k).collect();
+    let off: Vec<f64> = robot.muscles.iter().map(|mu| mu.t_offset).collect();
+    let t = trial(m, 3);
+    // Loads that change from cycle to cycle, roles that change within the motion.
+    let tensions: Vec<Vec<f64>> = t
+        .tensions
+        .iter()
+        .enumerate()
+        .map(|(c, row)| {
+            let f = 3.0 + (0.9 * c as f64).sin();
+            row.iter().map(|x| x * f).collect()
+        })
+        .collect();
+    let reference = |c: usize| {
+        let mut r = MuscleRef::zeroed();
+        (r.trial, r.cycle, r.count) = (1, c as u64, m as u32);
+        for i in 0..m {
+            // Springs a few newtons either side of engaging, so that some hang slack.
+            r.length_ref_m[i] = 0.3 - (tensions[c][i] - off[i] - 4.0 * (i % 3) as f64) / k[i];
+        }
+        r
+    };
+    enum In {
+        State(usize, f64),
+        Ref(usize),
+    }
+    let run = |inputs: &[In]| {
+        let p = ModifierParams {
+            antagonist: AntagonistParams {
+                window_cycles: 5,
+                ..AntagonistParams::default()
+            },
+            agonist_enabled: false,
+            ..ModifierParams::default()
+        };
+        let mut md = Modifier::new(&robot, &motion, p).unwrap();
+        let start = 10_000 * MS;
+        md.on_event(&event(K::STARTED, 1, 21, start)).unwrap();
+        for input in inputs {
+            match *input {
+                In::State(c, scale) => {
+                    let row: Vec<f64> = tensions[c].iter().map(|x| x * scale).collect();
+                    let s = state(1, c as u64, t.masks[c], &row, start + (c as u64 + 1) * MS);
+                    assert!(md.on_state(&s).is_none());
+                }
+                In::Ref(c) => md.on_ref(&reference(c)),
+            }
+        }
+        let report = md
+            .on_event(&event(K::ENDED, 1, 21, start + 20 * MS))
+            .unwrap()
+            .expect("the trial ends");
+        let balanced = match report.antagonist {
+            AntagonistOutcome::Updated {
+                max_neutral_torque_n_m,
+                ..
+            } => max_neutral_torque_n_m,
+            other => panic!("{other:?}"),
+        };
+        (payload(&md).1, balanced)
+    };
+    let in_order: Vec<In> = (0..21)
+        .flat_map(|c| [In::Ref(c), In::State(c, 1.0)])
+        .collect();
+    let (expected, balanced) = run(&in_order);
+    assert!(
+        balanced > 0.0,
+        "not a vacuous test: the compensation balanced nothing"
+    );
+    assert!(expected.iter().any(|&x| x != 0.0));
+    // Every state before all the earlier ones: each one recomputes every row.
+    let mut reversed: Vec<In> = (0..21).map(In::Ref).collect();
+    reversed.extend((0..21).rev().map(|c| In::State(c, 1.0)));
+    // In order, but cycle 7's state after cycle 15's, cycle 4's reference after cycle
+    // 12's state, and cycle 10 first with other tensions, put right after cycle 18.
+    let mut late = Vec::new();
+    for c in 0..21 {
+        if c != 4 {
+            late.push(In::Ref(c));
+        }
+        match c {
+            7 => {}
+            10 => late.push(In::State(10, 1.7)),
+            _ => late.push(In::State(c, 1.0)),
+        }
+        match c {
+            12 => late.push(In::Ref(4)),
+            15 => late.push(In::State(7, 1.0)),
+            18 => late.push(In::State(10, 1.0)),
+            _ => {}
+        }
+    }
+    for (name, inputs) in [("reversed", reversed), ("late", late)] {
+        let (got, b) = run(&inputs);
+        assert!(got == expected, "{name}: the corrections differ");
+        assert_eq!(b, balanced, "{name}");
+    }
+}

@@ -1,10 +1,10 @@
 //! The antagonist modifier's side of a trial: the law's row per cycle as the states come
-//! in ([`Frontier`](crate::frontier::Frontier)), and at the end the recorder, the
-//! role-gated law's pose hold and the running total.
+//! in ([`Frontier`](crate::frontier::Frontier)), and at the end the internal-force law's
+//! last stages ([`passes`](super::passes)) or the role-gated law's recorder and pose hold,
+//! and the running total.
 
 use myoflow_model::laws::{
-    CorrectionTrajectory, LawError, antagonist_corrections, hold_role_edges, near_antagonist_mask,
-    roles_from_mask,
+    CorrectionTrajectory, LawError, antagonist_corrections, roles_from_mask,
 };
 
 use super::Modifier;
@@ -34,6 +34,8 @@ impl Modifier {
                 source = c;
             }
             self.work.source[c] = source;
+            // The cycle's roles are its source state's.
+            self.work.masks[c] = self.rec.masks[source];
             match self.law_row(c, source) {
                 Ok(referenced) => self.work.referenced[c] = referenced,
                 Err(e) => {
@@ -112,57 +114,43 @@ impl Modifier {
             });
         }
         // The rows the motion's states left (normally the last cycle and any without a
-        // state after it), then the record in cycle order.
+        // state after it).
         let end_cycles = (self.cycles - self.frontier.done()) as u64;
         self.advance_rows(self.cycles);
         if let Some((_, e)) = self.law_error.take() {
             return AntagonistOutcome::Skipped(AntagonistSkip::Law(e));
         }
         let m = self.muscles;
-        let internal = self.params.antagonist.law.internal_force();
-        let role_edges = internal.is_some_and(|l| l.role_edges);
-        // Zero passes without the compensation.
-        let torque_neutral_passes = internal
-            .filter(|l| l.torque_neutral)
-            .map_or(0, |l| l.torque_neutral_passes);
-        // Each cycle's roles are its source state's.
-        let h = &mut self.work;
-        for (mask, &s) in h.masks.iter_mut().zip(&h.source).take(self.cycles) {
-            *mask = self.rec.masks[s];
-        }
-        if role_edges {
-            // The held rows go to the scratch.
-            let h = &mut self.work;
-            let n = self.cycles * m;
-            let half = self.params.antagonist.window_cycles / 2;
-            if let Err(e) = hold_role_edges(
-                &h.rows_m[..n],
-                &h.masks[..self.cycles],
-                m,
-                half,
-                &mut h.raw_m[..n],
-            ) {
-                return AntagonistOutcome::Skipped(AntagonistSkip::Law(e));
-            }
-        }
-        let rows = if role_edges {
-            &self.work.raw_m
-        } else {
-            &self.work.rows_m
-        };
+        let internal = self.params.antagonist.law.internal_force().is_some();
         let mut filled = 0u64;
         let mut unreferenced = 0u64;
-        self.recorder.clear();
         for c in 0..self.cycles {
             filled += u64::from(!self.rec.have[c]);
-            unreferenced += u64::from(internal.is_some() && !self.work.referenced[c]);
-            if let Err(e) = self.recorder.record_corrections(&rows[c * m..(c + 1) * m]) {
-                self.recorder.clear();
-                return AntagonistOutcome::Skipped(AntagonistSkip::Law(e));
-            }
+            unreferenced += u64::from(internal && !self.work.referenced[c]);
         }
-        let mut trajectory = self.recorder.finish();
         let mut max_pose_hold_m = 0.0;
+        let mut max_neutral_torque_n_m = 0.0;
+        let mut trajectory = if internal {
+            // The stages behind the rows: only the last cycles' are left to run.
+            self.advance_passes();
+            match self.passes_result() {
+                Ok((trajectory, balanced)) => {
+                    max_neutral_torque_n_m = balanced;
+                    trajectory
+                }
+                Err(e) => return AntagonistOutcome::Skipped(AntagonistSkip::Law(e)),
+            }
+        } else {
+            self.recorder.clear();
+            for c in 0..self.cycles {
+                let row = &self.work.rows_m[c * m..(c + 1) * m];
+                if let Err(e) = self.recorder.record_corrections(row) {
+                    self.recorder.clear();
+                    return AntagonistOutcome::Skipped(AntagonistSkip::Law(e));
+                }
+            }
+            self.recorder.finish()
+        };
         if self
             .params
             .antagonist
@@ -172,16 +160,6 @@ impl Modifier {
         {
             match self.pose_hold(&mut trajectory) {
                 Ok(max) => max_pose_hold_m = max,
-                Err(e) => return AntagonistOutcome::Skipped(AntagonistSkip::Law(e)),
-            }
-        }
-        let mut max_neutral_torque_n_m = 0.0;
-        for pass in 0..torque_neutral_passes {
-            match self.torque_neutral(&mut trajectory) {
-                // The outcome says what the smoothed law left; a later pass balances what
-                // the compensation's own smoothing and bounds left.
-                Ok(max) if pass == 0 => max_neutral_torque_n_m = max,
-                Ok(_) => {}
                 Err(e) => return AntagonistOutcome::Skipped(AntagonistSkip::Law(e)),
             }
         }
@@ -254,49 +232,6 @@ impl Modifier {
             )?;
         }
         h.add_smoothed_raw(trajectory, self.params.antagonist.window_cycles)
-    }
-
-    /// Adds the torque-neutral compensation to the internal-force law's smoothed
-    /// corrections ([`myoflow_model::laws::neutral`]): per cycle from the model at the
-    /// planned pose and Eq. (2)'s spring as the motion measured it (a cycle without its
-    /// reference is left as it is), then smoothed with Eq. (1)'s window, because the set of
-    /// engaged muscles changes from one cycle to the next and the reference must not step
-    /// with it. Returns the largest joint torque balanced, N m.
-    pub(super) fn torque_neutral(
-        &mut self,
-        trajectory: &mut CorrectionTrajectory,
-    ) -> Result<f64, LawError> {
-        let mut largest = 0.0f64;
-        let m = self.muscles;
-        let half = self.params.antagonist.window_cycles / 2;
-        let h = &mut self.work;
-        for c in 0..self.cycles {
-            let source = h.source[c];
-            if !h.spring_at(self.rec.trial, source, &self.rec.length_m) {
-                h.raw_m[c * m..(c + 1) * m].fill(0.0);
-                continue;
-            }
-            // A muscle that is an antagonist within W/2 cycles counts as one here: the
-            // compensation is smoothed over W cycles too, and what it gave back to an
-            // agonist must not reach the antagonist cycles beside it.
-            let near = near_antagonist_mask(&h.masks[..self.cycles], c, half);
-            roles_from_mask(near, &mut self.roles);
-            let correction =
-                trajectory_row(trajectory, c, self.cycles, "modifier::torque_neutral")?;
-            let balanced = h.neutral.compensate(
-                &h.g_plan[c],
-                &h.stiffness_n_per_m,
-                &h.spring_n,
-                &h.t_offset_n,
-                &self.roles,
-                correction,
-                &self.params.antagonist,
-                &mut h.raw_m[c * m..(c + 1) * m],
-            )?;
-            largest = largest.max(balanced);
-        }
-        h.add_smoothed_raw(trajectory, self.params.antagonist.window_cycles)?;
-        Ok(largest)
     }
 }
 

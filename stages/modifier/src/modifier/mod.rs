@@ -3,6 +3,7 @@
 //! The [`Modifier`] and its inputs are here; `recording` holds the per-cycle record,
 //! `work` the law's preallocated buffers and the model along the plan, `antagonist` the
 //! law's rows as the states come in and the end of a motion's antagonist corrections,
+//! `passes` the internal-force law's smoothing and torque-neutral passes behind its rows,
 //! `agonist` Eqs. 3-5 from the trial's vision.
 
 use myoflow_model::dynamics::needed_tensions_along;
@@ -22,6 +23,7 @@ use crate::vision::VisionLog;
 
 mod agonist;
 mod antagonist;
+mod passes;
 mod recording;
 mod work;
 
@@ -113,12 +115,24 @@ impl Modifier {
             kin.update(robot, &q);
             kin.racket_jacobian(robot, &mut j_hit);
         }
+        let internal = params.antagonist.law.internal_force();
+        let passes = passes::Passes::new(
+            if internal.is_some() { cycles } else { 0 },
+            m,
+            params.antagonist.window_cycles / 2,
+            internal.is_some_and(|l| l.role_edges),
+            params.antagonist.hold_edges,
+            internal
+                .filter(|l| l.torque_neutral)
+                .map_or(0, |l| l.torque_neutral_passes as usize),
+        );
         let mut work = TrialEndWork::new(
             robot,
             motion,
             cycles,
             params.period_ns,
             params.vision_capacity,
+            passes,
         );
         // The plan's need is the role-gated law's threshold; the internal-force law does not
         // use it, so its start-up inverse dynamics is skipped.
@@ -262,6 +276,7 @@ impl Modifier {
         if self.learns_antagonist() {
             self.frontier.filed(c);
             self.advance_rows(self.frontier.ready().end);
+            self.advance_passes();
         }
         if self.rec.ended_ns.is_some() && c + 1 == self.cycles {
             report = Some(self.finish(FinishCause::LastCycle));
@@ -395,6 +410,7 @@ impl Modifier {
         }
         self.rec.open(trial);
         self.frontier.reset();
+        self.work.passes.reset();
         self.law_error = None;
     }
 

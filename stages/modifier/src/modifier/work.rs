@@ -3,6 +3,8 @@
 
 use glam::DVec3;
 use myoflow_model::kinematics::moment_arms_along;
+
+use super::passes::Passes;
 use myoflow_model::laws::internal::InternalForce;
 use myoflow_model::laws::{
     CorrectionTrajectory, LawError, PoseHold, TorqueNeutral, moving_average,
@@ -29,10 +31,12 @@ pub(super) struct TrialEndWork {
     pub(super) solver: PoseHold,
     /// The internal-force law's torque-neutral compensation's workspace.
     pub(super) neutral: TorqueNeutral,
-    /// The pose hold's compensation per cycle (role-gated law), or the law rows with their
-    /// role edges held and then the torque-neutral compensation (internal-force law), then
-    /// its moving average, m, cycle-major.
+    /// The internal-force law's stages after its rows, run as the rows come.
+    pub(super) passes: Passes,
+    /// The pose hold's compensation per cycle (role-gated law), m, cycle-major.
     pub(super) raw_m: Vec<f64>,
+    /// Its moving average, or the rows a torque-neutral pass's moving average is adding
+    /// (internal-force law, [`Passes`]), m, cycle-major.
     pub(super) smooth_m: Vec<f64>,
     /// The recorded cycle each cycle's tensions come from (missing ones take the last).
     pub(super) source: Vec<usize>,
@@ -82,6 +86,7 @@ impl TrialEndWork {
         cycles: usize,
         period_ns: u64,
         vision_capacity: usize,
+        passes: Passes,
     ) -> Self {
         let (m, n) = (robot.muscle_count(), robot.dof());
         let mut q_plan = vec![0.0; cycles * n];
@@ -96,6 +101,7 @@ impl TrialEndWork {
             g_plan: moment_arms_along(robot, motion, cycles, period_ns),
             solver: PoseHold::new(m, n),
             neutral: TorqueNeutral::new(m, n),
+            passes,
             raw_m: vec![0.0; cycles * m],
             smooth_m: vec![0.0; cycles * m],
             source: vec![0; cycles],
