@@ -132,7 +132,7 @@ impl Modifier {
         let mut max_neutral_torque_n_m = 0.0;
         let mut trajectory = if internal {
             // The stages behind the rows: only the last cycles' are left to run.
-            self.advance_passes();
+            self.advance_passes(None);
             match self.passes_result() {
                 Ok((trajectory, balanced)) => {
                     max_neutral_torque_n_m = balanced;

@@ -276,7 +276,7 @@ impl Modifier {
         if self.learns_antagonist() {
             self.frontier.filed(c);
             self.advance_rows(self.frontier.ready().end);
-            self.advance_passes();
+            self.advance_passes(Some(passes::ROWS_PER_STATE));
         }
         if self.rec.ended_ns.is_some() && c + 1 == self.cycles {
             report = Some(self.finish(FinishCause::LastCycle));

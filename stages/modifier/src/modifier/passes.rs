@@ -116,11 +116,20 @@ impl Passes {
     }
 }
 
+/// Most rows a stage computes per muscle state while the motion plays. Why: in order, each
+/// state makes one row of every stage final, but a law row computed again (a reference
+/// that came late) puts the stages back by their look-ahead, about 180 cycles with two
+/// passes; at 2 x 9 us per compensated row, catching up at once would take one state
+/// about 3 ms. At this budget a stage catches up 15 rows per state (a few tenths of a
+/// millisecond at most), and the end of the motion computes whatever is left.
+pub(super) const ROWS_PER_STATE: usize = 16;
+
 impl Modifier {
     /// Runs the internal-force law's stages as far as the law rows computed so far allow
-    /// (all of them to the end once the rows are). Nothing for the role-gated law, whose
-    /// pose hold runs at the end of the motion.
-    pub(super) fn advance_passes(&mut self) {
+    /// (all of them to the end once the rows are), each by at most `budget` rows (None: no
+    /// limit, the end of the motion). Nothing for the role-gated law, whose pose hold runs
+    /// at the end of the motion.
+    pub(super) fn advance_passes(&mut self, budget: Option<usize>) {
         if self.params.antagonist.law.internal_force().is_none() {
             return;
         }
@@ -137,6 +146,7 @@ impl Modifier {
                 before.saturating_sub(p.lag[s])
             };
             let from = p.done[s];
+            let to = budget.map_or(to, |b| to.min(from + b));
             if to > from {
                 if let Err(e) = self.stage_rows(s, from..to) {
                     let p = &mut self.work.passes;
