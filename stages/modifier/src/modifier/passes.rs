@@ -209,7 +209,8 @@ impl Modifier {
             Stage::Compensate => {
                 // Never the first stage: it reads the corrections so far.
                 let src = &before[s - 1];
-                let first_pass = s == 3;
+                // The log reports the first pass's balanced torque.
+                let first_pass = !h.passes.stages[..s].contains(&Stage::Compensate);
                 for c in rows {
                     let row = &mut out[c * m..(c + 1) * m];
                     let source = h.source[c];
