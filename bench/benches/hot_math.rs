@@ -7,9 +7,11 @@
 //! * Eq. (2) over all muscles, then the tension clamp (motor driver, 1 kHz).
 //! * Triangulation of one rendered stereo pair: its own bench, `benches/triangulate.rs`
 //!   (`cargo bench -p myoflow-bench -- triangulate`).
-//! * The internal-force law on one cycle: the least tensions with the measured torque
-//!   (modifier, once per cycle as the states come in; G at the planned pose is posed once
-//!   at start-up, so it is given here too).
+//! * The internal-force law on one cycle: the least tensions with the measured torque, and
+//!   again with the pull of `--antagonist-pose-spread-rad` (modifier, once per cycle as the
+//!   states come in; G at the planned pose is posed once at start-up, so it is given here,
+//!   and so is how it changes with the pose); and that spread posed at one pose, which the
+//!   modifier does per law row when the pull is on.
 //! * Eq. (1)'s record held at its role edges and smoothed, over the reach's 3451 cycles (what
 //!   the end of a motion did before the modifier ran these stages as the states come); and
 //!   one cycle of the torque-neutral compensation after it, the bounded least loosening
@@ -24,9 +26,12 @@ use glam::DVec3;
 use myoflow_fakehw::camera::{RenderOptions, Scene, Shuttle, StereoCalibration, StereoRenderer};
 use myoflow_fakehw::plant::{Plant, PlantConfig};
 use myoflow_fakehw::truth::scene_from_kinematics;
+use myoflow_model::kinematics::{moment_arm_spread, spanned_joints};
 use myoflow_model::laws::internal::InternalForce;
 use myoflow_model::laws::motor::{clamp_tensions, target_tensions};
-use myoflow_model::laws::{AntagonistParams, Role, TorqueNeutral, hold_role_edges, moving_average};
+use myoflow_model::laws::{
+    AntagonistLaw, AntagonistParams, Role, TorqueNeutral, hold_role_edges, moving_average,
+};
 use myoflow_model::{EstimatorParams, JointEstimator, Kinematics, Robot};
 use nalgebra::DMatrix;
 use std::hint::black_box;
@@ -134,6 +139,9 @@ fn motor_law(c: &mut Criterion) {
 /// antagonists, the offsets and gains, default parameters.
 struct LawCycle {
     g: DMatrix<f64>,
+    /// How G changes with the pose there, m^2/rad^2 (muscles^2), as the modifier poses it
+    /// per row for the internal-force law with `--antagonist-pose-spread-rad`.
+    spread: Vec<f64>,
     roles: Vec<Role>,
     offset: Vec<f64>,
     stiffness: Vec<f64>,
@@ -144,10 +152,17 @@ impl LawCycle {
     fn new(robot: &Robot) -> Self {
         let mut kin = Kinematics::new(robot);
         let mut g = DMatrix::zeros(robot.muscle_count(), robot.dof());
-        kin.update(robot, &offset_pose(robot, 0.0));
+        let mut q = offset_pose(robot, 0.0);
+        kin.update(robot, &q);
         kin.muscle_jacobian(robot, &mut g);
+        let (m, n) = g.shape();
+        let mut spread = vec![0.0; m * m];
+        let mut work = [DMatrix::zeros(m, n), DMatrix::zeros(m, n)];
+        let spans: Vec<u32> = (0..m).map(|i| spanned_joints(robot, i)).collect();
+        moment_arm_spread(robot, &spans, &mut kin, &mut q, &mut work, &mut spread);
         Self {
             g,
+            spread,
             roles: (0..robot.muscle_count())
                 .map(|i| {
                     if i % 3 == 0 {
@@ -172,21 +187,51 @@ fn internal_force(c: &mut Criterion) {
     let spring: Vec<f64> = (0..m).map(|i| 5.0 + 10.0 * (i % 4) as f64 - 12.0).collect();
     let mut law = InternalForce::new(m, n);
     let mut out = vec![0.0; m];
-    c.bench_function(
-        "internal-force law, one cycle: least tensions (weighted NNLS), G given",
-        |b| {
+    let mut guarded = f.params;
+    if let AntagonistLaw::InternalForce(l) = &mut guarded.law {
+        l.pose_spread_rad = 0.1;
+    }
+    for (name, params, spread) in [
+        (
+            "internal-force law, one cycle: least tensions (weighted NNLS), G given",
+            &f.params,
+            None,
+        ),
+        (
+            "internal-force law, one cycle, --antagonist-pose-spread-rad 0.1: G and its spread given",
+            &guarded,
+            Some(&f.spread[..]),
+        ),
+    ] {
+        c.bench_function(name, |b| {
             b.iter(|| {
                 law.corrections(
                     black_box(&f.g),
+                    spread,
                     &tensions,
                     Some(&spring),
                     &f.roles,
                     &f.offset,
-                    &f.params,
+                    params,
                     &mut out,
                 )
                 .expect("consistent sizes");
                 black_box(&out);
+            })
+        });
+    }
+    let robot = robot();
+    let mut kin = Kinematics::new(&robot);
+    let mut q = offset_pose(&robot, 0.0);
+    let spans: Vec<u32> = (0..m).map(|i| spanned_joints(&robot, i)).collect();
+    let mut work = [DMatrix::zeros(m, n), DMatrix::zeros(m, n)];
+    let mut spread = vec![0.0; m * m];
+    c.bench_function(
+        "moment-arm spread at one pose (--antagonist-pose-spread-rad, per law row)",
+        |b| {
+            b.iter(|| {
+                moment_arm_spread(&robot, &spans, &mut kin, &mut q, &mut work, &mut spread);
+                black_box(&spread);
             })
         },
     );

@@ -5,6 +5,9 @@
 //!
 //! * One muscle state in mid-motion: its law row and the stages behind it (role edges,
 //!   smoothing, both compensation passes), what the stage does per state at 1 kHz.
+//! * The state after a reference 100 cycles late: the law rows from its cycle are computed
+//!   again, at most `LAW_ROWS_PER_STATE` of them per state (the modifier's
+//!   `modifier/antagonist.rs`), the rest with the next states and at the end.
 //! * The end of a motion: the last state after ENDED, which finishes the trial and makes
 //!   the next one's corrections; the stages left are the last cycles', so this is what
 //!   the next motion's corrections wait for and the supervisor's heartbeat must outlast.
@@ -107,6 +110,23 @@ fn modifier(c: &mut Criterion) {
                 || mid.clone(),
                 |mut md| {
                     let k = cycles / 2;
+                    md.on_ref(&t.refs[k]);
+                    black_box(md.on_state(&t.states[k]));
+                    md
+                },
+                BatchSize::LargeInput,
+            )
+        },
+    );
+    // A reference that comes 100 cycles late puts the law rows back to its cycle.
+    group.bench_function(
+        "the state after a reference 100 cycles late (reach, 32 muscles, 2 passes)",
+        |b| {
+            b.iter_batched(
+                || mid.clone(),
+                |mut md| {
+                    let k = cycles / 2;
+                    md.on_ref(&t.refs[k - 100]);
                     md.on_ref(&t.refs[k]);
                     black_box(md.on_state(&t.states[k]));
                     md

@@ -233,3 +233,73 @@ fn for_each_bit(mut mask: u32, mut f: impl FnMut(usize)) {
         mask &= mask - 1;
     }
 }
+
+/// Finite-difference step of [`moment_arm_spread`], rad: the central difference's error goes
+/// as its square (about 1e-10 of a moment arm's change), rounding as its inverse.
+const SPREAD_STEP_RAD: f64 = 1e-5;
+
+/// The joints muscle `i`'s path spans, as a bit mask (bit j: joint j): those that move one
+/// end of a segment and not the other, the only ones its moment arms and their change
+/// with the pose can involve.
+pub fn spanned_joints(robot: &Robot, i: usize) -> u32 {
+    robot.muscles[i].path.windows(2).fold(0, |mask, w| {
+        mask | (robot.links[w[0].link].ancestor_joints ^ robot.links[w[1].link].ancestor_joints)
+    })
+}
+
+/// How the model's moment arms change with the pose at `q` (rad): `S = sum_j (dG/dq_j)
+/// (dG/dq_j)^T`, muscles x muscles row-major, m^2/rad^2, into `out` (muscles^2 long).
+///
+/// Why: a set of tension changes `d` (N) that applies no torque at the planned pose applies
+/// `(dG/dq_j)^T d` per radian of error in joint j where the arm really is. With independent
+/// joint errors of `sigma` rad the expected squared torque is `sigma^2 d^T S d` (N m)^2:
+/// what a law that changes tensions without turning a joint must keep small when it cannot
+/// know the true pose ([`crate::laws::internal`]). Central differences of
+/// [`Kinematics::muscle_jacobian`], summed over the joints two muscles both span
+/// (`spans`, from [`spanned_joints`]): 54 us on the shipped arm (`cargo bench -p
+/// myoflow-bench --bench hot_math`), most of it the 26 posings. `kin` is left posed near
+/// `q`, `q` as it was; `work` holds two muscles x joints matrices. Does not allocate once
+/// `work` has that shape.
+pub fn moment_arm_spread(
+    robot: &Robot,
+    spans: &[u32],
+    kin: &mut Kinematics,
+    q: &mut [f64],
+    work: &mut [DMatrix<f64>; 2],
+    out: &mut [f64],
+) {
+    let (m, n) = (robot.muscle_count(), robot.dof());
+    out[..m * m].fill(0.0);
+    let [up, down] = work;
+    for j in 0..n.min(q.len()) {
+        if spans.iter().all(|s| s & (1 << j) == 0) {
+            continue;
+        }
+        let q0 = q[j];
+        q[j] = q0 + SPREAD_STEP_RAD;
+        kin.update(robot, q);
+        kin.muscle_jacobian(robot, up);
+        q[j] = q0 - SPREAD_STEP_RAD;
+        kin.update(robot, q);
+        kin.muscle_jacobian(robot, down);
+        q[j] = q0;
+        // up = dG/dq_j; S += up up^T, over the joints both muscles span.
+        *up -= &*down;
+        *up /= 2.0 * SPREAD_STEP_RAD;
+        for a in (0..m).filter(|&a| spans[a] & (1 << j) != 0) {
+            for b in (0..=a).filter(|&b| spans[b] & (1 << j) != 0) {
+                let mut common = spans[a] & spans[b];
+                let mut v = 0.0;
+                while common != 0 {
+                    let k = common.trailing_zeros() as usize;
+                    v += up[(a, k)] * up[(b, k)];
+                    common &= common - 1;
+                }
+                out[a * m + b] += v;
+                if a != b {
+                    out[b * m + a] += v;
+                }
+            }
+        }
+    }
+}

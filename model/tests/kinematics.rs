@@ -3,6 +3,7 @@
 mod common;
 
 use common::{random_pose, rng, shipped};
+use myoflow_model::kinematics::{moment_arm_spread, spanned_joints};
 use myoflow_model::{EstimatorParams, JointEstimator, Kinematics, Robot};
 use nalgebra::DMatrix;
 use rand::RngExt;
@@ -79,6 +80,54 @@ fn muscle_jacobian_matches_finite_differences() {
         }
         let e = rel_err(&g, &fd);
         assert!(e < 1e-6, "relative error {e} at {q:?}");
+    }
+}
+
+#[test]
+fn moment_arm_spread_is_the_squared_hessian_of_the_tensions_path_length() {
+    // For tensions d, d^T S d = sum_j |dG/dq_j^T d|^2, and dG/dq_j^T d is the j-th column of
+    // the Hessian of f(q) = d . l(q): checked against second differences of the lengths.
+    let r = shipped();
+    let (m, n) = (r.muscle_count(), r.dof());
+    let mut rng = rng(2);
+    let mut k = Kinematics::new(&r);
+    let mut work = [DMatrix::zeros(m, n), DMatrix::zeros(m, n)];
+    let mut spread = vec![0.0; m * m];
+    let spans: Vec<u32> = (0..m).map(|i| spanned_joints(&r, i)).collect();
+    let h = 1e-4;
+    for _ in 0..4 {
+        let mut q = random_pose(&r, &mut rng);
+        let q0 = q.clone();
+        moment_arm_spread(&r, &spans, &mut k, &mut q, &mut work, &mut spread);
+        assert_eq!(q, q0, "the pose is given back");
+        let d: Vec<f64> = (0..m).map(|_| rng.random_range(-50.0..50.0)).collect();
+        let f = |q: &[f64]| -> f64 { lengths(&r, q).iter().zip(&d).map(|(l, t)| l * t).sum() };
+        let mut hessian_sq = 0.0;
+        for j in 0..n {
+            for kk in 0..n {
+                let at = |sj: f64, sk: f64| {
+                    let mut p = q.clone();
+                    p[j] += sj * h;
+                    p[kk] += sk * h;
+                    f(&p)
+                };
+                let hjk =
+                    (at(1.0, 1.0) - at(1.0, -1.0) - at(-1.0, 1.0) + at(-1.0, -1.0)) / (4.0 * h * h);
+                hessian_sq += hjk * hjk;
+            }
+        }
+        let quad: f64 = (0..m)
+            .map(|a| (0..m).map(|b| d[a] * spread[a * m + b] * d[b]).sum::<f64>())
+            .sum();
+        assert!(
+            (quad - hessian_sq).abs() < 1e-4 * hessian_sq,
+            "d^T S d {quad} against the Hessian's {hessian_sq} at {q:?}"
+        );
+        for a in 0..m {
+            for b in 0..m {
+                assert_eq!(spread[a * m + b], spread[b * m + a], "symmetric");
+            }
+        }
     }
 }
 

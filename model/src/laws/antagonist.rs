@@ -122,6 +122,14 @@ impl AntagonistParams {
                         problem: "must be >= 1, got 0".into(),
                     });
                 }
+                let sigma = l.pose_spread_rad;
+                if !(sigma.is_finite() && sigma >= 0.0) {
+                    return Err(LawError::InvalidParameter {
+                        item: ITEM,
+                        param: "law.pose_spread_rad",
+                        problem: format!("must be finite and >= 0 rad, got {sigma}"),
+                    });
+                }
                 let w = l.antagonist_weight;
                 if !(w.is_finite() && w >= 1.0) {
                     return Err(LawError::InvalidParameter {
@@ -229,6 +237,14 @@ pub struct InternalForceLaw {
     /// robots 1-100: experiment 1 met on 77 with 2 and 74 with 1, the corrected peak's
     /// median x0.414 and x0.426; on 101-150 see the README).
     pub torque_neutral_passes: u32,
+    /// How far the arm may be off its plan in each joint, rad (>= 0; 0: the least tensions
+    /// as the plan's pose alone has them): the least equivalent tensions also keep small
+    /// the torque their change from the measured ones would apply with the arm that far
+    /// off ([`super::internal`]), since the model error puts the arm 0.2-0.4 rad off
+    /// its plan and the law cannot know where. Default 0 (measured on robots 1-100: 0.1
+    /// met experiment 1 on 78 instead of 77, seven won and six lost; 0.05 on 77, three
+    /// each way; on 101-150 0.1 met 36 instead of 38).
+    pub pose_spread_rad: f64,
 }
 
 impl Default for InternalForceLaw {
@@ -239,6 +255,7 @@ impl Default for InternalForceLaw {
             role_edges: true,
             torque_neutral: true,
             torque_neutral_passes: 2,
+            pose_spread_rad: 0.0,
         }
     }
 }

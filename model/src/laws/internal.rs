@@ -40,6 +40,18 @@
 //! disengaged travel first; and a longer reference cannot lower a drag, so where T* would
 //! unload such a wire it is left.
 //!
+//! The plan's pose is not the arm's. `T - T*` has no torque through the model at the planned
+//! pose, but the model error puts the arm 0.2-0.4 rad off it (robot 5's first reach: shoulder
+//! abduction 0.23-0.33 rad, rotation up to 0.21, wrist deviation 0.30-0.40), where the
+//! loosened muscles' moment arms differ: on robot 5 the change leaves 0.57 N m about
+//! shoulder rotation that only infraspinatus holds, and the corrected motion's peak is
+//! infraspinatus's. With `pose_spread_rad = sigma > 0` ([`InternalForceLaw`]) the solve
+//! also pulls T* towards the measured tensions by `sigma^2 (T - T*)^T S (T - T*)`, S from
+//! [`crate::kinematics::moment_arm_spread`]: the expected squared torque that the change
+//! would apply with independent joint errors of sigma rad, weighed as the torque at the
+//! plan is. Off by default: it helps where the peak is such a released torque and costs
+//! where the muscle it keeps is the peak (the README has the sweep's figures).
+//!
 //! What it cannot remove: torque that the arm's actual motion needs. The model error moves
 //! the arm off its plan (up to 130 mm at the hand on the fake robots), and the torque of
 //! that trajectory stays until the pose is corrected, which needs vision.
@@ -50,7 +62,7 @@ use super::antagonist::AntagonistParams;
 #[cfg(doc)]
 use super::antagonist::InternalForceLaw;
 use super::error::{LawError, check_len};
-use super::need::NeededTensions;
+use super::need::{Anchor, NeededTensions};
 use super::roles::Role;
 
 /// Workspace of the internal-force law for one robot, allocated once.
@@ -69,6 +81,10 @@ pub struct InternalForce {
     least: Vec<f64>,
     /// Each muscle's weight in the solve, m.
     weights: Vec<f64>,
+    /// The pose-spread pull on the free muscles, m^2, muscles x muscles row-major.
+    pull_m2: Vec<f64>,
+    /// The measured tensions above offset, N: where the pull holds the solve.
+    measured_above_n: Vec<f64>,
 }
 
 impl InternalForce {
@@ -83,6 +99,8 @@ impl InternalForce {
             floor: vec![0.0; muscles],
             least: vec![0.0; muscles],
             weights: vec![0.0; muscles],
+            pull_m2: vec![0.0; muscles * muscles],
+            measured_above_n: vec![0.0; muscles],
         }
     }
 
@@ -95,9 +113,11 @@ impl InternalForce {
     /// T*, N: the least tensions (each at least its offset) that apply the joint torque the
     /// measured ones applied through `g`; a held muscle keeps its measured tension. The
     /// arguments are those of [`Self::corrections`]. Does not allocate.
+    #[allow(clippy::too_many_arguments)]
     pub fn least_tensions(
         &mut self,
         g: &DMatrix<f64>,
+        spread_m2: Option<&[f64]>,
         tensions_n: &[f64],
         spring_n: Option<&[f64]>,
         roles: &[Role],
@@ -109,6 +129,9 @@ impl InternalForce {
         check_len(ITEM, "g rows", g.nrows(), m)?;
         check_len(ITEM, "g columns", g.ncols(), n)?;
         check_len(ITEM, "tensions_n", tensions_n.len(), m)?;
+        if let Some(s) = spread_m2 {
+            check_len(ITEM, "spread_m2", s.len(), m * m)?;
+        }
         if let Some(s) = spring_n {
             check_len(ITEM, "spring_n", s.len(), m)?;
         }
@@ -148,13 +171,45 @@ impl InternalForce {
                 self.floor[i] = t_offset_n[i];
             }
         }
-        self.need.solve_weighted(
-            &self.g_free,
-            &self.tau_free,
-            &self.floor,
-            &self.weights,
-            &mut self.least,
-        )?;
+        let sigma2 = law.pose_spread_rad * law.pose_spread_rad;
+        match spread_m2.filter(|_| sigma2 > 0.0) {
+            Some(spread) => {
+                // sigma^2 S on the free muscles: a held one's tension is not the solve's.
+                for a in 0..m {
+                    let free_a = !held(a);
+                    self.measured_above_n[a] = if free_a {
+                        tensions_n[a] - t_offset_n[a]
+                    } else {
+                        0.0
+                    };
+                    for b in 0..m {
+                        self.pull_m2[a * m + b] = if free_a && !held(b) {
+                            sigma2 * spread[a * m + b]
+                        } else {
+                            0.0
+                        };
+                    }
+                }
+                self.need.solve_anchored(
+                    &self.g_free,
+                    &self.tau_free,
+                    &self.floor,
+                    &self.weights,
+                    Anchor {
+                        pull_m2: &self.pull_m2,
+                        above_offset_n: &self.measured_above_n,
+                    },
+                    &mut self.least,
+                )?;
+            }
+            None => self.need.solve_weighted(
+                &self.g_free,
+                &self.tau_free,
+                &self.floor,
+                &self.weights,
+                &mut self.least,
+            )?,
+        }
         for i in (0..m).filter(|&i| held(i)) {
             self.least[i] = tensions_n[i];
         }
@@ -165,6 +220,10 @@ impl InternalForce {
     /// muscle, T* the [least tensions](Self::least_tensions).
     ///
     /// - `g`: model moment arms at the cycle's pose, muscles x joints, m/rad;
+    /// - `spread_m2`: how they change with the pose there, muscles x muscles row-major,
+    ///   m^2/rad^2 ([`crate::kinematics::moment_arm_spread`]), or `None`; read only with
+    ///   [`InternalForceLaw::pose_spread_rad`] above 0, which then pulls T* towards the
+    ///   measured tensions by `sigma^2 (T - T*)^T S (T - T*)` (see the module doc);
     /// - `tensions_n`: measured tensions, N (non-finite: the muscle is held as measured and
     ///   gets no correction);
     /// - `spring_n`: Eq. (2)'s spring with its sign kept, `T_offset + k (L - L_ref)`, N, or
@@ -186,6 +245,7 @@ impl InternalForce {
     pub fn corrections(
         &mut self,
         g: &DMatrix<f64>,
+        spread_m2: Option<&[f64]>,
         tensions_n: &[f64],
         spring_n: Option<&[f64]>,
         roles: &[Role],
@@ -199,7 +259,9 @@ impl InternalForce {
             out.len(),
             self.muscles,
         )?;
-        let least = self.least_tensions(g, tensions_n, spring_n, roles, t_offset_n, params)?;
+        let least = self.least_tensions(
+            g, spread_m2, tensions_n, spring_n, roles, t_offset_n, params,
+        )?;
         // The solve refused any other law's parameters.
         let spring_n = spring_n.filter(|_| {
             params
@@ -274,6 +336,7 @@ mod tests {
         let mut out = [0.0; 2];
         law.corrections(
             &g,
+            None,
             &[100.0, 60.0],
             None,
             &AG2,
@@ -296,6 +359,67 @@ mod tests {
     }
 
     #[test]
+    fn a_change_that_would_turn_the_arm_off_its_plan_is_kept_small() {
+        // One joint: a flexor (+20 mm) at 100 N against two extensors at 40 N, one on a
+        // fixed -20 mm arm, the other on one that grows 20 mm per radian off the plan.
+        let g = DMatrix::from_row_slice(3, 1, &[0.02, -0.02, -0.02]);
+        let mut spread = [0.0; 9];
+        spread[8] = 0.02 * 0.02;
+        let (t, off) = ([100.0, 40.0, 40.0], [5.0; 3]);
+        let mut guard = params();
+        if let AntagonistLaw::InternalForce(l) = &mut guard.law {
+            l.pose_spread_rad = 0.1;
+        }
+        let least = |spread: Option<&[f64]>| {
+            let mut law = InternalForce::new(3, 1);
+            let roles = [Role::Agonist; 3];
+            law.least_tensions(&g, spread, &t, None, &roles, &off, &guard)
+                .unwrap()
+                .to_vec()
+        };
+        let (plain, guarded) = (least(None), least(Some(&spread)));
+        // The same torque at the plan either way.
+        let torque = |g: &[f64; 3], t: &[f64]| -> f64 { (0..3).map(|i| -g[i] * t[i]).sum() };
+        let measured = torque(&[0.02, -0.02, -0.02], &t);
+        for l in [&plain, &guarded] {
+            assert!(
+                close(torque(&[0.02, -0.02, -0.02], l), measured, 0.01),
+                "{l:?}"
+            );
+        }
+        // Unguarded, both extensors go to offset; guarded, the one whose arm changes keeps
+        // more of its tension and the fixed one gives more.
+        assert!(close(plain[1], plain[2], 1e-9), "{plain:?}");
+        assert!(
+            guarded[2] > plain[2] + 1.0 && guarded[1] <= plain[1],
+            "{guarded:?}"
+        );
+        // With the arm 0.1 rad off its plan, the change from the measured tensions turns
+        // the joint less.
+        let off_plan = [0.02, -0.02, -0.022];
+        let turn = |l: &[f64]| {
+            let d: Vec<f64> = t.iter().zip(l).map(|(a, b)| b - a).collect();
+            torque(&off_plan, &d).abs()
+        };
+        assert!(
+            turn(&guarded) < 0.8 * turn(&plain),
+            "{guarded:?} vs {plain:?}"
+        );
+        // Without the guard (0 rad, the default) the spread changes nothing.
+        let p = params();
+        let mut law = InternalForce::new(3, 1);
+        let roles = [Role::Agonist; 3];
+        let zero = law
+            .least_tensions(&g, Some(&spread), &t, None, &roles, &off, &p)
+            .unwrap();
+        assert_eq!(zero, &plain[..]);
+        assert!(
+            law.least_tensions(&g, Some(&spread[..4]), &t, None, &roles, &off, &guard)
+                .is_err()
+        );
+    }
+
+    #[test]
     fn a_slack_twin_is_shortened_by_its_slack_and_takes_half_of_the_load() {
         // Two wires on one route (0.02 m/rad): one carries 100 N, the other hangs 6 mm
         // slack at its 8 N offset (its signed spring 8 + 18000 * -0.006 = -100 N).
@@ -305,6 +429,7 @@ mod tests {
         let mut out = [0.0; 2];
         law.corrections(
             &g,
+            None,
             &t,
             Some(&spring),
             &AG2,
@@ -326,7 +451,7 @@ mod tests {
         );
         // Without the reference the slack twin's slack is unknown: it is held, and the
         // loaded one carries the whole torque, so neither changes.
-        law.corrections(&g, &t, None, &AG2, &[8.0, 8.0], &params(), &mut out)
+        law.corrections(&g, None, &t, None, &AG2, &[8.0, 8.0], &params(), &mut out)
             .unwrap();
         assert!(out[0].abs() < C * 0.5 && out[1] == 0.0, "{out:?}");
         // The same with the reference known but slack shortening switched off.
@@ -338,8 +463,17 @@ mod tests {
             ..params()
         };
         let mut out_off = [1.0; 2];
-        law.corrections(&g, &t, Some(&spring), &AG2, &[8.0, 8.0], &off, &mut out_off)
-            .unwrap();
+        law.corrections(
+            &g,
+            None,
+            &t,
+            Some(&spring),
+            &AG2,
+            &[8.0, 8.0],
+            &off,
+            &mut out_off,
+        )
+        .unwrap();
         assert_eq!(out_off, out, "held as without the reference");
     }
 
@@ -352,8 +486,17 @@ mod tests {
         let (t, spring, offsets) = ([100.0, 20.0], [100.0, -100.0], [8.0, 8.0]);
         let mut law = InternalForce::new(2, 1);
         let mut out = [0.0; 2];
-        law.corrections(&g, &t, Some(&spring), &AG2, &offsets, &params(), &mut out)
-            .unwrap();
+        law.corrections(
+            &g,
+            None,
+            &t,
+            Some(&spring),
+            &AG2,
+            &offsets,
+            &params(),
+            &mut out,
+        )
+        .unwrap();
         let least = law.least().to_vec();
         assert!(
             close(least[0], 60.0, 0.2) && close(least[1], 60.0, 0.2),
@@ -371,6 +514,7 @@ mod tests {
         let pair = DMatrix::from_row_slice(2, 1, &[0.02, -0.02]);
         law.corrections(
             &pair,
+            None,
             &t,
             Some(&spring),
             &AG2,
@@ -390,6 +534,7 @@ mod tests {
         let mut out = [1.0; 3];
         law.corrections(
             &g,
+            None,
             &[90.0, 50.0, f64::NAN],
             None,
             &[Role::Agonist; 3],
@@ -402,6 +547,7 @@ mod tests {
         assert!(out[0] > 0.0 && out[1] > 0.0, "{out:?}");
         let short = law.corrections(
             &g,
+            None,
             &[1.0; 2],
             None,
             &[Role::Agonist; 3],
@@ -416,6 +562,7 @@ mod tests {
         };
         let wrong_law = law.corrections(
             &g,
+            None,
             &[90.0, 50.0, 5.0],
             None,
             &[Role::Agonist; 3],

@@ -27,6 +27,16 @@ use crate::estimation::cholesky_solve;
 /// the arm's gravity load (several N m) and the tensions are the least that meet it.
 pub const DEFAULT_NEED_WEIGHT_M: f64 = 1e-3;
 
+/// A pull of the solve's tensions above offset towards given ones
+/// ([`NeededTensions::solve_anchored`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Anchor<'a> {
+    /// P, muscles x muscles row-major, symmetric positive semi-definite, m^2.
+    pub pull_m2: &'a [f64],
+    /// The tensions above offset pulled towards, N.
+    pub above_offset_n: &'a [f64],
+}
+
 /// Workspace of the needed-tension solve for one robot (muscles x joints), allocated once.
 #[derive(Debug, Clone)]
 pub struct NeededTensions {
@@ -84,7 +94,7 @@ impl NeededTensions {
         out: &mut [f64],
     ) -> Result<(), LawError> {
         self.weights.fill(weight_m);
-        self.solve_inner(g, torque_n_m, t_offset_n, out)
+        self.solve_inner(g, torque_n_m, t_offset_n, None, out)
     }
 
     /// [`Self::solve`] with a weight per muscle, `weights_m[i]` (> 0), m: a muscle of
@@ -104,7 +114,34 @@ impl NeededTensions {
             self.muscles,
         )?;
         self.weights.copy_from_slice(weights_m);
-        self.solve_inner(g, torque_n_m, t_offset_n, out)
+        self.solve_inner(g, torque_n_m, t_offset_n, None, out)
+    }
+
+    /// [`Self::solve_weighted`] with the tensions above offset `x` also pulled towards
+    /// `anchor.above_offset_n` by `(x - x_a)^T P (x - x_a)`, `P = anchor.pull_m2` (muscles x
+    /// muscles row-major, symmetric positive semi-definite, m^2): a tension change that
+    /// `P` weighs is kept small. Does not allocate.
+    pub fn solve_anchored(
+        &mut self,
+        g: &DMatrix<f64>,
+        torque_n_m: &[f64],
+        t_offset_n: &[f64],
+        weights_m: &[f64],
+        anchor: Anchor<'_>,
+        out: &mut [f64],
+    ) -> Result<(), LawError> {
+        const ITEM: &str = "need::NeededTensions::solve_anchored";
+        let m = self.muscles;
+        check_len(ITEM, "weights_m", weights_m.len(), m)?;
+        check_len(ITEM, "anchor.pull_m2", anchor.pull_m2.len(), m * m)?;
+        check_len(
+            ITEM,
+            "anchor.above_offset_n",
+            anchor.above_offset_n.len(),
+            m,
+        )?;
+        self.weights.copy_from_slice(weights_m);
+        self.solve_inner(g, torque_n_m, t_offset_n, Some(anchor), out)
     }
 
     fn solve_inner(
@@ -112,6 +149,7 @@ impl NeededTensions {
         g: &DMatrix<f64>,
         torque_n_m: &[f64],
         t_offset_n: &[f64],
+        anchor: Option<Anchor<'_>>,
         out: &mut [f64],
     ) -> Result<(), LawError> {
         const ITEM: &str = "need::NeededTensions::solve";
@@ -141,6 +179,20 @@ impl NeededTensions {
                 self.h[k * m + i] = v;
             }
             self.h[i * m + i] += self.weights[i] * self.weights[i];
+        }
+        if let Some(a) = anchor {
+            // Half of (x - x_a)^T P (x - x_a): H += P, f += P x_a.
+            for i in 0..m {
+                let row = &a.pull_m2[i * m..(i + 1) * m];
+                for (h, p) in self.h[i * m..(i + 1) * m].iter_mut().zip(row) {
+                    *h += p;
+                }
+                self.f[i] += row
+                    .iter()
+                    .zip(a.above_offset_n)
+                    .map(|(p, x)| p * x)
+                    .sum::<f64>();
+            }
         }
         if self.h.iter().chain(&self.f).any(|v| !v.is_finite()) {
             return Err(LawError::InvalidParameter {

@@ -665,9 +665,18 @@ fn antagonist_law(p: Option<&AntagonistParams>) -> String {
             return format!(
                 "the antagonist modifier's internal-force law (Eq. 1, C = {:e} m/N, on every \
              muscle against the least tensions that apply the joint torque the measured ones \
-             applied, an antagonist's tension weighing {} times an agonist's, never below \
+             applied{}, an antagonist's tension weighing {} times an agonist's, never below \
              T_threshold = {:.2} N; {}; a {}-cycle moving average{}{})",
                 p.gain_m_per_n,
+                if l.pose_spread_rad > 0.0 {
+                    format!(
+                        " and keep small the torque their change would apply with the arm \
+                         {} rad off its plan in each joint",
+                        l.pose_spread_rad
+                    )
+                } else {
+                    String::new()
+                },
                 l.antagonist_weight,
                 p.threshold_n,
                 if l.slack_shortening {

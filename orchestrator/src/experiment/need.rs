@@ -94,7 +94,8 @@ pub fn antagonist_need_peak(
         roles_from_mask(s.antagonist_mask, &mut roles);
         let tensions = &s.tension_n[..m];
         // The measured tensions as every muscle's spring: a slack muscle may take load.
-        let least = law.least_tensions(&g, tensions, Some(tensions), &roles, &offsets, params)?;
+        let least =
+            law.least_tensions(&g, None, tensions, Some(tensions), &roles, &offsets, params)?;
         let Some(least_squares_n) = least
             .iter()
             .zip(&roles)

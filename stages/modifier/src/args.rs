@@ -90,6 +90,11 @@ pub struct Args {
     /// the last one's smoothing left (>= 1; default 2).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub antagonist_torque_neutral_passes: Option<u32>,
+    /// With the internal-force law: how far the arm may be off its plan in each joint, rad;
+    /// the least tensions keep small the torque their change would apply with the arm that
+    /// far off (>= 0; default 0.1; 0: at the planned pose alone).
+    #[arg(long)]
+    pub antagonist_pose_spread_rad: Option<f64>,
     /// Where Eq. (3)'s racket comes from: `model-error` (default: the model's racket plus
     /// its error fitted to every frame that saw the marker) or `bracket` (the two frames
     /// around the hit, interpolated; none when the marker was not seen there).
@@ -255,6 +260,9 @@ impl Args {
             if let Some(n) = self.antagonist_torque_neutral_passes {
                 l.torque_neutral_passes = n;
             }
+            if let Some(sigma) = self.antagonist_pose_spread_rad {
+                l.pose_spread_rad = sigma;
+            }
             AntagonistLaw::InternalForce(l)
         } else {
             refuse_flags_of(
@@ -280,6 +288,10 @@ impl Args {
                     (
                         "--antagonist-torque-neutral-passes",
                         self.antagonist_torque_neutral_passes.is_some(),
+                    ),
+                    (
+                        "--antagonist-pose-spread-rad",
+                        self.antagonist_pose_spread_rad.is_some(),
                     ),
                 ],
             )?;

@@ -770,19 +770,22 @@ fn the_corrections_do_not_depend_on_the_order_states_and_references_come_in() {
             .on_event(&event(K::ENDED, 1, 21, start + 20 * MS))
             .unwrap()
             .expect("the trial ends");
-        let balanced = match report.antagonist {
+        let (balanced, end) = match report.antagonist {
             AntagonistOutcome::Updated {
                 max_neutral_torque_n_m,
+                end_cycles,
                 ..
-            } => max_neutral_torque_n_m,
+            } => (max_neutral_torque_n_m, end_cycles),
             other => panic!("{other:?}"),
         };
-        (payload(&md).1, balanced)
+        (payload(&md).1, balanced, end)
     };
     let in_order: Vec<In> = (0..21)
         .flat_map(|c| [In::Ref(c), In::State(c, 1.0)])
         .collect();
-    let (expected, balanced) = run(&in_order);
+    let (expected, balanced, end) = run(&in_order);
+    // In order, each state makes one row final: only the last is left for the end.
+    assert_eq!(end, 1);
     assert!(
         balanced > 0.0,
         "not a vacuous test: the compensation balanced nothing"
@@ -811,8 +814,13 @@ fn the_corrections_do_not_depend_on_the_order_states_and_references_come_in() {
         }
     }
     for (name, inputs) in [("reversed", reversed), ("late", late)] {
-        let (got, b) = run(&inputs);
+        let (got, b, end) = run(&inputs);
         assert!(got == expected, "{name}: the corrections differ");
         assert_eq!(b, balanced, "{name}");
+        if name == "reversed" {
+            // The first state put back all 20 rows before it, and so did each one after:
+            // a state computes a few of them, the end of the motion the rest.
+            assert!(end > 1, "{name}: every row computed as the states came");
+        }
     }
 }

@@ -82,6 +82,9 @@ fn slack_shortening_role_edges_and_torque_neutral_are_on_unless_switched_off() {
         none.contains("--antagonist-torque-neutral-passes"),
         "{none}"
     );
+    assert_eq!(default.pose_spread_rad, 0.0);
+    let guarded = law(parse(&["--antagonist-pose-spread-rad", "0.1"])).unwrap();
+    assert!(guarded.pose_spread_rad == 0.1 && guarded.torque_neutral_passes == 2);
 }
 
 #[test]
@@ -101,6 +104,7 @@ fn a_flag_of_the_law_that_does_not_run_is_refused() {
         ("--antagonist-role-edges", "false"),
         ("--antagonist-torque-neutral", "false"),
         ("--antagonist-torque-neutral-passes", "1"),
+        ("--antagonist-pose-spread-rad", "0.2"),
     ] {
         let err = params(&["--antagonist-internal-force", "false", flag, value]).unwrap_err();
         assert!(

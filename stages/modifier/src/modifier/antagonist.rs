@@ -9,13 +9,24 @@ use myoflow_model::laws::{
 
 use super::Modifier;
 use crate::report::{AntagonistOutcome, AntagonistSkip};
+use myoflow_model::kinematics::moment_arm_spread;
+
+/// Most law rows computed per muscle state while the motion plays. Why: in order, each state
+/// makes one row final, but a state that comes late, or a reference that comes after its
+/// cycle's row ran, puts the rows back to its cycle, and every row from there to the newest
+/// is computed again, about 45 us each: a reference 100 cycles late would have held one
+/// state for 4.5 ms. At this budget the rows catch up 7 per state (about 0.4 ms at most),
+/// and the end of the motion computes whatever is left, so the result is the same.
+pub(super) const LAW_ROWS_PER_STATE: usize = 8;
 
 impl Modifier {
-    /// Computes the law rows from the frontier up to cycle `to` (exclusive), each from its
-    /// source cycle's state ([`Frontier`](crate::frontier::Frontier)); a failed row is kept
-    /// in `law_error`.
-    pub(super) fn advance_rows(&mut self, to: usize) {
+    /// Computes the law rows from the frontier up to cycle `to` (exclusive), at most
+    /// `budget` of them (None: no limit, the end of the motion), each from its source
+    /// cycle's state ([`Frontier`](crate::frontier::Frontier)); a failed row is kept in
+    /// `law_error`.
+    pub(super) fn advance_rows(&mut self, to: usize, budget: Option<usize>) {
         let from = self.frontier.done();
+        let to = budget.map_or(to, |b| to.min(from.saturating_add(b)));
         let Some(first) = self.frontier.first() else {
             return;
         };
@@ -116,7 +127,7 @@ impl Modifier {
         // The rows the motion's states left (normally the last cycle and any without a
         // state after it).
         let end_cycles = (self.cycles - self.frontier.done()) as u64;
-        self.advance_rows(self.cycles);
+        self.advance_rows(self.cycles, None);
         if let Some((_, e)) = self.law_error.take() {
             return AntagonistOutcome::Skipped(AntagonistSkip::Law(e));
         }
@@ -195,8 +206,24 @@ impl Modifier {
             .spring_at(self.rec.trial, source, &self.rec.length_m)
             .then_some(&h.spring_n[..]);
         let referenced = spring.is_some();
+        let spread = if h.spread_m2.is_empty() {
+            None
+        } else {
+            let n = h.q.len();
+            h.q.copy_from_slice(&h.q_plan[c * n..(c + 1) * n]);
+            moment_arm_spread(
+                &h.robot,
+                &h.spans,
+                &mut h.kin,
+                &mut h.q,
+                &mut h.spread_work,
+                &mut h.spread_m2,
+            );
+            Some(&h.spread_m2[..])
+        };
         h.internal.corrections(
             &h.g_plan[c],
+            spread,
             tensions,
             spring,
             &self.roles,

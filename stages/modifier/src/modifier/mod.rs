@@ -134,6 +134,13 @@ impl Modifier {
             params.vision_capacity,
             passes,
         );
+        // The internal-force law's guard against the arm being off its plan reads how the
+        // moment arms change with the pose, posed per row: along the whole plan at start-up
+        // it took the modifier about a second in real time, and the converter's 0.5 s
+        // lead-in does not wait (robot 5: 431 states of the first motion missed).
+        if internal.is_some_and(|l| l.pose_spread_rad > 0.0) {
+            work.spread_m2 = vec![0.0; m * m];
+        }
         // The plan's need is the role-gated law's threshold; the internal-force law does not
         // use it, so its start-up inverse dynamics is skipped.
         if params
@@ -275,7 +282,10 @@ impl Modifier {
         }
         if self.learns_antagonist() {
             self.frontier.filed(c);
-            self.advance_rows(self.frontier.ready().end);
+            self.advance_rows(
+                self.frontier.ready().end,
+                Some(antagonist::LAW_ROWS_PER_STATE),
+            );
             self.advance_passes(Some(passes::ROWS_PER_STATE));
         }
         if self.rec.ended_ns.is_some() && c + 1 == self.cycles {

@@ -2,7 +2,7 @@
 //! modifier, and the model posed along the plan.
 
 use glam::DVec3;
-use myoflow_model::kinematics::moment_arms_along;
+use myoflow_model::kinematics::{moment_arms_along, spanned_joints};
 
 use super::passes::Passes;
 use myoflow_model::laws::internal::InternalForce;
@@ -28,6 +28,14 @@ pub(super) struct TrialEndWork {
     /// once at start-up ([`myoflow_model::kinematics::moment_arms_along`]): the law rows at
     /// 1 kHz and the end of each motion read them without posing the model again.
     pub(super) g_plan: Vec<DMatrix<f64>>,
+    /// How the moment arms change with the pose at one cycle's planned pose, m^2/rad^2,
+    /// muscles x muscles ([`myoflow_model::kinematics::moment_arm_spread`]), posed per law
+    /// row: empty unless the internal-force law guards against the arm being off its plan.
+    pub(super) spread_m2: Vec<f64>,
+    /// The joints each muscle spans, bit masks, for the spread.
+    pub(super) spans: Vec<u32>,
+    /// The spread's two muscles x joints workspaces.
+    pub(super) spread_work: [DMatrix<f64>; 2],
     pub(super) solver: PoseHold,
     /// The internal-force law's torque-neutral compensation's workspace.
     pub(super) neutral: TorqueNeutral,
@@ -99,6 +107,9 @@ impl TrialEndWork {
             q_plan,
             stiffness_n_per_m: robot.muscles.iter().map(|mu| mu.k).collect(),
             g_plan: moment_arms_along(robot, motion, cycles, period_ns),
+            spread_m2: Vec::new(),
+            spans: (0..m).map(|i| spanned_joints(robot, i)).collect(),
+            spread_work: [DMatrix::zeros(m, n), DMatrix::zeros(m, n)],
             solver: PoseHold::new(m, n),
             neutral: TorqueNeutral::new(m, n),
             passes,
