@@ -72,7 +72,8 @@ pub enum AntagonistOutcome {
         unreferenced_cycles: u64,
         /// Cycles whose law row ran at the end of the motion; the others ran as their
         /// states came in (normally only the last cycle and any without a state after it
-        /// are left: the end of a motion must not stall the stage).
+        /// are left, plus rows a late input put back that the per-state budget had not
+        /// caught up: the end of a motion must not stall the stage).
         end_cycles: u64,
     },
     Skipped(AntagonistSkip),

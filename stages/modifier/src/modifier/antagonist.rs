@@ -14,9 +14,10 @@ use myoflow_model::kinematics::moment_arm_spread;
 /// Most law rows computed per muscle state while the motion plays. Why: in order, each state
 /// makes one row final, but a state that comes late, or a reference that comes after its
 /// cycle's row ran, puts the rows back to its cycle, and every row from there to the newest
-/// is computed again, about 45 us each: a reference 100 cycles late would have held one
-/// state for 4.5 ms. At this budget the rows catch up 7 per state (about 0.4 ms at most),
-/// and the end of the motion computes whatever is left, so the result is the same.
+/// is computed again, about 50 us each: the state after a reference 100 cycles late took
+/// 7.1 ms, and 0.71 ms at this budget with the stages behind the rows (`cargo bench -p
+/// myoflow-bench --bench modifier`). The rows catch up 7 per state, and the end of the
+/// motion computes whatever is left, so the result is the same.
 pub(super) const LAW_ROWS_PER_STATE: usize = 8;
 
 impl Modifier {
@@ -124,8 +125,8 @@ impl Modifier {
                 needed,
             });
         }
-        // The rows the motion's states left (normally the last cycle and any without a
-        // state after it).
+        // The rows the motion's states left: normally the last cycle and any without a
+        // state after it, plus what the rows' budget had not caught up after a late input.
         let end_cycles = (self.cycles - self.frontier.done()) as u64;
         self.advance_rows(self.cycles, None);
         if let Some((_, e)) = self.law_error.take() {
